@@ -3,10 +3,12 @@
 <package format="3">
   <name>maglev_analysis</name>
   <version>0.1.0</version>
-  <description>Analysis of recorded maglev runs (rosbag2/MCAP): step metrics, PSD and ride comfort, H1, loop health; no rclpy.</description>
+  <description>Analysis of recorded maglev runs (rosbag2/MCAP): step metrics, PSD and ride comfort, H1, loop health (no rclpy); the Foxglove WebSocket bridge node (live graph and bag replay).</description>
   <maintainer email="maglev-sim@example.org">maglev-sim maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>maglev_msgs</exec_depend>
   <exec_depend>maglev_sim</exec_depend>
   <exec_depend>maglev_control</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
@@ -15,6 +17,7 @@
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

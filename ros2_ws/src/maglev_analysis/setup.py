@@ -14,9 +14,11 @@ setup(
     zip_safe=True,
     maintainer="maglev-sim maintainers",
     maintainer_email="maglev-sim@example.org",
-    description="Analysis of recorded maglev runs (rosbag2/MCAP): step metrics, PSD and ride comfort, H1, loop health; no rclpy.",
+    description="Analysis of recorded maglev runs (rosbag2/MCAP): step metrics, PSD and ride comfort, H1, loop health (no rclpy); the Foxglove WebSocket bridge node (live graph and bag replay).",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "foxglove_bridge_node = maglev_analysis.foxglove_bridge_node:main",
+        ],
     },
 )

@@ -161,6 +161,7 @@ def run_and_report(args: argparse.Namespace, runner: str) -> int:
     signal.signal(signal.SIGTERM, _terminate)
     try:
         configs = configs_from_args(args)
+        check_foxglove(configs, runner)
     except ParameterError as err:
         print(f"{runner}: invalid run settings: {err}", file=sys.stderr)
         return 2
@@ -230,6 +231,23 @@ def run_and_report(args: argparse.Namespace, runner: str) -> int:
     return results[-1]["exit_code"] if results else 0
 
 
+def check_foxglove(configs: list[RunConfig], runner: str) -> None:
+    """``foxglove: true`` needs the graph, and an address the bridge can listen on
+    (ParameterError naming what is wrong, before anything is written or started)."""
+    if not any(c.foxglove for c in configs):
+        return
+    if runner != "graph":
+        raise ParameterError("foxglove = true: the live Foxglove bridge watches the node graph (run_graph.py); "
+                             "simulate.py has no DDS graph: expected run_graph.py --foxglove, or replay this "
+                             "run's bag with scripts/view_bag.py")
+    from maglev_analysis.foxglove_bridge import BridgeError, probe_address
+    cfg = next(c for c in configs if c.foxglove)
+    try:
+        probe_address(cfg.foxglove_host, cfg.foxglove_port)
+    except BridgeError as err:
+        raise ParameterError(str(err)) from None
+
+
 def claim_run_root(out: Path, name: str) -> Path:
     """Create and return a new directory ``out/name`` (``name-2``, ``-3``, ... if taken): a run
     never writes into an earlier run's directory, not even one started in the same second by
@@ -270,7 +288,18 @@ def _run_one(runner: str, cfg: RunConfig, run_dir: Path, args: argparse.Namespac
         result = simulate_run(cfg, run_dir, progress=progress)
         return run_dir / "summary.json", result.bag_path
     from .graph_runner import run_graph
+    if cfg.foxglove:
+        host = "localhost" if cfg.foxglove_host in ("127.0.0.1", "::1") else cfg.foxglove_host
+        print(f"[graph] foxglove: open Foxglove -> Open connection -> Foxglove WebSocket -> "
+              f"ws://{host}:{cfg.foxglove_port or 'PORT (the port the bridge names below)'} "
+              f"(layout: viewers/foxglove_layout.json)", file=sys.stderr)
     result = run_graph(cfg, run_dir, single_process=args.single_process, domain_id=args.domain_id)
+    fx = result.foxglove
+    if fx:
+        print(f"[graph] foxglove bridge: {fx['received_total']} message(s) received, {fx['forwarded_total']} "
+              f"forwarded to {fx['clients_seen']} client(s), {fx['lost_total']} lost before the bridge "
+              f"(best effort), slow-client drop reports {fx['slow_client_reports']} "
+              f"({run_dir / 'foxglove_bridge.json'})", file=sys.stderr)
     return result.summary_path, result.bag_path
 
 

@@ -41,7 +41,8 @@ from maglev_sim.sensors import SensorConfig
 from maglev_sim.topics import RUN_CONFIG_FORMAT
 
 NODE_NAMES = {"plant": "maglev_plant", "primary": "maglev_primary_controller",
-              "secondary": "maglev_secondary_controller", "recorder": "maglev_recorder"}
+              "secondary": "maglev_secondary_controller", "recorder": "maglev_recorder",
+              "foxglove": "maglev_foxglove_bridge"}
 DEFAULT_DURATION = {"step": 3.0, "sine": 5.0, "bump": 3.0, "roughness": 30.0}   # crossing: crossing_duration()
 CROSSING_SETTLE = 0.5   # [s] simulated after the last magnet left the last span
 VEHICLE_SETS = ("table2", "table1")
@@ -206,6 +207,11 @@ class RunConfig:
     record: bool = run_param(True, "record the bag", cli=None)
     allow_unstable: bool = run_param(False, "run even if the closed loop at the control rate is unstable "
                                             "(otherwise refused up front with its unstable poles named)")
+    foxglove: bool = run_param(False, "serve the run live to Foxglove: a WebSocket bridge on foxglove_host:"
+                                      "foxglove_port (docs/viewing-bags.md)")
+    foxglove_port: int = run_param(8765, "TCP port of the Foxglove bridge (0: any free port)", minimum=0)
+    foxglove_host: str = run_param("127.0.0.1", "address the Foxglove bridge listens on (127.0.0.1: this "
+                                                "machine only; 0.0.0.0: every interface)")
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -245,6 +251,12 @@ class RunConfig:
         if round(self.duration * self.control_rate) < 1:
             raise ParameterError(f"duration = {self.duration!r} s: expected at least one control period "
                                  f"({self.control_period:g} s at control_rate = {self.control_rate:g} Hz)")
+        if self.foxglove_port > 65535:
+            raise ParameterError(f"foxglove_port = {self.foxglove_port!r}: expected a TCP port 0..65535 "
+                                 "(0: any free port)")
+        if not self.foxglove_host.strip():
+            raise ParameterError(f"foxglove_host = {self.foxglove_host!r}: expected an address to listen on, "
+                                 "e.g. 127.0.0.1")
         if not self.allow_unstable:
             check_loop_stability(self)
 
@@ -567,7 +579,7 @@ def check_loop_stability(cfg: RunConfig) -> None:
 
 
 def node_parameters(cfg: RunConfig, bag_path: str = "", summary_path: str = "",
-                    expect_recorder: bool = True) -> dict[str, dict[str, Any]]:
+                    expect_recorder: bool = True, foxglove_stats_path: str = "") -> dict[str, dict[str, Any]]:
     """ROS parameter file content: ``{node_name: {"ros__parameters": {...}}}``."""
     study = load_study_parameters()
     vehicle_car, primary, secondary = control_laws(cfg)
@@ -627,6 +639,9 @@ def node_parameters(cfg: RunConfig, bag_path: str = "", summary_path: str = "",
     }
     if expect_recorder:
         nodes[NODE_NAMES["recorder"]] = {"bag_path": bag_path, "executor": cfg.executor}
+    if cfg.foxglove:   # a viewer only: the plant never waits for it (maglev_analysis.foxglove_bridge_node)
+        nodes[NODE_NAMES["foxglove"]] = {"host": cfg.foxglove_host, "port": int(cfg.foxglove_port),
+                                         "stats_path": foxglove_stats_path, "executor": cfg.executor}
     return {name: {"ros__parameters": params} for name, params in nodes.items()}
 
 

@@ -1,6 +1,6 @@
 """All nodes of the graph in one process under one executor (``run_graph.py --single-process``).
 
-Usage: python -m maglev_bringup.graph_host [--no-recorder] --ros-args --params-file FILE
+Usage: python -m maglev_bringup.graph_host [--no-recorder] [--foxglove] --ros-args --params-file FILE
 Exit code: the plant's (0 = run completed), or the recorder's if the bag was incomplete.
 """
 from __future__ import annotations
@@ -23,7 +23,8 @@ from maglev_control.secondary_controller_node import SecondaryControllerNode
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv if argv is None else argv)
     with_recorder = "--no-recorder" not in argv
-    argv = [a for a in argv if a != "--no-recorder"]
+    with_foxglove = "--foxglove" in argv   # the Foxglove bridge node beside the others
+    argv = [a for a in argv if a not in ("--no-recorder", "--foxglove")]
     ensure_localhost_discovery()
     rclpy.init(args=argv)
     nodes = []
@@ -37,6 +38,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if with_recorder:
             nodes.append(RecorderNode())
+        if with_foxglove:
+            from maglev_analysis.foxglove_bridge_node import FoxgloveBridgeNode
+            nodes.append(FoxgloveBridgeNode())
         nodes += [PrimaryControllerNode(), SecondaryControllerNode()]
         plant = PlantNode()
         nodes.append(plant)

@@ -29,6 +29,7 @@ NODE_MODULES = {
     "primary": "maglev_control.primary_controller_node",
     "secondary": "maglev_control.secondary_controller_node",
     "plant": "maglev_sim.plant_node",
+    "foxglove": "maglev_analysis.foxglove_bridge_node",
 }
 
 
@@ -54,6 +55,7 @@ class RunResult:
     exit_codes: dict[str, int | None] = field(default_factory=dict)
     summary: dict[str, Any] = field(default_factory=dict)
     removed_shm: list[str] = field(default_factory=list)   # orphaned Fast DDS files removed after kills
+    foxglove: dict[str, Any] = field(default_factory=dict)  # the Foxglove bridge's counts (foxglove_bridge.json)
 
 
 def graph_env(domain_id: int | None = None) -> dict[str, str]:
@@ -129,7 +131,7 @@ class _Process:
 
 def _echo_progress(line: str) -> bool:
     return any(word in line for word in ("progress", "run finished", "ERROR", "WARN", "invalid parameter",
-                                          "plant ready", "bag closed"))
+                                          "plant ready", "bag closed", "foxglove bridge"))
 
 
 def run_graph(cfg: RunConfig, run_dir: Path, single_process: bool = False, domain_id: int | None = None,
@@ -143,11 +145,18 @@ def run_graph(cfg: RunConfig, run_dir: Path, single_process: bool = False, domai
     if run_dir.exists() and any(run_dir.iterdir()):
         raise GraphRunError(f"{run_dir} holds an earlier run already: not overwriting (expected a new or empty "
                             "run directory)")
+    if cfg.foxglove:   # an address the bridge cannot listen on is refused before anything starts
+        from maglev_analysis.foxglove_bridge import BridgeError, probe_address
+        try:
+            probe_address(cfg.foxglove_host, cfg.foxglove_port)
+        except BridgeError as err:
+            raise GraphRunError(str(err)) from None
     (run_dir / "logs").mkdir(parents=True, exist_ok=True)
     bag = run_dir / "bag" if cfg.record else None
     summary_path = run_dir / "summary.json"
+    foxglove_stats = run_dir / "foxglove_bridge.json"
     params = node_parameters(cfg, bag_path=str(bag) if bag else "", summary_path=str(summary_path),
-                             expect_recorder=cfg.record)
+                             expect_recorder=cfg.record, foxglove_stats_path=str(foxglove_stats) if cfg.foxglove else "")
     params_path = write_parameter_file(run_dir / "params.yaml", params)
     (run_dir / "run_config.json").write_text(json.dumps(cfg.as_dict(), indent=2), encoding="utf-8")
     env = graph_env(domain_id)
@@ -172,13 +181,13 @@ def run_graph(cfg: RunConfig, run_dir: Path, single_process: bool = False, domai
             restarts.put(("kill" if m.group(1) == "start" else "start", m.group(2) or m.group(3)))
     try:
         if single_process:
-            extra = [] if cfg.record else ["--no-recorder"]
+            extra = ([] if cfg.record else ["--no-recorder"]) + (["--foxglove"] if cfg.foxglove else [])
             procs["graph"] = _Process("graph", [sys.executable, "-m", "maglev_bringup.graph_host", *extra,
                                                 *ros_args], env, run_dir / "logs" / "graph.log", echo)
             main = procs["graph"]
         else:
-            for name in ("recorder", "primary", "secondary", "plant"):
-                if name == "recorder" and not cfg.record:
+            for name in ("foxglove", "recorder", "primary", "secondary", "plant"):
+                if (name == "recorder" and not cfg.record) or (name == "foxglove" and not cfg.foxglove):
                     continue
                 procs[name] = _Process(name, [sys.executable, "-m", NODE_MODULES[name], *ros_args], env,
                                        run_dir / "logs" / f"{name}.log", echo,
@@ -215,6 +224,13 @@ def run_graph(cfg: RunConfig, run_dir: Path, single_process: bool = False, domai
                 if p is main or code is None or name in reported or name in killed \
                         or (name == "recorder" and code == 0):
                     continue
+                if name == "foxglove":   # a viewer: the run goes on without it
+                    reported.add(name)
+                    result.exit_codes[name] = code
+                    if not quiet:
+                        print(f"[run_graph] the foxglove bridge exited with code {code} during the run; the run "
+                              f"continues without it; last log lines ({p.log_path}):\n{p.tail(5)}", file=sys.stderr)
+                    continue
                 if name in ("primary", "secondary"):
                     # a dead controller is the plant's business: it falls back to passive
                     # behaviour for that actuator, records the event and carries on
@@ -241,7 +257,7 @@ def run_graph(cfg: RunConfig, run_dir: Path, single_process: bool = False, domai
             print("\n[run_graph] interrupted: stopping the graph (the bag is closed cleanly)", file=sys.stderr)
         raise
     finally:
-        for name in ("plant", "graph", "primary", "secondary", "recorder"):
+        for name in ("plant", "graph", "primary", "secondary", "recorder", "foxglove"):
             if name in procs:
                 code = procs[name].stop()
                 result.exit_codes.setdefault(name, code)
@@ -251,6 +267,8 @@ def run_graph(cfg: RunConfig, run_dir: Path, single_process: bool = False, domai
     result.removed_shm = remove_orphans()
     if summary_path.exists():
         result.summary = json.loads(summary_path.read_text(encoding="utf-8"))
+    if cfg.foxglove and foxglove_stats.exists():
+        result.foxglove = json.loads(foxglove_stats.read_text(encoding="utf-8"))
     main_code = result.exit_codes.get("graph", result.exit_codes.get("plant"))
     if main_code in LOOP_STOPS and result.summary:
         events = [e for e in result.summary.get("events", []) if e.get("code") in ("touchdown", "unstable",

@@ -54,6 +54,14 @@ def rename_to_rosbag2_layout(path: Path) -> None:
             meta.write_text(text.replace(f"{path.name}.mcap", dst.name), encoding="utf-8")
 
 
+def ros2msg_schema(msgtype: str, typestore: Any) -> str:
+    """The ``ros2msg`` schema text of ``msgtype`` (the type and its dependencies) that the
+    bag embeds: the same call rosbags' Writer makes for each connection, so the live
+    Foxglove bridge advertises exactly the schema the bag carries."""
+    msgdef, _ = typestore.generate_msgdef(msgtype, ros_version=2)
+    return msgdef
+
+
 class SafeBagWriter:
     """rosbags Writer with a time-bounded flush and the ``_0.mcap`` file name of rosbag2.
 

@@ -49,6 +49,7 @@ for _pkg in ("maglev_sim", "maglev_control", "maglev_analysis", "maglev_bringup"
 
 def build_parser() -> argparse.ArgumentParser:
     from maglev_bringup.cli import add_run_arguments
+    from maglev_bringup.sweep import add_execution_arguments
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -57,11 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--grid", nargs="+", action="extend", default=[], metavar="NAME=VALUES",
                    help="axes: NAME=v1,v2,... or NAME=START:STOP:STEP (inclusive)")
     g.add_argument("--points", type=Path, help="CSV of points: header = axis names")
-    g.add_argument("--out", type=Path, default=ROOT / "out" / "sweep", help="output directory (default out/sweep)")
-    g.add_argument("--workers", type=int, help="LocalCluster workers (default: one per core; 0: in this process)")
-    g.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://127.0.0.1:8786")
+    add_execution_arguments(g, ROOT / "out" / "sweep", shown="out/sweep")     # --out, --workers, --scheduler, --retry-failed
     g.add_argument("--keep-bags", action="store_true", help="write each point's run directory with its bag")
-    g.add_argument("--retry-failed", action="store_true", help="run points recorded as failed again")
     g.add_argument("--figures", default="headline",
                    help="metrics to draw: headline (default), all, none, or a comma list of metric names")
     g.add_argument("--limit-curve", help="ride-comfort PSD limit curve (CSV/YAML; default: the shipped example "

@@ -244,6 +244,35 @@ def _beam_parameters(g: Mapping[str, Any]):
                           n_modes=int(b.get("n_modes", 5)))
 
 
+def static_max_midspan(layout: str, span_length: float, stiffness: float, offsets: Any, weights: Any,
+                       span: int = 0, n_spans: int | None = None) -> tuple[float, float]:
+    """(max |static midspan deflection| [m] of ``span`` over the vehicle's position, the front
+    magnet's position [m] where it is reached): the weights ``weights`` [N, > 0 down] at
+    ``offsets`` [m] behind the front magnet rolled over the line by the closed-form influence
+    lines (a fine grid, then a bounded scalar search). One weight P: P L^3 / 48 EI (single
+    span), 23 P L^3 / 1536 EI (two-span beam). The static reference of
+    :func:`dynamic_amplification`. ``n_spans``: spans of the line the influence lines see
+    (default: one beam, 1 or 2 spans; every beam of the line is the same)."""
+    per_beam = 2 if layout == "two_span" else 1
+    return _static_max(layout, span_length, stiffness, span, per_beam if n_spans is None else n_spans,
+                       np.asarray(offsets, dtype=float).reshape(-1), np.asarray(weights, dtype=float).reshape(-1))
+
+
+def dynamic_amplification(max_abs_midspan: float, layout: str, span_length: float, stiffness: float,
+                          offsets: Any, weights: Any) -> float | None:
+    """The dynamic amplification factor: max |midspan deflection| [m] / the largest static
+    midspan deflection under the same weights at their own offsets, rolled over the span
+    (:func:`static_max_midspan`; the spans of a two-span beam are mirror images, so the
+    maximum over the beam's spans is span 0's). For one magnet the classical
+    max |w| / (P L^3 / 48 EI); for a car whose magnets spread over a span the static value
+    is the influence-line sum (161/256 of the concentrated weight's for 8 magnets over 25 m),
+    and for a train of cars of span length each span carries one car's worth. None when the
+    static value is 0. Used by the bag analysis (per span), ``maglev_bringup.sweep_metrics``
+    and the guideway study."""
+    static, _ = static_max_midspan(layout, span_length, stiffness, offsets, weights)
+    return float(max_abs_midspan) / static if static > 0 else None
+
+
 def _static_max(layout: str, span_length: float, stiffness: float, span: int, n_spans: int,
                 offsets: np.ndarray, weights: np.ndarray) -> tuple[float, float]:
     """(max |static midspan deflection| of ``span`` over vehicle position, the front
@@ -386,7 +415,7 @@ def analyze_guideway(bag: Bag, config: Mapping[str, Any] | None, n_cars: int, ma
     static_max: dict[int, tuple[float, float]] = {}
     per_beam = 2 if kind == "two_span" else 1
     for s in range(per_beam):  # every beam of the line is the same: one computation per span of a beam
-        static_max[s] = _static_max(kind, L, EI, s, per_beam, offsets, weights)
+        static_max[s] = static_max_midspan(kind, L, EI, offsets, weights, span=s)
     loads = front[:, None] - offsets[None, :]
     mids = (np.arange(n_spans) + 0.5) * L
     static_rec = np.column_stack([static_line_deflection(kind, L, EI, n_spans, np.full((len(front), 1), m),

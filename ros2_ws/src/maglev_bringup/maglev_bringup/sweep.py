@@ -50,7 +50,8 @@ from maglev_sim.parameters import ParameterError
 from .graph_config import RunConfig
 from .sweep_metrics import HEADLINE, METRICS
 
-SWEEP_FORMAT = "maglev_sweep/1"      # part of every key: bump it when a metric's definition changes
+SWEEP_FORMAT = "maglev_sweep/2"      # part of every key: bump it when a metric's definition changes
+#                                     (2: guideway_amplification against the influence-line static maximum)
 RESULTS_FILE = "points.jsonl"
 TABLE_STEM = "results"
 TIMING_COLUMNS = ("wall_time_s", "worker")
@@ -232,15 +233,30 @@ class Point:
     config: dict[str, Any] | None
     key: str
     error: str | None = None
+    #: per-point analysis run on the worker after the metrics: {"fn": "module:function", "args": {...}}
+    #: (plain data; part of the key). ``fn(cfg, result, args)`` returns a JSON-able dict (the
+    #: record's ``extra``); a numpy array under its ``"_arrays"`` key is stored by the client
+    #: in OUT/arrays/<key>.npz.
+    extra: dict[str, Any] | None = None
 
 
 def _canonical(obj: Any) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
 
 
-def config_key(resolved: dict[str, Any]) -> str:
-    """The point's key: 16 hex digits of sha256(format + resolved config)."""
-    return hashlib.sha256(f"{SWEEP_FORMAT}\n{_canonical(resolved)}".encode()).hexdigest()[:16]
+def config_key(resolved: dict[str, Any], extra: dict[str, Any] | None = None) -> str:
+    """The point's key: 16 hex digits of sha256(format + resolved config [+ the point's
+    worker-side analysis, when it has one])."""
+    text = f"{SWEEP_FORMAT}\n{_canonical(resolved)}" + (f"\n{_canonical(extra)}" if extra else "")
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def config_point(index: int, cfg: RunConfig, values: dict[str, Any] | None = None,
+                 extra: dict[str, Any] | None = None) -> Point:
+    """A point of an already built RunConfig (the study scripts plan their runs as configs);
+    ``values`` are its table columns, ``extra`` its worker-side analysis (see Point)."""
+    resolved = RunConfig.from_mapping(cfg.as_dict(), where="sweep point").as_dict()
+    return Point(index, dict(values or {}), resolved, config_key(resolved, extra), extra=extra)
 
 
 def resolve(base: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
@@ -340,6 +356,15 @@ def run_point(config: dict[str, Any], key: str, options: dict[str, Any] | None =
                 if why is None:
                     raise
                 rec["metrics_error"] = f"{type(err).__name__}: {err}"
+            if options.get("extra") and why is None and not result.exit_code:
+                import importlib
+
+                mod, _, fn = options["extra"]["fn"].partition(":")
+                extra = getattr(importlib.import_module(mod), fn)(cfg, result, options["extra"].get("args") or {})
+                arrays = extra.pop("_arrays", None)
+                rec["extra"] = extra
+                if arrays:
+                    rec["arrays"] = {k: np.asarray(v) for k, v in arrays.items()}
         if why is not None:
             rec["status"], rec["error"] = "failed", why
         elif result.exit_code:
@@ -350,6 +375,41 @@ def run_point(config: dict[str, Any], key: str, options: dict[str, Any] | None =
         rec["traceback"] = "".join(traceback.format_exception(err)[-4:])
     rec["wall_time_s"] = time.monotonic() - t0
     return rec
+
+
+ARRAYS_DIR = "arrays"
+
+
+def save_arrays(out: Path, rec: dict[str, Any]) -> None:
+    """Move a record's arrays into OUT/arrays/<key>.npz (written, fsync'd and renamed before
+    the record is appended, so a recorded point always has its file); the record keeps the
+    file's name under ``arrays``."""
+    import numpy as np
+
+    arrays = rec.get("arrays")
+    if not isinstance(arrays, dict):
+        return
+    folder = out / ARRAYS_DIR
+    folder.mkdir(exist_ok=True)
+    path = folder / f"{rec['key']}.npz"
+    tmp = folder / f".{rec['key']}.npz.tmp"
+    with open(tmp, "wb") as f:
+        np.savez(f, **arrays)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    rec["arrays"] = f"{ARRAYS_DIR}/{path.name}"
+
+
+def load_arrays(out: Path, rec: dict[str, Any]) -> dict[str, Any] | None:
+    """The arrays a record's point stored (``save_arrays``), or None."""
+    import numpy as np
+
+    name = rec.get("arrays")
+    if not isinstance(name, str) or not (Path(out) / name).exists():
+        return None
+    with np.load(Path(out) / name) as z:
+        return {k: z[k] for k in z.files}
 
 
 def _exit_reason(result) -> str:
@@ -566,6 +626,8 @@ def run_sweep(points: Sequence[Point], out: str | Path, *, workers: int | None =
                 continue
             seen.add(p.key)
             rec = records.get(p.key)
+            if rec is not None and isinstance(rec.get("arrays"), str) and not (out / rec["arrays"]).exists():
+                rec = None          # its arrays file is gone: run it again
             if rec is not None and not (retry_failed and rec.get("status") != "ok"):
                 continue
             if p.config is None:   # invalid: recorded at once, nothing to run
@@ -582,6 +644,7 @@ def run_sweep(points: Sequence[Point], out: str | Path, *, workers: int | None =
 
         def finished(p: Point, rec: dict[str, Any]) -> None:
             nonlocal ran
+            save_arrays(out, rec)
             store.append(rec)
             records[p.key] = rec
             ran += 1
@@ -596,7 +659,7 @@ def run_sweep(points: Sequence[Point], out: str | Path, *, workers: int | None =
         try:
             if todo and workers == 0 and scheduler is None:
                 for p in todo:
-                    finished(p, run_point(p.config, p.key, options))
+                    finished(p, run_point(p.config, p.key, _point_options(options, p)))
             elif todo:
                 backend = _run_on_dask(todo, options, finished, workers, scheduler, stream, progress, bar.restart)
         except KeyboardInterrupt:
@@ -656,7 +719,7 @@ def _run_on_dask(todo: list[Point], options: dict[str, Any], finished, workers: 
             p = next(pending, None)
             if p is None:
                 return False
-            f = client.submit(run_point, p.config, p.key, options, pure=False,
+            f = client.submit(run_point, p.config, p.key, _point_options(options, p), pure=False,
                               key=f"maglev-point-{p.key}-{os.urandom(3).hex()}")
             futures[f] = p
             ac.add(f)
@@ -682,6 +745,10 @@ def _run_on_dask(todo: list[Point], options: dict[str, Any], finished, workers: 
         if cluster is not None:
             cluster.close()
     return backend
+
+
+def _point_options(options: dict[str, Any], p: Point) -> dict[str, Any]:
+    return {**options, "extra": p.extra} if p.extra else options
 
 
 def _has_bokeh() -> bool:
@@ -1096,6 +1163,20 @@ def verify_points(outcome: SweepOutcome, n: int, seed: int = 0, single_process: 
     (outcome.out / "verify.json").write_text(json.dumps(result, indent=1, default=str), encoding="utf-8")
     outcome.verify = result
     return result
+
+
+# ------------------------------------------------------------------------ the CLIs
+def add_execution_arguments(parser, default_out: Path, what: str = "output directory", shown: str | None = None
+                            ) -> None:
+    """The execution flags every sweep-driven script shares (scripts/sweep.py,
+    scripts/guideway_study.py, scripts/design.py): --out (reused: a rerun skips the points
+    already recorded there), --workers, --scheduler, --retry-failed."""
+    parser.add_argument("--out", type=Path, default=default_out,
+                        help=f"{what} (default {shown or default_out}); rerun with the same --out to resume: points "
+                             f"already recorded there are skipped")
+    parser.add_argument("--workers", type=int, help="LocalCluster workers (default: one per core; 0: in this process)")
+    parser.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://127.0.0.1:8786")
+    parser.add_argument("--retry-failed", action="store_true", help="run points recorded as failed again")
 
 
 # ------------------------------------------------------------------------ one call

@@ -21,10 +21,11 @@ against ``analyze_run`` of the point's bag):
   verdict, Sperling W_z, an optional PSD limit curve); worst car for M > 1.
 - min air gap (the loop's own statistic) and the steps below the safety limit;
 - flexible guideway: max |midspan deflection| over every span and time, its dynamic
-  amplification against the static midspan deflection under the vehicle's whole weight at
-  midspan (``maglev_sim.guideway.static_midspan_deflection``, P L^3/48 EI or
-  23 P L^3/1536 EI) and against the study's y_m (``study_reference_deflection``), the speed
-  ratio v / v_c;
+  amplification against the largest static midspan deflection under the same weights at
+  their own offsets (``maglev_analysis.guideway_analysis.dynamic_amplification``, the bag
+  analysis' definition: P L^3/48 EI or 23 P L^3/1536 EI for one magnet, the influence-line
+  sum for a car or train) and against the study's y_m of the whole weight
+  (``study_reference_deflection``), the speed ratio v / v_c;
 - loop health from the loop summary: steps, fallback / rejected / late commands, deaths,
   exit code.
 
@@ -73,7 +74,8 @@ METRICS: dict[str, tuple[str, str]] = {
     "primary_force_max_abs_n": ("N", "largest absolute primary actuator force"),
     "secondary_force_max_abs_n": ("N", "largest absolute secondary actuator force"),
     "guideway_max_midspan_m": ("m", "largest absolute midspan deflection, every span and time"),
-    "guideway_amplification": ("", "max midspan deflection / static one under the whole weight at midspan"),
+    "guideway_amplification": ("", "max midspan deflection / the largest static one under the same weights "
+                                   "rolled over the span (influence lines)"),
     "guideway_amplification_ym": ("", "max midspan deflection / the study's y_m = 2 P L^3 / (pi^4 EI)"),
     "guideway_speed_ratio": ("", "v / v_c, v_c = 2 f_1 L"),
     "loop_steps": ("", "steps run"),
@@ -242,7 +244,8 @@ def _body_acceleration(cfg: RunConfig, result, layout: _Layout, limit) -> dict[s
 
 
 def _guideway(cfg: RunConfig, result) -> dict[str, Any]:
-    from maglev_sim.guideway import static_midspan_deflection, study_reference_deflection
+    from maglev_analysis.guideway_analysis import dynamic_amplification, static_weights
+    from maglev_sim.guideway import study_reference_deflection
 
     mid = np.asarray(result.state["midspan_deflection_all"], dtype=float)
     if not mid.size:
@@ -250,11 +253,10 @@ def _guideway(cfg: RunConfig, result) -> dict[str, Any]:
     peak = float(np.max(np.abs(mid)))
     veh = result.parameters[NODE_NAMES["plant"]]["ros__parameters"]["vehicle"]
     c = cfg.consist()
-    m_p = np.broadcast_to(np.asarray(veh["primary_mass"], dtype=float).reshape(-1), (c.n_magnets,))
-    m_s = np.broadcast_to(np.asarray(veh["secondary_mass"], dtype=float).reshape(-1), (c.n_cars,))
-    weight = float(m_p.sum() + m_s.sum()) * G0
+    weights = static_weights({"vehicle": veh}, c.n_magnets, c.magnets_per_car)   # (m_p + m_s / N) g0 per magnet
     beam = cfg.beam()
-    static = abs(static_midspan_deflection(beam, -weight, cfg.guideway))
-    y_m = abs(study_reference_deflection(beam, -weight))
-    return {"guideway_max_midspan_m": peak, "guideway_amplification": peak / static,
+    y_m = abs(study_reference_deflection(beam, -float(weights.sum())))
+    return {"guideway_max_midspan_m": peak,
+            "guideway_amplification": dynamic_amplification(peak, cfg.guideway, beam.span_length,
+                                                            beam.bending_stiffness, c.magnet_offsets, weights),
             "guideway_amplification_ym": peak / y_m, "guideway_speed_ratio": cfg.vehicle_speed() / beam.critical_speed}

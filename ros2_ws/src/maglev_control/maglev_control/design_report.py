@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, Sequence
 
 import control
 import numpy as np
@@ -344,9 +344,15 @@ def write_figures(out_dir: Path, study: StudyParameters, data: dict[str, Any],
 
 def run(out_dir: str | Path = "out/design", speed: float | None = None, amplitude: float | None = None,
         limit_curve: str | Path | None = None, study_file: str | Path | None = None,
-        figures: bool = True) -> tuple[dict[str, Any], str, list[Path]]:
+        figures: bool = True, sections: Sequence[Callable[..., tuple[str, dict, str, list[Path]]]] = ()
+        ) -> tuple[dict[str, Any], str, list[Path]]:
     """Compute, print-format and write everything. ``limit_curve`` None -> the shipped EXAMPLE
-    curve (clearly labelled; not UTACV). Returns (data, text, written paths)."""
+    curve (clearly labelled; not UTACV). Returns (data, text, written paths).
+
+    ``sections``: further parts of the report computed elsewhere (scripts/design.py passes
+    the time-domain gain sweeps of ``maglev_bringup.design_sweeps``, which this package must
+    not import): each is called as ``section(out_dir, study, data, figures)`` and returns
+    (JSON key, JSON-able dict, text appended to the tables, figure paths)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     study = load_study_parameters(study_file)
@@ -354,6 +360,11 @@ def run(out_dir: str | Path = "out/design", speed: float | None = None, amplitud
     data = compute(study, speed=speed, amplitude=amplitude, limit=limit)
     text = format_tables(data)
     paths = write_figures(out, study, data, limit) if figures else []
+    for section in sections:
+        key, part, part_text, part_paths = section(out, study, data, figures)
+        data[key] = part
+        text += "\n" + part_text
+        paths += part_paths
     jp = out / "design_report.json"
     jp.write_text(json.dumps(data, indent=1, default=float), encoding="utf-8")
     tp = out / "tables.txt"

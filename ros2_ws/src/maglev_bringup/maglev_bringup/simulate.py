@@ -28,6 +28,7 @@ from maglev_sim.loop import CHANNELS, ERROR, ControlLoop, Recorder, SensorSample
 from maglev_sim.plant_setup import build_loop, flatten, make_setup, parameter_spec
 from maglev_sim.recording import RecordingError
 
+from . import fast_numeric
 from .graph_config import NODE_NAMES, RunConfig, node_parameters, write_parameter_file
 
 
@@ -79,7 +80,7 @@ def plant_values(params: dict[str, dict[str, Any]]) -> dict[str, Any]:
 
 
 def simulate(cfg: RunConfig, bag: Path | None = None, progress: Callable[[int, int], None] | None = None,
-             parameters: dict[str, dict[str, Any]] | None = None) -> SimulationResult:
+             parameters: dict[str, dict[str, Any]] | None = None, fast: bool = True) -> SimulationResult:
     """Run ``cfg`` through the numeric loop (lockstep, no DDS).
 
     Args:
@@ -87,6 +88,9 @@ def simulate(cfg: RunConfig, bag: Path | None = None, progress: Callable[[int, i
         bag: write a rosbag2/MCAP bag to this directory (must not exist).
         progress: called as progress(step, n_steps) every ~1 % of the run.
         parameters: resolved node parameters (default: ``node_parameters(cfg)``).
+        fast: let the 2-DOF fast path (maglev_bringup.fast_numeric) run the steps it
+            applies to; False runs every step through the general loop (same result,
+            bit for bit; tests compare the two).
     Raises:
         ParameterError: bad settings. RecordingError: the bag cannot be written.
     """
@@ -95,11 +99,11 @@ def simulate(cfg: RunConfig, bag: Path | None = None, progress: Callable[[int, i
     # the loop's linear algebra is on tiny matrices: BLAS threads only add synchronisation
     # (measured: 1.2x slower on an idle 2-core machine, up to 20x under load)
     with threadpool_limits(limits=1, user_api="blas"):
-        return _simulate(cfg, bag, progress, parameters)
+        return _simulate(cfg, bag, progress, parameters, fast)
 
 
 def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], None] | None,
-              parameters: dict[str, dict[str, Any]] | None) -> SimulationResult:
+              parameters: dict[str, dict[str, Any]] | None, fast: bool) -> SimulationResult:
     params = parameters or node_parameters(cfg, expect_recorder=False)
     setup = make_setup(plant_values(params))
     writer = _BagOut(bag, setup.run_config_fields(), params) if bag is not None else None
@@ -116,6 +120,8 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
     wall0 = time.monotonic()
     try:
         loop.start()
+        if fast and fast_numeric.eligible(loop, controllers["primary"], controllers["secondary"], writer is not None):
+            fast_numeric.run(loop, controllers["primary"], controllers["secondary"], rec, sensors, progress)
         while not loop.done:
             for action, name in loop.faults.restarts(plant.step_index) if loop.faults else ():
                 if action == "start" and name in controllers:   # a restarted controller starts from scratch

@@ -114,8 +114,18 @@ class SecondaryController:
                                                 config.velocity_washout_hz, config.integrator)
         per_car = config.n_magnets // config.n_cars
         self._car = np.repeat(np.arange(config.n_cars), per_car)   # car of each link (maglev_sim.consist)
-        self._share = 1.0 / per_car
+        self.share = 1.0 / per_car        # each link's part of its car's force
         self._y_p_prev: np.ndarray | None = None
+
+    def fresh(self) -> bool:
+        """No sample seen yet."""
+        return self._y_p_prev is None and self.body_velocity.at_rest
+
+    def resume(self, body_velocity: float, y_p_prev: float | None) -> None:
+        """Set the state of a 1-car, 1-link controller (a loop resumed from elsewhere):
+        integrated body velocity [m/s], last estimated magnet displacement [m] or None."""
+        self.body_velocity.set_velocity([body_velocity])
+        self._y_p_prev = None if y_p_prev is None else np.array([y_p_prev])
 
     def update(self, body_acceleration, air_gap=None, guideway_deflection=None) -> np.ndarray:
         """Force per secondary link [N] on the body (reaction on the bogie). Raises SensorSampleError."""
@@ -123,8 +133,8 @@ class SecondaryController:
         acc = check_channel("body_acceleration", body_acceleration, c.n_cars)
         v_s = self.body_velocity.update(acc)
         force = skyhook_force(v_s, c.law.skyhook_damping)
-        if self._share != 1.0:
-            force = force * self._share
+        if self.share != 1.0:
+            force = force * self.share
         force = force[self._car] if c.n_magnets != c.n_cars else force
         if c.semi_active:
             gap = check_channel("air_gap", air_gap, c.n_magnets)

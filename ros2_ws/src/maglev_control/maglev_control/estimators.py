@@ -70,17 +70,26 @@ class VelocityIntegrator:
             raise ParameterError(f"integrator = {method!r}: expected one of {INTEGRATORS}")
         self.method = method
         self.dt = dt
-        self._leak = math.exp(-2.0 * math.pi * washout_hz * dt)
+        self.leak = math.exp(-2.0 * math.pi * washout_hz * dt)   # per-step factor of the wash-out
         self._v = np.zeros(n)
         self._a_prev: np.ndarray | None = None
 
+    @property
+    def at_rest(self) -> bool:
+        """No sample integrated yet (velocity zero, no previous sample)."""
+        return self._a_prev is None and not np.any(self._v)
+
+    def set_velocity(self, v: np.ndarray) -> None:
+        """Set the integrated velocity [m/s] (a loop resumed from elsewhere)."""
+        self._v = np.array(v, dtype=float).reshape(self._v.shape)
+
     def update(self, acceleration: np.ndarray) -> np.ndarray:
         if self.method == "rectangular":
-            self._v = self._leak * self._v + self.dt * np.asarray(acceleration, dtype=float)
+            self._v = self.leak * self._v + self.dt * np.asarray(acceleration, dtype=float)
             return self._v.copy()
         if self._a_prev is None:
             self._a_prev = np.array(acceleration, dtype=float)
             return self._v.copy()
-        self._v = self._leak * self._v + 0.5 * self.dt * (acceleration + self._a_prev)
+        self._v = self.leak * self._v + 0.5 * self.dt * (acceleration + self._a_prev)
         self._a_prev = np.array(acceleration, dtype=float)
         return self._v.copy()

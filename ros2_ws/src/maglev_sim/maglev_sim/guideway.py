@@ -45,6 +45,7 @@ order, for comparison). FOH and midpoint converge as h^2 (measured in docs/guide
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -115,6 +116,12 @@ def load_beam_parameters(path: str | Path | None = None) -> BeamParameters:
         FileNotFoundError: ``path`` does not exist.
     """
     path = Path(path) if path is not None else study_file()
+    return _load_beam_parameters(path, path.stat().st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=8)
+def _load_beam_parameters(path: Path, mtime_ns: int) -> BeamParameters:
+    """Parse once per file version (a sweep builds thousands of runs; BeamParameters is frozen)."""
     with open(path, encoding="utf-8") as stream:
         raw = yaml.safe_load(stream)
     if not isinstance(raw, dict) or not isinstance(raw.get("guideway"), dict):

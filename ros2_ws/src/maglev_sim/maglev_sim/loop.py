@@ -131,7 +131,7 @@ class ControlLoop:
         self._t_read = math.nan
         self._round_trips: dict[str, list[float]] = {"primary": [], "secondary": []}
         self._step_wall: list[float] = []
-        self._min_gap = math.inf
+        self.min_gap = math.inf
         self._gap_violations = 0
         self.deadline_misses = 0
         self.late_starts = 0
@@ -186,8 +186,8 @@ class ControlLoop:
         measured = self.sensors.measure(true.as_dict())
         self._t_read = self.clock()
         gap = float(true.air_gap.min())
-        if gap < self._min_gap:
-            self._min_gap = gap
+        if gap < self.min_gap:
+            self.min_gap = gap
         if gap < self.settings.min_air_gap:
             self._gap_violations += 1
             j = int(np.argmin(true.air_gap))
@@ -356,7 +356,7 @@ class ControlLoop:
             "late_cycle_starts": self.late_starts,
             "commands": {n: c.counters.as_dict() for n, c in self.channels.items()},
             "fallback_steps": fallbacks,
-            "air_gap": {"min": self._min_gap, "limit": s.min_air_gap, "steps_below_limit": self._gap_violations,
+            "air_gap": {"min": self.min_gap, "limit": s.min_air_gap, "steps_below_limit": self._gap_violations,
                         "touchdown_steps": self._touchdown_steps, "touchdown": s.touchdown},
             "faults": [f.as_dict() for f in s.faults],
             "no_sample_steps": self.no_sample_steps,

@@ -64,6 +64,23 @@ class PlantTruth:
     beam_deflection: np.ndarray | None = None   # [m] w under each magnet (flexible guideway)
 
 
+def affine4(phi: tuple, g: tuple, x: list, u: list, f_p: float, f_s: float) -> list[float]:
+    """x+ = Phi x + u + G [f_p, f_s] for the 4-state 2-DOF vehicle, on plain floats.
+
+    One fixed order of operations (row by row, left to right), so the graph's plant and
+    the numeric loop's fast path (maglev_bringup.fast_numeric) give bit-identical states;
+    against ``phi @ x + u + g @ f`` it differs only by round-off (tests/test_plant_scalar.py).
+    ``phi``: 4 rows of 4 floats; ``g``: 4 rows of 2 floats; ``x``, ``u``: 4 floats [m, m/s].
+    """
+    x0, x1, x2, x3 = x
+    (a0, a1, a2, a3), (b0, b1, b2, b3), (c0, c1, c2, c3), (d0, d1, d2, d3) = phi
+    (ga, ha), (gb, hb), (gc, hc), (gd, hd) = g
+    return [a0 * x0 + a1 * x1 + a2 * x2 + a3 * x3 + u[0] + ga * f_p + ha * f_s,
+            b0 * x0 + b1 * x1 + b2 * x2 + b3 * x3 + u[1] + gb * f_p + hb * f_s,
+            c0 * x0 + c1 * x1 + c2 * x2 + c3 * x3 + u[2] + gc * f_p + hc * f_s,
+            d0 * x0 + d1 * x1 + d2 * x2 + d3 * x3 + u[3] + gd * f_p + hd * f_s]
+
+
 def discretise(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation (Ad, Bd) over h [s]."""
     n, m = b.shape
@@ -135,6 +152,12 @@ class Plant:
         self._gy = np.hstack([pw @ self._bd[:, :n] for pw in powers])        # nx x (substeps * n)
         self._gf = sum(pw @ self._bd[:, n:] for pw in powers)                # nx x 2n
         self._mid = (np.arange(substeps) + 0.5) * self.h                    # substep midpoints [s]
+        # the 2-DOF vehicle (1 car x 1 magnet, 4 states) steps on plain floats (affine4): a
+        # 4 x 4 product in numpy costs more in call overhead than in arithmetic
+        self.scalar = (n == 1 and cars == 1 and beam is None)
+        assert not self.scalar or self._phi.shape == (4, 4)
+        self._phi4 = tuple(map(tuple, self._phi.tolist())) if self.scalar else ()
+        self._gf4 = tuple(map(tuple, self._gf.tolist())) if self.scalar else ()
         self.x = np.zeros(m.a.shape[0])
         self.step_index = 0
         self.f_p = np.zeros(n)          # forces realised over the last substep
@@ -176,6 +199,32 @@ class Plant:
                 blk["x_u"] = y_mid.reshape(BLOCK_STEPS, -1) @ self._gy.T          # B x nx
             self._block, self._block_start = blk, k
         return k - self._block_start
+
+    def input_block(self, k: int) -> tuple[int, dict[str, np.ndarray]]:
+        """(first step, arrays) of the precomputed guideway-input block holding step k:
+        ``y_i``, ``dy_i`` (B x n), ``out_u`` (B x outputs), ``x_u`` (B x states, ideal rigid)."""
+        row = self._input_block(k)
+        return k - row, self._block
+
+    def scalar_coefficients(self) -> tuple[tuple, tuple]:
+        """(Phi, G_f) of the 2-DOF update as rows of floats (``affine4``); only if ``scalar``."""
+        if not self.scalar:
+            raise ParameterError("scalar_coefficients: only the 1 x 1 rigid-guideway plant steps on floats")
+        return self._phi4, self._gf4
+
+    def resume(self, step: int, x: np.ndarray, v_prev: tuple[float, float], forces: tuple[float, float]) -> None:
+        """Continue at ``step`` from state ``x`` (a 1 x 1 ideal plant stepped elsewhere on the
+        same arithmetic, maglev_bringup.fast_numeric): ``v_prev`` = (v_p, v_s) one step
+        earlier [m/s], ``forces`` = (f_p, f_s) applied over the last period [N]."""
+        if not (self.scalar and self.ideal):
+            raise ParameterError("resume: only the 1 x 1 ideal rigid-guideway plant can be resumed")
+        self.step_index = int(step)
+        self.x = np.asarray(x, dtype=float).copy()
+        self._v_prev = (np.array([v_prev[0]]), np.array([v_prev[1]]))
+        self.f_p = self.f_p_cmd = np.array([forces[0]])
+        self.f_s = self.f_s_cmd = np.array([forces[1]])
+        self._f_last = np.array([forces[0], forces[1]])
+        self._cache_step = -1
 
     def _outputs(self, x: np.ndarray, y_i: np.ndarray, dy_i: np.ndarray, f_p: np.ndarray,
                  f_s: np.ndarray) -> np.ndarray:
@@ -309,7 +358,11 @@ class Plant:
         elif self.ideal:
             row = self._input_block(self.step_index)
             self.f_p, self.f_s = self.f_p_cmd, self.f_s_cmd
-            self.x = self._phi @ self.x + self._block["x_u"][row] + self._gf @ f
+            if self.scalar:
+                self.x = np.array(affine4(self._phi4, self._gf4, self.x.tolist(), self._block["x_u"][row].tolist(),
+                                          float(f[0]), float(f[1])))
+            else:
+                self.x = self._phi @ self.x + self._block["x_u"][row] + self._gf @ f
         else:
             for s in range(self.substeps):
                 y_i, dy_i = self.guideway.sample(t0 + self._mid[s])

@@ -31,6 +31,7 @@ import math
 
 from typing import TYPE_CHECKING
 import numpy as np
+import scipy.fft
 
 if TYPE_CHECKING:  # python-control is imported where it is used: it costs seconds at start-up
     import control
@@ -137,8 +138,9 @@ def roughness_profile(duration_s: float, dt_s: float, roughness: RoughnessParame
     phase = rng.uniform(0.0, 2.0 * math.pi, size=f.size)
     # irfft(X)[m] = (1/n) sum X_k e^{j 2 pi k m / n} (+ conj): X_k = n/2 * a_k e^{j phi_k}
     spec = 0.5 * n * amp * np.exp(1j * phase)
-    y = np.fft.irfft(spec, n=n)
-    dy = np.fft.irfft(spec * (1j * 2.0 * math.pi * f), n=n)
+    # scipy.fft: the same pocketfft, about 2x faster than numpy.fft for lengths with large prime factors
+    y = scipy.fft.irfft(spec, n=n)
+    dy = scipy.fft.irfft(spec * (1j * 2.0 * math.pi * f), n=n)
     t = np.arange(n) * dt_s
     return t, y, dy
 

@@ -3,7 +3,12 @@
 
 Every curve comes from the numeric path (maglev_bringup.simulate: the plant, beams and
 loop of the graph, no DDS) on the 'crossing' scenario, beside the study's statements and
-independent checks. Writes into --out:
+independent checks. The runs are points of a parameter sweep (maglev_bringup.sweep):
+on Dask workers (a LocalCluster with one worker per core, --workers N, 0 = in this
+process; or --scheduler ADDRESS), each point keyed by a hash of its run config and of what
+the study computes from it, recorded as it finishes. Rerunning with the same --out reuses
+every point already recorded (after a kill, or to redraw), a point that fails is recorded
+and named (--retry-failed runs it again). Writes into --out:
     guideway_study.json            every number (sweeps, checks, statements, timings)
     summary.md                     the statements against the recomputation, tables, checks
     fig03_04_time_histories.png    2-DOF vehicle: Y_g, primary and secondary accelerations
@@ -17,9 +22,11 @@ independent checks. Writes into --out:
     fig15_psd_cars.png, fig16_psd_one_car_speeds.png, fig17_psd_two_cars_speeds.png
                                    body-acceleration PSDs with the EXAMPLE limit curve
                                    (the study's UTACV curve is not shipped)
+    sweep/                         the sweep: points.jsonl (the resume state), arrays/ (the
+                                   time histories the figures draw), results.parquet/csv
+                                   (the sweep metrics per point), summary.md
 
-Serial; progress is printed per point (points done / total, elapsed). --quick runs a
-small grid (a smoke test of every figure).
+--quick runs a small grid (a smoke test of every figure).
 
 Run inside the project environment:
     python3 scripts/dev.py exec python scripts/guideway_study.py --out out/guideway_study
@@ -28,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -41,24 +49,38 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    from maglev_bringup.sweep import add_execution_arguments
+
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", default="out/guideway_study", help="output directory (default: out/guideway_study)")
+    add_execution_arguments(parser, Path("out/guideway_study"))   # --out, --workers, --scheduler, --retry-failed
     parser.add_argument("--quick", action="store_true", help="few points per sweep (a smoke test, ~1 min)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNGs (JSON and summary only)")
-    parser.add_argument("--quiet", action="store_true", help="no per-point progress")
-    args = parser.parse_args(argv)
+    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    return parser
 
-    from maglev_bringup.guideway_study import default_progress, run_study
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+
+    from maglev_bringup.guideway_study import run_study
+    from maglev_bringup.sweep import SweepError
     from maglev_sim.parameters import ParameterError
 
+    def terminate(signum, frame):  # SIGTERM: stop like Ctrl-C (recorded points kept)
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, terminate)
     t0 = time.monotonic()
     try:
-        _, paths = run_study(args.out, quick=args.quick, figures=not args.no_figures,
-                             progress=None if args.quiet else default_progress)
-    except (ParameterError, ValueError, RuntimeError) as exc:
+        _, paths = run_study(args.out, quick=args.quick, figures=not args.no_figures, progress=not args.quiet,
+                             workers=args.workers, scheduler=args.scheduler, retry_failed=args.retry_failed)
+    except (ParameterError, ValueError, RuntimeError, SweepError) as exc:
         print(f"guideway_study.py: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("guideway_study.py: interrupted; rerun with the same --out to finish (recorded points are reused)",
+              file=sys.stderr)
+        return 130
     print(f"[guideway_study] done in {time.monotonic() - t0:.1f} s; wrote: " + ", ".join(str(p) for p in paths))
     return 0
 

@@ -187,13 +187,22 @@ class Run:
 
 
 def run_point(key: str, cfg: RunConfig, window: tuple[float, float] | None = None) -> Run:
-    """One crossing through the numeric path (raises RuntimeError if the loop failed)."""
+    """One crossing through the numeric path, directly in this process (raises RuntimeError
+    if the loop failed). The study itself runs its points through the sweep (study_point)."""
     t0 = time.monotonic()
     res = simulate(cfg)
     wall = time.monotonic() - t0
     if res.exit_code:
         raise RuntimeError(f"{key}: the numeric loop exited with code {res.exit_code}: "
                            f"{[e.get('detail') for e in res.summary.get('events', [])][-3:]}")
+    return run_from_result(key, cfg, res, wall, window)
+
+
+RUN_ARRAYS = ("t_state", "front", "midspan", "t_acc", "x_acc", "body_acc", "magnet_acc")
+
+
+def run_from_result(key: str, cfg: RunConfig, res, wall: float, window: tuple[float, float] | None = None) -> Run:
+    """The study's view of a numeric-path result (``simulate``'s SimulationResult)."""
     s, sens = res.state, res.sensors
     period = cfg.control_period
     speed = cfg.vehicle_speed()
@@ -400,6 +409,70 @@ def psd_metrics(run: Run, limit) -> dict[str, Any]:
             "window": [w0, w1], "cars": cars}
 
 
+# --------------------------------------------------------------------------- a point on a sweep worker
+
+STUDY_POINT_FN = "maglev_bringup.guideway_study:study_point"
+
+
+def _plain(obj: Any) -> Any:
+    """JSON-able copy (numpy arrays to lists, numpy scalars to Python; NaN kept)."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+SPECTRA = ("f", "psd_g2", "f_whole", "psd_whole_g2")
+
+
+def study_point(cfg: RunConfig, result, args: dict[str, Any]) -> dict[str, Any]:
+    """What the study keeps of one point, computed on the sweep worker from its arrays
+    (maglev_bringup.sweep's per-point ``extra``): the 2-DOF maxima (two_dof_metrics), the
+    per-span extreme midspan deflection (the ODE check), the Figs. 3-4 histories; the Table 1
+    metrics (table1_metrics) and PSDs (psd_metrics, spectra up to PSD_F_MAX as the JSON and
+    figures use them); with ``arrays`` the run's arrays for the time-history figures (stored
+    by the client as OUT/sweep/arrays/<key>.npz). ``args``: kind ('2dof' / 'table1'), y_m,
+    a_ref, history (2dof); static, window, psd (table1); arrays."""
+    window = tuple(args["window"]) if args.get("window") else None
+    run = run_from_result("point", cfg, result, 0.0, window)
+    out: dict[str, Any] = {"steps": run.steps, "min_air_gap": run.min_air_gap, "touchdown_steps": run.touchdown_steps}
+    if args["kind"] == "2dof":
+        out["two_dof"] = two_dof_metrics(run, args["y_m"], args["a_ref"], cfg.guideway)
+        out["span_min_midspan"] = run.midspan.min(axis=0)
+        if args.get("history"):
+            out["history"] = two_dof_history(run, args["y_m"], args["a_ref"])
+    else:
+        out["table1"] = table1_metrics(run, args["static"])
+        if args.get("psd"):
+            from maglev_sim.ride_comfort import LimitCurve, example_limit_curve_path
+
+            psd = psd_metrics(run, LimitCurve.load(example_limit_curve_path()))
+            for car in psd["cars"]:
+                for f_key, p_key in (("f", "psd_g2"), ("f_whole", "psd_whole_g2")):
+                    m = car[f_key] <= PSD_F_MAX
+                    car[f_key], car[p_key] = car[f_key][m], car[p_key][m]
+            out["psd"] = psd
+    out = _plain(out)
+    if args.get("arrays"):
+        out["_arrays"] = {k: getattr(run, k) for k in RUN_ARRAYS}
+    return out
+
+
+def run_from_arrays(key: str, cfg: RunConfig, arrays: dict[str, np.ndarray], rec: dict[str, Any],
+                    window: tuple[float, float] | None) -> Run:
+    """A Run rebuilt on the client from a point's stored arrays (for the figures)."""
+    ex = rec["extra"]
+    return Run(key=key, cfg=cfg, speed=cfg.vehicle_speed(), period=cfg.control_period,
+               offsets=cfg.consist().magnet_offsets.copy(), wall_time=float(rec.get("wall_time_s") or 0.0),
+               steps=int(ex["steps"]), window=window, min_air_gap=float(ex["min_air_gap"]),
+               touchdown_steps=int(ex["touchdown_steps"]), **{k: arrays[k] for k in RUN_ARRAYS})
+
+
 # --------------------------------------------------------------------------- independent checks
 
 def ode_two_dof_single_span(vehicle: dict[str, float], beam: BeamParameters, speed: float, spans: int,
@@ -535,40 +608,119 @@ class Planned:
     cfg: RunConfig
     label: str
     window: tuple[float, float] | None = None
+    spec: dict[str, Any] = field(default_factory=dict)    # what study_point computes (plain data)
 
 
 @dataclass
 class Study:
-    """The plan of a study run and, after ``execute``, its runs."""
+    """The plan of a study run and, after ``execute``, what each point gave."""
 
     grid: StudyGrid
     points: list[Planned] = field(default_factory=list)
-    runs: dict[str, Run] = field(default_factory=dict)
+    records: dict[str, dict[str, Any]] = field(default_factory=dict)   # planned key -> sweep record
+    runs: dict[str, Run] = field(default_factory=dict)                 # planned key -> Run (arrays points)
     _by_config: dict[str, str] = field(default_factory=dict)
     alias: dict[str, str] = field(default_factory=dict)
+    outcome: Any = None                                                # the SweepOutcome
 
-    def add(self, key: str, cfg: RunConfig | tuple, label: str) -> str:
-        """Plan a run (a config, or (config, steady window)); an identical configuration
-        planned before is reused (returns its key)."""
+    def add(self, key: str, cfg: RunConfig | tuple, label: str, **spec: Any) -> str:
+        """Plan a run (a config, or (config, steady window)) and what its point computes
+        (``study_point``'s args); an identical configuration planned before is reused (its
+        flags are merged; returns its key)."""
         cfg, window = cfg if isinstance(cfg, tuple) else (cfg, None)
         ident = json.dumps(cfg.as_dict(), sort_keys=True, default=str)
         if ident in self._by_config:
             self.alias[key] = self._by_config[ident]
+            first = next(p for p in self.points if p.key == self.alias[key])
+            for k, v in spec.items():
+                if isinstance(v, bool):
+                    first.spec[k] = bool(first.spec.get(k)) or v
+                else:
+                    first.spec.setdefault(k, v)
             return self.alias[key]
         self._by_config[ident] = key
-        self.points.append(Planned(key, cfg, label, window))
+        spec = dict(spec)
+        if window is not None:
+            spec["window"] = list(window)
+        self.points.append(Planned(key, cfg, label, window, spec))
         return key
 
-    def run(self, key: str) -> Run:
-        return self.runs[self.alias.get(key, key)]
+    def _key(self, key: str) -> str:
+        return self.alias.get(key, key)
 
-    def execute(self, progress: Callable[[int, int, str, float], None] | None = None) -> None:
-        t0 = time.monotonic()
-        total = len(self.points)
-        for i, p in enumerate(self.points):
-            self.runs[p.key] = run_point(p.key, p.cfg, p.window)
-            if progress:
-                progress(i + 1, total, p.label, time.monotonic() - t0)
+    def rec(self, key: str) -> dict[str, Any]:
+        """The worker's numbers of a point (study_point), wall times from the sweep record."""
+        return self.records[self._key(key)]["extra"]
+
+    def run(self, key: str) -> Run:
+        """The Run (arrays) of a point planned with arrays=True."""
+        return self.runs[self._key(key)]
+
+    def cfg(self, key: str) -> RunConfig:
+        k = self._key(key)
+        return next(p.cfg for p in self.points if p.key == k)
+
+    def sweep_points(self) -> list:
+        from .sweep import config_point
+
+        return [config_point(i, p.cfg, {"study_point": p.key}, {"fn": STUDY_POINT_FN, "args": p.spec})
+                for i, p in enumerate(self.points)]
+
+    def execute(self, out: str | Path, *, workers: int | None = None, scheduler: str | None = None,
+                retry_failed: bool = False, progress: bool = True, stream=None) -> None:
+        """Run every point through ``maglev_bringup.sweep.run_sweep`` into ``out`` (Dask
+        workers or in process, resumable: points recorded there before are reused), then
+        collect the records (raises RuntimeError naming the failed points)."""
+        import sys
+
+        from .sweep import load_arrays, run_sweep
+
+        points = self.sweep_points()
+        outcome = run_sweep(points, out, workers=workers, scheduler=scheduler, retry_failed=retry_failed,
+                            progress=bool(progress), stream=stream or sys.stdout, figures="none", limit_curve=None,
+                            axes=(), base=None)
+        self.outcome = outcome
+        failed = []
+        for planned, point in zip(self.points, points):
+            rec = outcome.records.get(point.key)
+            if rec is None or rec.get("status") != "ok" or "extra" not in rec:
+                why = "not run" if rec is None else rec.get("error") or "no study numbers in the record"
+                failed.append(f"{planned.key} ({planned.label}): {why}")
+                continue
+            rec = json.loads(json.dumps(rec, default=str))       # the form a resumed study reads back
+            ex = rec["extra"]
+            if "two_dof" in ex:
+                ex["two_dof"]["wall_time"] = rec.get("wall_time_s")
+            if "table1" in ex:
+                ex["table1"]["wall_time"] = rec.get("wall_time_s")
+            for car in (ex.get("psd") or {}).get("cars", []):
+                for k in SPECTRA:
+                    car[k] = np.asarray(car[k], dtype=float)
+            for k, v in (ex.get("history") or {}).items():
+                ex["history"][k] = np.asarray(v, dtype=float)
+            self.records[planned.key] = rec
+            if planned.spec.get("arrays"):
+                arrays = load_arrays(outcome.out, rec)
+                if arrays is None:
+                    failed.append(f"{planned.key}: its arrays file {rec.get('arrays')} is missing")
+                    continue
+                self.runs[planned.key] = run_from_arrays(planned.key, planned.cfg, arrays, rec, planned.window)
+        if failed:
+            raise RuntimeError(f"{len(failed)} of {len(self.points)} study point(s) failed (recorded in "
+                               f"{outcome.out / 'points.jsonl'}; fix and rerun with --retry-failed): "
+                               + "; ".join(failed[:5]))
+
+
+def study_references() -> tuple[float, float]:
+    """(y_m [m, < 0], the acceleration reference omega_1^2 |y_m| [m/s^2]) of the 2-DOF runs."""
+    beam1 = two_dof_beam("single_span")
+    y_m = reference_deflection(beam1, nondimensional_vehicle())
+    return y_m, omega_1(beam1) ** 2 * abs(y_m)
+
+
+def table1_static_sag() -> float:
+    """[m, > 0] W L^3 / 48 EI of one Table 1 car's weight at midspan (the Table 1 ratios' reference)."""
+    return -static_midspan_deflection(table1_beam(), -table1_car_weight())
 
 
 def history_key(layout: str, coupling: str, alpha: float) -> str:
@@ -583,29 +735,32 @@ def plan_study(grid: StudyGrid) -> Study:
     """Every run of the study, in the order they will run."""
     st = Study(grid)
     g = grid
+    y_m, a_ref = study_references()
+    two = {"kind": "2dof", "y_m": y_m, "a_ref": a_ref}
+    t1 = {"kind": "table1", "static": table1_static_sag()}
     for alpha in g.history_alphas:
         for coupling in ("uncoupled", "coupled"):
             st.add(history_key("single_span", coupling, alpha),
                    two_dof_config("single_span", coupling, alpha, g.history_rate, g.settle_time),
-                   f"Figs. 3-4: 2-DOF single span {coupling} v/v_c={alpha:.2f}")
+                   f"Figs. 3-4: 2-DOF single span {coupling} v/v_c={alpha:.2f}", history=True, **two)
     for layout in ("single_span", "two_span"):
         for coupling in ("uncoupled", "coupled"):
             for alpha in g.alphas:
                 st.add(sweep_key(layout, coupling, alpha),
                        two_dof_config(layout, coupling, alpha, g.sweep_rate, g.settle_time),
-                       f"Fig. 5: 2-DOF {layout} {coupling} v/v_c={alpha:.2f}")
+                       f"Fig. 5: 2-DOF {layout} {coupling} v/v_c={alpha:.2f}", history=False, **two)
     if g.rate_check:
         st.add("check/rate/2dof", two_dof_config("single_span", "coupled", 0.3, 1000.0, g.settle_time),
-               "rate check: 2-DOF single span coupled v/v_c=0.30 at 1 kHz")
+               "rate check: 2-DOF single span coupled v/v_c=0.30 at 1 kHz", history=False, **two)
     v0 = g.reference_speed
     # Figs. 6-9: one car, N magnets, 100 m/s (steady runs) and max sag over speed (4 spans)
     for n in g.magnets + g.magnet_check:
         st.add(f"magnets/{n}/steady", table1_config(1, n, v0, g.sweep_rate, settle=g.settle_time, record=g.record_time),
-               f"Figs. 6, 8: 1 car x {n} magnets at {v0:.0f} m/s")
+               f"Figs. 6, 8: 1 car x {n} magnets at {v0:.0f} m/s", arrays=True, psd=False, **t1)
     for n in g.magnets:
         for v in g.magnet_speeds:
             st.add(f"magnets/{n}/sweep/{v:.0f}", table1_config(1, n, v, g.sweep_rate, spans=4),
-                   f"Fig. 7: 1 car x {n} magnets at {v:.0f} m/s")
+                   f"Fig. 7: 1 car x {n} magnets at {v:.0f} m/s", arrays=False, psd=False, **t1)
     # Figs. 10-17: M cars x 8 magnets; long records where a PSD is wanted
     long = {(c, v0) for c in g.cars} | {(c, v) for c in (1, 2) if c in g.cars for v in g.psd_speeds}
     for c in g.cars:
@@ -613,23 +768,23 @@ def plan_study(grid: StudyGrid) -> Study:
         for v in sorted(set(speeds) | {v for (cc, v) in long if cc == c}):
             rec = g.record_time if (c, v) in long else 0.0
             st.add(f"cars/{c}/{v:.0f}", table1_config(c, 8, v, g.sweep_rate, settle=g.settle_time, record=rec),
-                   f"Figs. 10-17: {c} car(s) x 8 magnets at {v:.0f} m/s")
+                   f"Figs. 10-17: {c} car(s) x 8 magnets at {v:.0f} m/s", arrays=v == v0, psd=(c, v) in long, **t1)
     default_kv = load_study_parameters().vehicle_sets["table1"].intercar_stiffness
     for kv in g.intercar:
         rec = g.record_time if kv == default_kv else 0.0
         st.add(f"intercar/{kv:g}", table1_config(2, 8, v0, g.sweep_rate, settle=g.settle_time, record=rec,
                                                   intercar=None if kv == default_kv else kv),
-               f"Fig. 14: 2 cars, k_v = {kv:.3g} N/m")
+               f"Fig. 14: 2 cars, k_v = {kv:.3g} N/m", arrays=True, psd=False, **t1)
     if g.diagnostics:
         st.add("diag/1car/uncoupled", table1_config(1, 8, v0, g.sweep_rate, settle=g.settle_time, coupling="uncoupled"),
-               "Fig. 14 diagnosis: 1 car uncoupled")
+               "Fig. 14 diagnosis: 1 car uncoupled", arrays=False, psd=False, **t1)
         st.add("diag/2cars/kv0/uncoupled", table1_config(2, 8, v0, g.sweep_rate, settle=g.settle_time, intercar=0.0,
                                                          coupling="uncoupled"),
-               "Fig. 14 diagnosis: 2 cars, k_v = 0, uncoupled")
+               "Fig. 14 diagnosis: 2 cars, k_v = 0, uncoupled", arrays=False, psd=False, **t1)
     if g.rate_check:
         for rate in (g.sweep_rate, 1000.0):
             st.add(f"check/rate/table1/{rate:.0f}", table1_config(1, 8, v0, rate, settle=g.settle_time),
-                   f"rate check: 1 car x 8 magnets at 100 m/s at {rate:.0f} Hz")
+                   f"rate check: 1 car x 8 magnets at 100 m/s at {rate:.0f} Hz", arrays=False, psd=False, **t1)
     return st
 
 
@@ -689,15 +844,15 @@ def analyse(st: Study) -> dict[str, Any]:
     hist = {}
     for alpha in g.history_alphas:
         for coupling in ("uncoupled", "coupled"):
-            run = st.run(history_key("single_span", coupling, alpha))
-            m = two_dof_metrics(run, y_m, a_ref, "single_span")
+            rec = st.rec(history_key("single_span", coupling, alpha))
+            m = rec["two_dof"]
             hist[f"{coupling}/{alpha:.2f}"] = {k: m[k] for k in ("steady", "steady_residual", "spans", "speed")}
-            plot[f"history/{coupling}/{alpha:.2f}"] = two_dof_history(run, y_m, a_ref)
+            plot[f"history/{coupling}/{alpha:.2f}"] = rec["history"]
     two["histories"] = hist
     sweeps: dict[str, Any] = {}
     for layout in ("single_span", "two_span"):
         for coupling in ("uncoupled", "coupled"):
-            rows = [two_dof_metrics(st.run(sweep_key(layout, coupling, a)), y_m, a_ref, layout) for a in g.alphas]
+            rows = [st.rec(sweep_key(layout, coupling, a))["two_dof"] for a in g.alphas]
             sweeps[f"{layout}/{coupling}"] = rows
     two["sweeps"] = {"alphas": list(g.alphas), **sweeps}
     # checks: library (uncoupled), ODE (coupled), eigenvalues, rate
@@ -717,17 +872,17 @@ def analyse(st: Study) -> dict[str, Any]:
     for alpha in g.ode_alphas:
         t0 = time.monotonic()
         sags = ode_two_dof_single_span(vehicle, beam1, alpha * vc, g.ode_spans)
-        run = st.run(history_key("single_span", "coupled", alpha)) if alpha in g.history_alphas else \
-            st.run(sweep_key("single_span", "coupled", alpha))
-        plant = (-run.midspan[:, :g.ode_spans].min(axis=0)).tolist()
+        key = history_key("single_span", "coupled", alpha) if alpha in g.history_alphas else \
+            sweep_key("single_span", "coupled", alpha)
+        plant = [-x for x in st.rec(key)["span_min_midspan"][:g.ode_spans]]
         ode.append({"alpha": alpha, "ode_yg": [s / abs(y_m) for s in sags], "plant_yg": [p / abs(y_m) for p in plant],
-                    "plant_rate_hz": 1.0 / run.period,
+                    "plant_rate_hz": 1.0 / st.cfg(key).control_period,
                     "max_abs_deviation": max(abs(a - b) / abs(y_m) for a, b in zip(sags, plant)),
                     "wall_time": time.monotonic() - t0})
     two["check_ode_coupled"] = ode
     two["frozen_eigen"] = {f"{xi:.2f}": frozen_eigen(vehicle, beam1, xi) for xi in (0.0, 0.25, 0.5)}
     if g.rate_check:
-        hi = two_dof_metrics(st.run("check/rate/2dof"), y_m, a_ref, "single_span")["steady"]
+        hi = st.rec("check/rate/2dof")["two_dof"]["steady"]
         lo = sweeps["single_span/coupled"][_alpha_index(g, 0.3)]["steady"]
         two["check_rate"] = {"alpha": 0.3, "rate_1000": hi, f"rate_{g.sweep_rate:.0f}": lo,
                              "relative": {k: (lo[k] - hi[k]) / hi[k] for k in hi if k.startswith("max_")}}
@@ -740,43 +895,39 @@ def analyse(st: Study) -> dict[str, Any]:
     mag: dict[str, Any] = {"car_weight": w_car, "static_point_sag": static, "steady": {}, "sweep": {},
                            "quasi_static": {}}
     for n in g.magnets + g.magnet_check:
-        run = st.run(f"magnets/{n}/steady")
-        mag["steady"][str(n)] = table1_metrics(run, static)
-        offs = run.offsets
+        mag["steady"][str(n)] = st.rec(f"magnets/{n}/steady")["table1"]
+        offs = st.cfg(f"magnets/{n}/steady").consist().magnet_offsets
         mag["quasi_static"][str(n)] = quasi_static_max_midspan(beam, offs, np.full(offs.size, w_car / offs.size))
-        plot[f"magnets/{n}"] = run
+        plot[f"magnets/{n}"] = st.run(f"magnets/{n}/steady")
     for n in g.magnets:
-        mag["sweep"][str(n)] = [table1_metrics(st.run(f"magnets/{n}/sweep/{v:.0f}"), static)
-                                for v in g.magnet_speeds]
+        mag["sweep"][str(n)] = [st.rec(f"magnets/{n}/sweep/{v:.0f}")["table1"] for v in g.magnet_speeds]
     mag["speeds"] = list(g.magnet_speeds)
     out["magnets"] = mag
 
     # ---- Figs. 10-14: M cars x 8
     cars: dict[str, Any] = {"sweep": {}, "speeds": {}}
     for c in g.cars:
-        speeds = sorted({float(k.split("/")[2]) for k in st.runs if k.startswith(f"cars/{c}/")}
+        speeds = sorted({float(k.split("/")[2]) for k in st.records if k.startswith(f"cars/{c}/")}
                         | {float(k.split("/")[2]) for k in st.alias if k.startswith(f"cars/{c}/")})
         cars["speeds"][str(c)] = speeds
-        cars["sweep"][str(c)] = [table1_metrics(st.run(f"cars/{c}/{v:.0f}"), static) for v in speeds]
+        cars["sweep"][str(c)] = [st.rec(f"cars/{c}/{v:.0f}")["table1"] for v in speeds]
         plot[f"cars/{c}"] = st.run(f"cars/{c}/{g.reference_speed:.0f}")
     out["cars"] = cars
     kv_default = load_study_parameters().vehicle_sets["table1"].intercar_stiffness
     inter = {"default_kv": kv_default, "runs": {}}
     for kv in g.intercar:
-        run = st.run(f"intercar/{kv:g}")
-        m = table1_metrics(run, static)
-        m["body_modes_rigid"] = vehicle_body_modes(run.cfg)
+        m = dict(st.rec(f"intercar/{kv:g}")["table1"])
+        m["body_modes_rigid"] = vehicle_body_modes(st.cfg(f"intercar/{kv:g}"))
         inter["runs"][f"{kv:g}"] = m
-        plot[f"intercar/{kv:g}"] = run
+        plot[f"intercar/{kv:g}"] = st.run(f"intercar/{kv:g}")
     f_span = g.reference_speed / beam.span_length
     inter["mass_controlled"] = {"m_s_omega2_at_span_frequency": load_study_parameters().vehicle_sets["table1"]
                                 .vehicle.secondary_mass * (2 * math.pi * f_span) ** 2, "span_frequency_hz": f_span}
     if g.diagnostics:
-        inter["diagnosis"] = {k: table1_metrics(st.run(k), static)
-                              for k in ("diag/1car/uncoupled", "diag/2cars/kv0/uncoupled")}
+        inter["diagnosis"] = {k: st.rec(k)["table1"] for k in ("diag/1car/uncoupled", "diag/2cars/kv0/uncoupled")}
     if g.rate_check:
-        hi = table1_metrics(st.run("check/rate/table1/1000"), static)
-        lo = table1_metrics(st.run(f"check/rate/table1/{g.sweep_rate:.0f}"), static)
+        hi = st.rec("check/rate/table1/1000")["table1"]
+        lo = st.rec(f"check/rate/table1/{g.sweep_rate:.0f}")["table1"]
         inter["check_rate"] = {"rate_1000": {"max_sag_m": hi["max_sag_m"], "pkpk_steady_max_g": hi["pkpk_steady_max_g"]},
                                f"rate_{g.sweep_rate:.0f}": {"max_sag_m": lo["max_sag_m"],
                                                             "pkpk_steady_max_g": lo["pkpk_steady_max_g"]}}
@@ -786,11 +937,11 @@ def analyse(st: Study) -> dict[str, Any]:
     limit = LimitCurve.load(example_limit_curve_path())
     psd: dict[str, Any] = {"limit_curve": limit.name, "by_cars": {}, "one_car": {}, "two_cars": {}}
     for c in g.cars:
-        psd["by_cars"][str(c)] = psd_metrics(st.run(f"cars/{c}/{g.reference_speed:.0f}"), limit)
+        psd["by_cars"][str(c)] = st.rec(f"cars/{c}/{g.reference_speed:.0f}")["psd"]
     for c, tag in ((1, "one_car"), (2, "two_cars")):
         if c in g.cars:
             for v in g.psd_speeds:
-                psd[tag][f"{v:.0f}"] = psd_metrics(st.run(f"cars/{c}/{v:.0f}"), limit)
+                psd[tag][f"{v:.0f}"] = st.rec(f"cars/{c}/{v:.0f}")["psd"]
     plot["limit"] = limit
     out["psd"] = psd
     out["statements"] = judge(out, g)
@@ -1281,10 +1432,12 @@ def write_summary(path: Path, result: dict[str, Any], grid: StudyGrid, meta: dic
         "# The study's Section 2.5, Figs. 3-17, recomputed with the plant",
         "",
         f"Mode: **{grid.name}**; {meta['points']} numeric-path runs, {meta['steps']} steps; wall time "
-        f"**{meta['wall_time']:.0f} s** ({meta['run_time']:.0f} s in the runs, {meta['analysis_time']:.0f} s "
-        f"checks/analysis, {meta['figure_time']:.0f} s figures), CPU time of the process {meta['cpu_time']:.0f} s "
-        f"(serial: on an idle machine the wall time is about the CPU time), on {meta['machine']} (load average "
-        f"at the start {meta['load_start']}, at the end {meta['load_end']}).",
+        f"**{meta['wall_time']:.0f} s** ({meta['run_time']:.0f} s for the runs, {meta['analysis_time']:.0f} s "
+        f"checks/analysis, {meta['figure_time']:.0f} s figures), CPU time of this process {meta['cpu_time']:.0f} s, "
+        f"on {meta['machine']} (load average at the start {meta['load_start']}, at the end {meta['load_end']}). "
+        f"The points ran through the parameter sweep (`maglev_bringup.sweep`, {meta['backend']}): {meta['ran']} run "
+        f"now ({meta['points_run_time']:.0f} s of point compute, summed over the workers), {meta['reused']} reused "
+        f"from `{Path(meta['sweep_dir']).name}/points.jsonl`.",
         "",
         "Every simulated number comes from `maglev_bringup.simulate.simulate` (the plant, beams and loop of the "
         "graph; scenario `crossing`, design `tr06_passive`). Speed sweeps and the Table 1 runs use a "
@@ -1457,10 +1610,16 @@ def default_progress(done: int, total: int, label: str, elapsed: float) -> None:
     print(f"[guideway_study] {done}/{total} points ({label}), {elapsed:.1f} s elapsed", flush=True)
 
 
-def run_study(out_dir: str | Path, quick: bool = False, figures: bool = True,
-              progress: Callable[[int, int, str, float], None] | None = default_progress,
-              grid: StudyGrid | None = None) -> tuple[dict[str, Any], list[Path]]:
-    """Plan, run, analyse and write the study into ``out_dir``; returns (result, written paths)."""
+SWEEP_SUBDIR = "sweep"
+
+
+def run_study(out_dir: str | Path, quick: bool = False, figures: bool = True, progress: bool = True,
+              grid: StudyGrid | None = None, workers: int | None = None, scheduler: str | None = None,
+              retry_failed: bool = False) -> tuple[dict[str, Any], list[Path]]:
+    """Plan the study, run its points through ``maglev_bringup.sweep.run_sweep`` into
+    ``out_dir/sweep`` (a LocalCluster of ``workers`` (default one per core; 0: in this
+    process) or the Dask ``scheduler``; points recorded there by an earlier run are
+    reused), analyse and write the study into ``out_dir``; returns (result, written paths)."""
     t_start = time.monotonic()
     cpu_start = time.process_time()
     out_dir = Path(out_dir)
@@ -1468,26 +1627,32 @@ def run_study(out_dir: str | Path, quick: bool = False, figures: bool = True,
     grid = grid or (QUICK if quick else FULL)
     load_start = _load()
     st = plan_study(grid)
-    st.execute(progress)
+    st.execute(out_dir / SWEEP_SUBDIR, workers=workers, scheduler=scheduler, retry_failed=retry_failed,
+               progress=bool(progress))
     t_runs = time.monotonic() - t_start
     if progress:
-        print(f"[guideway_study] runs done in {t_runs:.1f} s; checks and analysis ...", flush=True)
+        print(f"[guideway_study] {len(st.points)} points done in {t_runs:.1f} s elapsed ({st.outcome.ran} run, "
+              f"{st.outcome.skipped} reused); checks and analysis ...", flush=True)
     t0 = time.monotonic()
     result = analyse(st)
     t_analysis = time.monotonic() - t0
     t0 = time.monotonic()
     paths = write_figures(out_dir, result, grid) if figures else []
     t_fig = time.monotonic() - t0
-    meta = {"grid": grid.name, "points": len(st.points), "steps": int(sum(r.steps for r in st.runs.values())),
+    recs = [st.records[p.key] for p in st.points]
+    meta = {"grid": grid.name, "points": len(st.points), "steps": int(sum(r["extra"]["steps"] for r in recs)),
             "run_time": t_runs, "analysis_time": t_analysis, "figure_time": t_fig,
             "wall_time": time.monotonic() - t_start, "cpu_time": time.process_time() - cpu_start,
             "load_start": load_start, "load_end": _load(),
             "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
-            "per_point": [{"key": p.key, "wall_time": st.runs[p.key].wall_time, "steps": st.runs[p.key].steps}
-                          for p in st.points]}
+            "backend": st.outcome.backend, "ran": st.outcome.ran, "reused": st.outcome.skipped,
+            "sweep_dir": str(st.outcome.out),
+            "points_run_time": float(sum(r.get("wall_time_s") or 0.0 for r in recs)),
+            "per_point": [{"key": p.key, "sweep_key": r["key"], "wall_time": r.get("wall_time_s"),
+                           "steps": r["extra"]["steps"]} for p, r in zip(st.points, recs)]}
     json_path = out_dir / JSON_NAME
     write_json(json_path, result, meta)
     summary = out_dir / SUMMARY_NAME
     write_summary(summary, result, grid, meta, paths)
     meta["wall_time"] = time.monotonic() - t_start
-    return result, [json_path, summary, *paths]
+    return result, [json_path, summary, *paths, st.outcome.files["summary"]]

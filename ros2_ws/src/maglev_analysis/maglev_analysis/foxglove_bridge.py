@@ -133,7 +133,7 @@ def _sdk_drop_counter() -> _DropCounter:
             log.setLevel(logging.INFO)
             log.propagate = False         # counted here, not printed for every client
             try:
-                foxglove.set_log_level("WARNING")   # forward the SDK's logs to Python logging
+                foxglove.set_log_level("INFO")   # forward the SDK's logs (INFO: "outbox ... full") to Python logging
                 logging.getLogger("foxglove.websocket.connected_client").setLevel(logging.INFO)
             except Exception:  # noqa: BLE001 - counting is an aid, never the reason a bridge fails
                 pass
@@ -312,13 +312,14 @@ def bag_messages(path: str | Path) -> tuple[dict[str, Schema], list[tuple[int, s
 def play_bag(path: str | Path, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, rate: float = 1.0,
              loop: bool = False, wait_for_client: float = 0.0, stop: threading.Event | None = None,
              on_start: Callable[[FoxgloveServer], None] | None = None,
-             backlog: int = DEFAULT_BACKLOG) -> PlayResult:
+             backlog: int = DEFAULT_BACKLOG, wait_subscriptions: int = 1, loaded: tuple[dict[str, Schema], list] | None = None) -> PlayResult:
     """Serve a bag's messages at ``rate`` x their recorded rate (``loop``: again and again,
     each pass a new session so clients start over). ``wait_for_client``: hold the first
-    message up to that many seconds until a client subscribed. Returns when done or ``stop``."""
+    message up to that many seconds until clients made ``wait_subscriptions`` subscriptions.
+    Returns when done or ``stop``."""
     if not (rate > 0 and rate < float("inf")):
         raise BridgeError(f"--rate {rate!r}: expected a finite number > 0 (1 = the recorded rate)")
-    schemas, msgs, _ = bag_messages(path)
+    schemas, msgs = loaded if loaded is not None else bag_messages(path)[:2]
     server = FoxgloveServer(schemas, host, port, backlog=backlog)
     stop = stop or threading.Event()
     if on_start is not None:
@@ -327,7 +328,7 @@ def play_bag(path: str | Path, host: str = DEFAULT_HOST, port: int = DEFAULT_POR
     sent = loops = 0
     try:
         deadline = time.monotonic() + wait_for_client
-        while wait_for_client > 0 and not server.stats().subscriptions and time.monotonic() < deadline \
+        while wait_for_client > 0 and server.stats().subscriptions < wait_subscriptions and time.monotonic() < deadline \
                 and not stop.is_set():
             stop.wait(0.05)
         while not stop.is_set():

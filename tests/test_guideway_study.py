@@ -1,6 +1,7 @@
 """scripts/guideway_study.py and maglev_bringup.guideway_study (Section 2.5, Figs. 3-17).
 
-Fast checks (about 20 s, most of it the --quick script): the nondimensional 2-DOF vehicle
+Fast checks (about 40-60 s, most of it the --quick script: through the sweep on a
+LocalCluster, then again in process reusing every recorded point): the nondimensional 2-DOF vehicle
 has the stated ratios (recomputed here from Table 1's beam, not with the module's helpers),
 slow uncoupled crossings give the static deflections (F L^3 / 48 EI, and the influence-line
 sums of a car with N magnets), the helpers' arithmetic, and the --quick run writes every
@@ -160,3 +161,29 @@ def test_quick_script_writes_its_files(tmp_path):
     summary = (out / "summary.md").read_text()
     assert "| figure statement (study) | ours | verdict | why |" in summary
     assert len(data["statements"]) >= 15 and "UTACV" in summary
+    # the points went through the sweep (a LocalCluster by default): one record per distinct point
+    assert data["meta"]["backend"].startswith("LocalCluster") and data["meta"]["ran"] == data["meta"]["points"]
+    records = [ln for ln in (out / "sweep" / "points.jsonl").read_text().splitlines() if ln.strip()]
+    assert len(records) == data["meta"]["points"]
+    # the time-history figures' runs: magnets/1, magnets/8 = cars/1 at 100 m/s, cars/2 = intercar 2.26e5, intercar 2.26e7
+    assert len(list((out / "sweep" / "arrays").glob("*.npz"))) == 4
+    # the same study again (in process, no Dask): every point is reused, the numbers are the same
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("guideway_study_cli", ROOT / "scripts" / "guideway_study.py")
+    cli = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cli)
+    first = (out / "fig05_max_ratios.png").read_bytes()
+    assert cli.main(["--quick", "--out", str(out), "--workers", "0", "--quiet"]) == 0
+    again = json.loads((out / "guideway_study.json").read_text())
+    assert again["meta"]["ran"] == 0 and again["meta"]["reused"] == data["meta"]["points"]
+    for key in ("two_dof", "magnets", "cars", "intercar", "psd", "statements"):
+        assert _no_timing(again[key]) == _no_timing(data[key]), key
+    assert (out / "fig05_max_ratios.png").read_bytes() == first
+
+
+def _no_timing(obj):
+    if isinstance(obj, dict):
+        return {k: _no_timing(v) for k, v in obj.items() if k != "wall_time"}
+    if isinstance(obj, list):
+        return [_no_timing(v) for v in obj]
+    return obj

@@ -250,7 +250,8 @@ def static_max_midspan(layout: str, span_length: float, stiffness: float, offset
     magnet's position [m] where it is reached): the weights ``weights`` [N, > 0 down] at
     ``offsets`` [m] behind the front magnet rolled over the line by the closed-form influence
     lines (a fine grid, then a bounded scalar search). One weight P: P L^3 / 48 EI (single
-    span), 23 P L^3 / 1536 EI (two-span beam). The static reference of
+    span); on a two-span beam 0.25 % above the 23 P L^3 / 1536 EI of the load at midspan
+    (the largest midspan sag is with the load a little off midspan). The static reference of
     :func:`dynamic_amplification`. ``n_spans``: spans of the line the influence lines see
     (default: one beam, 1 or 2 spans; every beam of the line is the same)."""
     per_beam = 2 if layout == "two_span" else 1

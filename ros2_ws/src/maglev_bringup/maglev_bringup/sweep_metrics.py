@@ -23,8 +23,8 @@ against ``analyze_run`` of the point's bag):
 - flexible guideway: max |midspan deflection| over every span and time, its dynamic
   amplification against the largest static midspan deflection under the same weights at
   their own offsets (``maglev_analysis.guideway_analysis.dynamic_amplification``, the bag
-  analysis' definition: P L^3/48 EI or 23 P L^3/1536 EI for one magnet, the influence-line
-  sum for a car or train) and against the study's y_m of the whole weight
+  analysis' definition: P L^3/48 EI for one magnet on single spans, the influence-line
+  maximum for a car, a train or a two-span beam) and against the study's y_m of the whole weight
   (``study_reference_deflection``), the speed ratio v / v_c;
 - loop health from the loop summary: steps, fallback / rejected / late commands, deaths,
   exit code.

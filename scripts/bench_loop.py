@@ -13,8 +13,8 @@ Measurements (each repeated ``--repeat`` times, interleaved; medians reported):
   lockstep_mp       the project's graph, one process per node (executor 'events'), without
                     and with the recorder; steps/s from the plant's summary.json
   lockstep_sp       the same with --single-process (graph_host), without and with the recorder
-  realtime_500/1000 the project's graph in real-time mode at 500 Hz and 1 kHz, one process
-                    per node, no recorder: round trip (sensor publish -> command arrival)
+  realtime_500/800/1000 the project's graph in real time at 500 Hz, 800 Hz and 1 kHz, one
+                    process per node, with the recorder: round trip (sensor publish -> command arrival)
                     p50/p99/max per controller and the share of missed deadlines
   simulate_2dof     the numeric loop (maglev_bringup.simulate: plant, loop library and
   simulate_4x8      controller classes called directly, no DDS, no bag) for the default
@@ -24,11 +24,25 @@ Measurements (each repeated ``--repeat`` times, interleaved; medians reported):
                     crossing two-span beams coupled
   flex_graph_2dof   the first of these through the graph in lockstep (one process per node,
                     with the recorder)
+  lockstep_mp_rec_foxglove[_client]
+                    the graph of lockstep_mp_rec with the Foxglove bridge (issue 13, its own
+                    process), without a client and with a WebSocket client in this process
+                    subscribed to every channel (--only foxglove)
+  realtime_{500,1000}_foxglove_client
+                    realtime_500/1000 (with the recorder) with the bridge and that client
   micro             in-process costs of the per-step pieces (plant physics, message build,
                     serialisation, publish, controller law): what limits the lockstep rate
 
-Targets (issue 4): lockstep separate processes >= 2x baseline; single-process >= 10,000
-steps/s; real-time 1 kHz p99 round trip < 1 ms and < 1 % missed deadlines. Issue 8: the
+  floor_mp/_sp      the floor: a bare callback-driven ping-pong with this project's message
+                    types under EventsExecutor, 3 processes and 1 (maglev_bringup.floor_loop);
+                    the table gives each graph row as a fraction of the floor of its kind
+  levers            (only with --only ...,levers) the recorder rows again with /clock every
+                    step (clock_every 1, as before issue 12) and with SCHED_FIFO 50
+                    (realtime_priority), and real time at 800 Hz / 1 kHz with SCHED_FIFO
+
+Targets (issue 12): lockstep one process per node with the recorder >= 2x baseline;
+--single-process with the recorder >= 5,000 steps/s; real time 1 kHz with the recorder p99
+round trip < 1 ms and < 1 % missed deadlines (and the highest rate that holds). Issue 8: the
 numeric loop >= 100,000 steps/s for the 2-DOF and >= 10,000 for 4 x 8. Issue 9: flexible
 guideway, numeric 2-DOF coupled single spans >= 5,000 steps/s, 4 x 8 coupled two-span >= 500. The script says
 which are met on this machine. Every graph gets its own ROS_DOMAIN_ID (from --domain-base
@@ -59,7 +73,8 @@ from maglev_bringup.graph_config import RunConfig  # noqa: E402
 from maglev_bringup.graph_runner import GraphRunError, run_graph  # noqa: E402
 
 BASELINE = ROOT / "ros2_ws" / "src" / "maglev_bringup" / "maglev_bringup" / "baseline_loop.py"
-TARGETS = {"mp_ratio": 2.0, "sp_steps_per_second": 10_000.0, "rt1k_p99_s": 1.0e-3, "rt1k_miss_fraction": 0.01,
+FLOOR = ROOT / "ros2_ws" / "src" / "maglev_bringup" / "maglev_bringup" / "floor_loop.py"
+TARGETS = {"mp_ratio": 2.0, "sp_steps_per_second": 5_000.0, "rt1k_p99_s": 1.0e-3, "rt1k_miss_fraction": 0.01,
            "simulate_2dof_steps_per_second": 100_000.0, "simulate_4x8_steps_per_second": 10_000.0,
            "flex_2dof_steps_per_second": 5_000.0, "flex_4x8_steps_per_second": 500.0}
 
@@ -114,6 +129,33 @@ def run_baseline(steps: int, domain: int, workdir: Path) -> dict[str, Any]:
         log.close()
 
 
+def run_floor(steps: int, domain: int, workdir: Path, single: bool) -> dict[str, Any]:
+    """maglev_bringup.floor_loop: the bare ping-pong with this project's messages (the floor)."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    out = workdir / f"floor_{domain}.json"
+    log = open(workdir / f"floor_{domain}.log", "w", encoding="utf-8")
+    cmd = [sys.executable, str(FLOOR)]
+    procs = [] if single else [subprocess.Popen(cmd + ["controller", "--name", n, "--steps", str(steps)], env=env,
+                                                stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+                               for n in ("primary", "secondary")]
+    try:
+        plant = subprocess.run(cmd + ["all" if single else "plant", "--steps", str(steps), "--out", str(out)],
+                               env=env, stdout=log, stderr=subprocess.STDOUT, timeout=180 + steps / 50)
+        if plant.returncode != 0 or not out.exists():
+            raise RuntimeError(f"floor plant failed (exit {plant.returncode}); see {log.name}")
+        r = json.loads(out.read_text(encoding="utf-8"))
+        r["round_trip_s"] = {}
+        return r
+    finally:
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        log.close()
+
+
 def run_numeric(cfg: RunConfig) -> dict[str, Any]:
     """The numeric loop in this process; steps/s of the loop (set-up excluded)."""
     from maglev_bringup.simulate import simulate
@@ -153,6 +195,79 @@ def run_project(cfg: RunConfig, single: bool, domain: int, workdir: Path) -> dic
     for k in ("p50", "p99", "max"):
         vals = [out["round_trip_s"][n][k] for n in ("primary", "secondary") if out["round_trip_s"][n][k] is not None]
         out["round_trip_s"][f"worst_{k}"] = max(vals) if vals else None
+    return out
+
+
+# ---------------------------------------------------------------- the Foxglove bridge (issue 13)
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _foxglove_client(port: int, stop: Any, counts: dict[str, int]) -> None:
+    """A WebSocket client that subscribes to every advertised channel and reads until ``stop``."""
+    import asyncio
+    import json as _json
+
+    import websockets
+
+    async def main() -> None:
+        ws = None
+        while ws is None and not stop.is_set():
+            try:
+                ws = await websockets.connect(f"ws://127.0.0.1:{port}", max_size=None, open_timeout=2,
+                                              subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"])
+            except (OSError, asyncio.TimeoutError, websockets.exceptions.InvalidHandshake):
+                await asyncio.sleep(0.05)
+        if ws is None:
+            return
+        subscribed: set[int] = set()
+        try:
+            while not stop.is_set():
+                try:
+                    msg = await asyncio.wait_for(ws.recv(), timeout=0.2)
+                except asyncio.TimeoutError:
+                    continue
+                if isinstance(msg, bytes):
+                    counts["frames"] += 1
+                    counts["bytes"] += len(msg)
+                    continue
+                m = _json.loads(msg)
+                if m.get("op") == "advertise":
+                    new = [c["id"] for c in m["channels"] if c["id"] not in subscribed]
+                    subscribed.update(new)
+                    await ws.send(_json.dumps({"op": "subscribe",
+                                               "subscriptions": [{"id": c, "channelId": c} for c in new]}))
+        except websockets.exceptions.ConnectionClosed:
+            pass
+        finally:
+            await ws.close()
+    asyncio.run(main())
+
+
+def run_foxglove(cfg: RunConfig, domain: int, workdir: Path, client: bool) -> dict[str, Any]:
+    """run_project with the bridge on a free port (and a client reading everything)."""
+    import threading
+
+    cfg = cfg.replace(foxglove=True, foxglove_port=_free_port())
+    stop, counts = threading.Event(), {"frames": 0, "bytes": 0}
+    t = threading.Thread(target=_foxglove_client, args=(cfg.foxglove_port, stop, counts), daemon=True)
+    if client:
+        t.start()
+    try:
+        out = run_project(cfg, False, domain, workdir)
+    finally:
+        stop.set()
+        if client:
+            t.join(timeout=10)
+    stats = next(workdir.glob(f"*_{domain}/foxglove_bridge.json"), None)
+    fx = json.loads(stats.read_text(encoding="utf-8")) if stats else {}
+    out["foxglove"] = {k: fx.get(k) for k in ("received_total", "forwarded_total", "lost_total", "lost",
+                                                "clients_seen", "slow_client_reports")}
+    out["foxglove"]["client_frames"] = counts["frames"] if client else None
     return out
 
 
@@ -287,7 +402,7 @@ def verdicts(res: dict[str, Any]) -> list[dict[str, Any]]:
     for key, label in (("lockstep_sp_norec", "without recorder"), ("lockstep_sp_rec", "with recorder")):
         sps = m.get(key, {}).get("steps_per_second")
         if sps:
-            out.append({"target": f"lockstep --single-process ({label}) >= 10,000 steps/s",
+            out.append({"target": f"lockstep --single-process ({label}) >= {TARGETS['sp_steps_per_second']:,.0f} steps/s",
                         "measured": f"{sps:,.0f} steps/s", "value": sps,
                         "met": sps >= TARGETS["sp_steps_per_second"]})
     for key, label in (("simulate_2dof", "2-DOF"), ("simulate_4x8", "4 cars x 8 magnets"),
@@ -298,20 +413,30 @@ def verdicts(res: dict[str, Any]) -> list[dict[str, Any]]:
         if sps:
             out.append({"target": f"numeric loop, {label} >= {goal:,.0f} steps/s", "measured": f"{sps:,.0f} steps/s",
                         "value": sps, "met": sps >= goal})
-    rt = m.get("realtime_1000", {})
+    for key in ("realtime_1000", "realtime_1000_fifo"):
+        out += _rt_verdicts(m.get(key, {}), "" if key == "realtime_1000" else " (SCHED_FIFO)")
+    held = [r for r in (500, 800, 1000) if (m.get(f"realtime_{r}", {}).get("deadline_miss_fraction") or 1.0) < 0.01]
+    out.append({"target": "real time: the highest rate that holds < 1 % missed deadlines (recorder on)",
+                "measured": f"{max(held)} Hz" if held else "none of 500, 800, 1000 Hz", "value": max(held or [0]),
+                "met": bool(held) and max(held) >= 1000})
+    return out
+
+
+def _rt_verdicts(rt: dict[str, Any], tag: str) -> list[dict[str, Any]]:
+    out: list[dict[str, Any]] = []
     if rt.get("round_trip_s"):
         p99 = rt["round_trip_s"].get("worst_p99")
         late = rt.get("late_command_fraction")
         # the plant measures round trips of the commands it accepted only: when more than 1 %
         # of the commands never arrived within the window, the true p99 is beyond the window
         censored = late is not None and late >= 0.01
-        out.append({"target": "real-time 1 kHz: p99 round trip < 1 ms",
+        out.append({"target": f"real-time 1 kHz{tag}: p99 round trip < 1 ms",
                     "measured": f"p99 {fmt(p99, 1e3, 3)} ms of the accepted commands (later of the two "
                                 f"controllers)" + (f", but {fmt(late, 100, 1)} % of the commands were late, "
                                                    "so the true p99 exceeds the window" if censored else ""),
                     "value": p99, "met": p99 is not None and p99 < TARGETS["rt1k_p99_s"] and not censored})
         miss = rt.get("deadline_miss_fraction")
-        out.append({"target": "real-time 1 kHz: < 1 % missed deadlines",
+        out.append({"target": f"real-time 1 kHz{tag}: < 1 % missed deadlines",
                     "measured": f"overruns {fmt(miss, 100, 2)} % of cycles, late commands {fmt(late, 100, 2)} %",
                     "value": miss, "met": miss is not None and miss < TARGETS["rt1k_miss_fraction"]})
     return out
@@ -321,21 +446,35 @@ def print_report(res: dict[str, Any]) -> None:
     m = res["measurements"]
     print(f"\nmachine: {res['machine']['cpu_count']} CPUs, load average {res['machine']['loadavg_start']} -> "
           f"{res['machine']['loadavg_end']}; {res['config']['repeat']} repeat(s), medians")
-    print(f"\n{'loop':<40}{'steps/s':>10}{'x base':>8}{'rt p50 ms':>11}{'rt p99 ms':>11}{'rt max ms':>11}"
+    print(f"\n{'loop':<40}{'steps/s':>10}{'x base':>8}{'x floor':>9}{'rt p50 ms':>11}{'rt p99 ms':>11}{'rt max ms':>11}"
           f"{'missed %':>10}{'late %':>8}")
     base = m.get("baseline", {}).get("steps_per_second")
+    floor_mp = m.get("floor_mp", {}).get("steps_per_second")
+    floor_sp = m.get("floor_sp", {}).get("steps_per_second")
     labels = {"baseline": "baseline (3 proc, SingleThreaded spin_once)",
+              "floor_mp": "floor: bare ping-pong, 3 processes",
+              "floor_sp": "floor: bare ping-pong, 1 process",
               "lockstep_mp_norec": "lockstep, 4 processes, no recorder",
               "lockstep_mp_rec": "lockstep, 5 processes, recorder",
               "lockstep_sp_norec": "lockstep, --single-process, no recorder",
               "lockstep_sp_rec": "lockstep, --single-process, recorder",
-              "realtime_500": "real time 500 Hz, separate processes",
-              "realtime_1000": "real time 1 kHz, separate processes",
+              "lockstep_mp_rec_clock1": "  the same, 5 proc, /clock every step",
+              "lockstep_sp_rec_clock1": "  the same, 1 proc, /clock every step",
+              "lockstep_mp_rec_fifo": "  the same, 5 proc, SCHED_FIFO 50",
+              "realtime_500": "real time 500 Hz, 5 proc + recorder",
+              "realtime_800": "real time 800 Hz, 5 proc + recorder",
+              "realtime_1000": "real time 1 kHz, 5 proc + recorder",
+              "realtime_800_fifo": "real time 800 Hz, SCHED_FIFO 50",
+              "realtime_1000_fifo": "real time 1 kHz, SCHED_FIFO 50",
               "simulate_2dof": "numeric loop (no DDS), 2-DOF",
               "simulate_4x8": "numeric loop (no DDS), 4 cars x 8 magnets",
               "flex_2dof": "numeric, flexible: 2-DOF, single spans",
               "flex_4x8": "numeric, flexible: 4x8, two-span beams",
-              "flex_graph_2dof": "graph (4 proc + rec), flexible 2-DOF"}
+              "flex_graph_2dof": "graph (4 proc + rec), flexible 2-DOF",
+              "lockstep_mp_rec_foxglove": "lockstep, 5 proc + rec + foxglove bridge",
+              "lockstep_mp_rec_foxglove_client": "  the same, a client reading every topic",
+              "realtime_500_foxglove_client": "real time 500 Hz, + rec, bridge, client",
+              "realtime_1000_foxglove_client": "real time 1 kHz, + rec, bridge, client"}
     for key, label in labels.items():
         a = m.get(key)
         if not a or "steps_per_second" not in a:
@@ -344,7 +483,9 @@ def print_report(res: dict[str, Any]) -> None:
             continue
         sps, rt = a["steps_per_second"], a["round_trip_s"]
         ratio = f"{sps / base:.2f}" if base and sps and key.startswith(("baseline", "lockstep", "flex_graph")) else "-"
-        print(f"{label:<40}{fmt(sps):>10}{ratio:>8}{fmt(rt.get('worst_p50'), 1e3, 3):>11}"
+        floor = floor_sp if ("_sp" in key) else floor_mp if key.startswith(("baseline", "lockstep", "flex_graph")) else None
+        to_floor = f"{sps / floor:.2f}" if floor and sps else "-"
+        print(f"{label:<40}{fmt(sps):>10}{ratio:>8}{to_floor:>9}{fmt(rt.get('worst_p50'), 1e3, 3):>11}"
               f"{fmt(rt.get('worst_p99'), 1e3, 3):>11}{fmt(rt.get('worst_max'), 1e3, 2):>11}"
               f"{fmt(a.get('deadline_miss_fraction'), 100, 2):>10}{fmt(a.get('late_command_fraction'), 100, 2):>8}")
     print("(round trip: lockstep/realtime = sensor publish -> command arrival, later of the two controllers; "
@@ -372,13 +513,15 @@ def make_figure(res: dict[str, Any], path: Path) -> None:
     base = m.get("baseline", {}).get("steps_per_second")
     if base:
         ax1.axhline(2 * base, color="C0", ls="--", lw=1, label="target 4 proc: 2x baseline")
-    ax1.axhline(TARGETS["sp_steps_per_second"], color="C1", ls="--", lw=1, label="target single: 10,000/s")
+    ax1.axhline(TARGETS["sp_steps_per_second"], color="C1", ls="--", lw=1,
+                label=f"target single: {TARGETS['sp_steps_per_second']:,.0f}/s")
     ax1.set_yscale("log")
     ax1.set_ylabel("lockstep steps / s (median)")
     ax1.legend(fontsize=8)
     for i, v in enumerate(vals):
         ax1.text(i, v, f"{v:,.0f}", ha="center", va="bottom", fontsize=8)
-    rts = [("realtime_500", "500 Hz"), ("realtime_1000", "1 kHz")]
+    rts = [(k, n) for k, n in (("realtime_500", "500 Hz"), ("realtime_800", "800 Hz"), ("realtime_1000", "1 kHz"),
+                               ("realtime_1000_fifo", "1 kHz\nFIFO")) if k in m]
     width = 0.25
     for j, stat in enumerate(("worst_p50", "worst_p99", "worst_max")):
         ys = [(m.get(k, {}).get("round_trip_s", {}).get(stat) or 0) * 1e3 for k, _ in rts]
@@ -405,8 +548,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="short run: 2000 steps, 2 s real time, 1 repeat")
     ap.add_argument("--out", default=str(ROOT / "out" / "bench" / "loop.json"), help="JSON path (PNG beside it)")
     ap.add_argument("--domain-base", type=int, default=150, help="first ROS_DOMAIN_ID used (default 150)")
-    ap.add_argument("--only", default="baseline,lockstep,single,realtime,simulate,flexible",
-                    help="comma list of: baseline, lockstep, single, realtime, simulate, flexible")
+    ap.add_argument("--only", default="baseline,floor,lockstep,single,realtime,simulate,flexible",
+                    help="comma list of: foxglove, baseline, floor, lockstep, single, realtime, simulate, flexible, levers "
+                         "(levers: the recorder rows again with /clock every step and with SCHED_FIFO, and "
+                         "1 kHz real time with SCHED_FIFO)")
     ap.add_argument("--no-micro", action="store_true", help="skip the in-process per-step cost table")
     ap.add_argument("--no-figure", action="store_true")
     ap.add_argument("--keep", action="store_true", help="keep the run directories (printed)")
@@ -424,6 +569,9 @@ def main(argv: list[str] | None = None) -> int:
     plan: list[tuple[str, Callable[[int], dict[str, Any]]]] = []
     if "baseline" in only:
         plan.append(("baseline", lambda d: run_baseline(args.steps, d, workdir)))
+    if "floor" in only:
+        plan.append(("floor_mp", lambda d: run_floor(args.steps, d, workdir, single=False)))
+        plan.append(("floor_sp", lambda d: run_floor(args.steps, d, workdir, single=True)))
     for rec in (False, True):
         tag = "rec" if rec else "norec"
         cfg = RunConfig(duration=args.steps * period, record=rec)
@@ -445,9 +593,27 @@ def main(argv: list[str] | None = None) -> int:
         plan.append(("flex_4x8", lambda d, c=cfg_48: run_numeric(c)))
         plan.append(("flex_graph_2dof", lambda d, c=cfg_2.replace(record=True): run_project(c, False, d, workdir)))
     if "realtime" in only:
-        for rate in (500, 1000):
-            cfg = RunConfig(mode="realtime", control_rate=float(rate), duration=args.rt_seconds, record=False)
+        for rate in (500, 800, 1000):
+            cfg = RunConfig(mode="realtime", control_rate=float(rate), duration=args.rt_seconds, record=True)
             plan.append((f"realtime_{rate}", lambda d, c=cfg: run_project(c, False, d, workdir)))
+    if "levers" in only:   # one lever at a time against the default rows of the same run
+        cfg = RunConfig(duration=args.steps * period, record=True)
+        plan.append(("lockstep_mp_rec_clock1", lambda d, c=cfg.replace(clock_every=1): run_project(c, False, d, workdir)))
+        plan.append(("lockstep_sp_rec_clock1", lambda d, c=cfg.replace(clock_every=1): run_project(c, True, d, workdir)))
+        plan.append(("lockstep_mp_rec_fifo",
+                     lambda d, c=cfg.replace(realtime_priority=50): run_project(c, False, d, workdir)))
+        for rate in (800, 1000):
+            rt = RunConfig(mode="realtime", control_rate=float(rate), duration=args.rt_seconds, record=True,
+                           realtime_priority=50)
+            plan.append((f"realtime_{rate}_fifo", lambda d, c=rt: run_project(c, False, d, workdir)))
+
+    if "foxglove" in only:
+        cfg = RunConfig(duration=args.steps * period, record=True)
+        plan.append(("lockstep_mp_rec_foxglove", lambda d, c=cfg: run_foxglove(c, d, workdir, False)))
+        plan.append(("lockstep_mp_rec_foxglove_client", lambda d, c=cfg: run_foxglove(c, d, workdir, True)))
+        for rate in (500, 1000):
+            cfg = RunConfig(mode="realtime", control_rate=float(rate), duration=args.rt_seconds, record=True)
+            plan.append((f"realtime_{rate}_foxglove_client", lambda d, c=cfg: run_foxglove(c, d, workdir, True)))
 
     runs: dict[str, list[dict[str, Any]]] = {name: [] for name, _ in plan}
     load_start = loadavg()

@@ -162,6 +162,10 @@ def run_and_report(args: argparse.Namespace, runner: str) -> int:
     try:
         configs = configs_from_args(args)
         check_foxglove(configs, runner)
+        if runner == "graph":   # SCHED_FIFO asked for and not allowed: refused before anything starts
+            from .realtime_priority import fifo_prefix
+            for c in configs:
+                fifo_prefix(c.realtime_priority)
     except ParameterError as err:
         print(f"{runner}: invalid run settings: {err}", file=sys.stderr)
         return 2

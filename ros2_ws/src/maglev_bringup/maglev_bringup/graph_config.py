@@ -205,6 +205,11 @@ class RunConfig:
                                        minimum=0.0, exclusive=True)
     executor: str = run_param("events", "rclpy executor", choices=("events", "single"))
     record: bool = run_param(True, "record the bag", cli=None)
+    clock_every: int = run_param(10, "publish /clock on every this many steps (tools only: the lockstep "
+                                     "handshake keys on the step index in the messages)", "steps", minimum=1)
+    realtime_priority: int = run_param(0, "SCHED_FIFO priority (1-99) of the plant and controller processes, "
+                                          "via chrt; 0: normal scheduling. Needs root or an RLIMIT_RTPRIO that "
+                                          "allows it (docs/benchmarks.md)", minimum=0)
     allow_unstable: bool = run_param(False, "run even if the closed loop at the control rate is unstable "
                                             "(otherwise refused up front with its unstable poles named)")
     foxglove: bool = run_param(False, "serve the run live to Foxglove: a WebSocket bridge on foxglove_host:"
@@ -251,6 +256,9 @@ class RunConfig:
         if round(self.duration * self.control_rate) < 1:
             raise ParameterError(f"duration = {self.duration!r} s: expected at least one control period "
                                  f"({self.control_period:g} s at control_rate = {self.control_rate:g} Hz)")
+        if self.realtime_priority > 99:
+            raise ParameterError(f"realtime_priority = {self.realtime_priority!r}: expected 0 (normal scheduling) or "
+                                 "a SCHED_FIFO priority 1..99")
         if self.foxglove_port > 65535:
             raise ParameterError(f"foxglove_port = {self.foxglove_port!r}: expected a TCP port 0..65535 "
                                  "(0: any free port)")
@@ -607,7 +615,7 @@ def node_parameters(cfg: RunConfig, bag_path: str = "", summary_path: str = "",
         + ([NODE_NAMES["recorder"]] if expect_recorder else []),
         "required_subscribers_all_topics": 1 if expect_recorder else 0,
         "summary_path": summary_path, "run_config": json.dumps(run_config), "executor": cfg.executor,
-        "faults": json.dumps(cfg.faults), "touchdown": cfg.touchdown,
+        "faults": json.dumps(cfg.faults), "touchdown": cfg.touchdown, "clock_every": int(cfg.clock_every),
         "consist": {**consist.as_dict(), "magnet_positions": [float(x) for x in consist.magnet_positions]},
         "vehicle": vehicle.as_dict(),
         "scenario": {"kind": cfg.scenario, "amplitude": cfg.amplitude, "start_time": cfg.start_time,

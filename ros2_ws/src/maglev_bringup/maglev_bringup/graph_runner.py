@@ -20,7 +20,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from maglev_sim.parameters import ParameterError
+
 from .graph_config import NODE_NAMES, RunConfig, node_parameters, write_parameter_file
+from .realtime_priority import fifo_prefix
 
 LOOP_STOPS = {4: "the loop diverged", 6: "touchdown"}   # plant exit codes of maglev_sim.loop
 
@@ -31,6 +34,7 @@ NODE_MODULES = {
     "plant": "maglev_sim.plant_node",
     "foxglove": "maglev_analysis.foxglove_bridge_node",
 }
+LOOP_PROCESSES = ("plant", "primary", "secondary")   # realtime_priority applies to these
 
 
 class GraphRunError(RuntimeError):
@@ -151,6 +155,10 @@ def run_graph(cfg: RunConfig, run_dir: Path, single_process: bool = False, domai
             probe_address(cfg.foxglove_host, cfg.foxglove_port)
         except BridgeError as err:
             raise GraphRunError(str(err)) from None
+    try:
+        fifo = fifo_prefix(cfg.realtime_priority)   # SCHED_FIFO for the loop's processes, if asked and allowed
+    except ParameterError as err:
+        raise GraphRunError(str(err)) from None
     (run_dir / "logs").mkdir(parents=True, exist_ok=True)
     bag = run_dir / "bag" if cfg.record else None
     summary_path = run_dir / "summary.json"
@@ -182,14 +190,15 @@ def run_graph(cfg: RunConfig, run_dir: Path, single_process: bool = False, domai
     try:
         if single_process:
             extra = ([] if cfg.record else ["--no-recorder"]) + (["--foxglove"] if cfg.foxglove else [])
-            procs["graph"] = _Process("graph", [sys.executable, "-m", "maglev_bringup.graph_host", *extra,
+            procs["graph"] = _Process("graph", [*fifo, sys.executable, "-m", "maglev_bringup.graph_host", *extra,
                                                 *ros_args], env, run_dir / "logs" / "graph.log", echo)
             main = procs["graph"]
         else:
             for name in ("foxglove", "recorder", "primary", "secondary", "plant"):
                 if (name == "recorder" and not cfg.record) or (name == "foxglove" and not cfg.foxglove):
                     continue
-                procs[name] = _Process(name, [sys.executable, "-m", NODE_MODULES[name], *ros_args], env,
+                prefix = fifo if name in LOOP_PROCESSES else []
+                procs[name] = _Process(name, [*prefix, sys.executable, "-m", NODE_MODULES[name], *ros_args], env,
                                        run_dir / "logs" / f"{name}.log", echo,
                                        on_line=watch_plant if name == "plant" else None)
             main = procs["plant"]

@@ -209,6 +209,7 @@ class _BagOut:
         self.writer = SafeBagWriter(path, topics.TOPIC_TYPES, self.store)
         self.published = {topics.SENSORS: 0, topics.STATE: 0, topics.LOOP_STATUS: 0}
         self.guideway = plant_fields["guideway"]
+        self.clock_every = int(flatten(params[NODE_NAMES["plant"]]["ros__parameters"])["clock_every"])
         if self.guideway["kind"] != "rigid":
             self.published[topics.GUIDEWAY] = 0
         cfg = json.loads(params[NODE_NAMES["plant"]]["ros__parameters"]["run_config"])
@@ -242,7 +243,8 @@ class _BagOut:
             magnet_acceleration=s.magnet_acceleration, body_acceleration=s.body_acceleration,
             guideway_deflection=s.guideway_deflection))
         self.published[topics.SENSORS] += 1
-        self._put(topics.CLOCK, ns, self._Clock(clock=stamp))
+        if s.step % self.clock_every == 0:
+            self._put(topics.CLOCK, ns, self._Clock(clock=stamp))
 
     def command(self, channel: str, s: SensorSample, force: np.ndarray) -> None:
         stamp = self._stamp(s.time)

@@ -84,6 +84,7 @@ class PlantNode(Node):
         self.n_steps = self.setup.n_steps
         self.lockstep = LockstepPolicy(p["command_timeout"])
         self._progress_every = max(1, self.n_steps // 10)
+        self._clock_every = int(p["clock_every"])
 
         self.pub_sensors = self.create_publisher(SuspensionSensors, topics.SENSORS, qos_for(topics.SENSORS))
         self.pub_state = self.create_publisher(PlantState, topics.STATE, qos_for(topics.STATE))
@@ -259,7 +260,8 @@ class PlantNode(Node):
         self.lockstep.sample_sent()
         self.pub_sensors.publish(msg)
         self._published[topics.SENSORS] += 1
-        self.pub_clock.publish(Clock(clock=stamp))
+        if s.step % self._clock_every == 0:
+            self.pub_clock.publish(Clock(clock=stamp))
 
     def _release_held(self) -> None:
         """Send the sample held for a restarted controller, and go on (lock held)."""

@@ -50,6 +50,7 @@ def parameter_spec() -> ParamSpec:
                           "(0: 3 in lockstep, 100 = 100 periods in realtime)"),
         ("faults", "[]", "fault schedule, JSON list of faults (maglev_sim.faults; '[]' = none)"),
         ("touchdown", "stop", "air gap < 0: stop (exit 6) | continue (no contact model; reported)"),
+        ("clock_every", 10, "publish /clock on every this many steps (for tools; the loop keys on the step index)"),
         ("consist.n_cars", cs.n_cars, "cars M"),
         ("consist.magnets_per_car", cs.magnets_per_car, "magnets per car N"),
         ("consist.car_length", cs.car_length, "car front to next car front [m]"),
@@ -178,6 +179,8 @@ def make_setup(values: dict[str, Any]) -> PlantSetup:
     if scenario.kind == "crossing" and not guideway.flexible:
         raise ParameterError("scenario 'crossing' on guideway.kind = 'rigid': expected single_span or two_span "
                              "(a rigid guideway has nothing to cross)")
+    if isinstance(p["clock_every"], bool) or not isinstance(p["clock_every"], int) or p["clock_every"] < 1:
+        raise ParameterError(f"parameter 'clock_every' = {p['clock_every']!r}: expected an integer >= 1 [steps]")
     if p["touchdown"] not in TOUCHDOWN_MODES:
         raise ParameterError(f"parameter 'touchdown' = {p['touchdown']!r}: expected one of {TOUCHDOWN_MODES}")
     try:

@@ -1,0 +1,40 @@
+"""SCHED_FIFO for the loop's processes (``realtime_priority`` in the run config), like
+pendulum_control's real-time option: optional, never required.
+
+The graph runner starts the plant and the controller processes (or the single graph
+process) under ``chrt --fifo N`` (util-linux), so every thread of the process, the DDS
+threads included, runs at that priority from its first instruction. Whether the OS allows
+it is checked once, up front, by running ``chrt --fifo N true``: root, CAP_SYS_NICE or an
+RLIMIT_RTPRIO >= N (``ulimit -r``) is needed.
+"""
+from __future__ import annotations
+
+import shutil
+import subprocess
+
+from maglev_sim.parameters import ParameterError
+
+MAX_PRIORITY = 99
+
+
+def fifo_prefix(priority: int) -> list[str]:
+    """The command prefix that runs a process under SCHED_FIFO ``priority`` ([] for 0).
+
+    Raises:
+        ParameterError: the priority is out of 0..99, chrt is missing, or the OS refuses it.
+    """
+    if isinstance(priority, bool) or not isinstance(priority, int) or not 0 <= priority <= MAX_PRIORITY:
+        raise ParameterError(f"realtime_priority = {priority!r}: expected 0 (normal scheduling) or a SCHED_FIFO "
+                             f"priority 1..{MAX_PRIORITY}")
+    if priority == 0:
+        return []
+    chrt = shutil.which("chrt")
+    if chrt is None:
+        raise ParameterError(f"realtime_priority = {priority}: needs the 'chrt' program (util-linux), not found "
+                             "on PATH; install util-linux or use realtime_priority: 0")
+    probe = subprocess.run([chrt, "--fifo", str(priority), "true"], capture_output=True, text=True)
+    if probe.returncode != 0:
+        raise ParameterError(f"realtime_priority = {priority}: this user may not use SCHED_FIFO "
+                             f"({probe.stderr.strip() or 'chrt failed'}); run as root, grant CAP_SYS_NICE or raise "
+                             "RLIMIT_RTPRIO (ulimit -r), or use realtime_priority: 0")
+    return [chrt, "--fifo", str(priority)]

@@ -39,6 +39,8 @@ class ControllerNode(Node):
         self.sub = self.create_subscription(SuspensionSensors, topics.SENSORS, self._on_sensors,
                                             qos_for(topics.SENSORS))
         self._last_step: int | None = None
+        self._out = ActuatorCommand()     # refilled each step (publish serialises at once)
+        self._out.header.frame_id = self.get_name()
         self.answered = 0
         self.unusable = 0
         self._ready_timer = self.create_timer(0.05, self._announce_ready)
@@ -78,9 +80,10 @@ class ControllerNode(Node):
             event.header.stamp = msg.header.stamp
             self.pub_events.publish(event)
             return
-        out = ActuatorCommand(step=step, force=force.tolist())
+        out = self._out
+        out.step = step
+        out.force = force.tolist()
         out.header.stamp = msg.header.stamp
-        out.header.frame_id = self.get_name()
         self.pub.publish(out)
         self.answered += 1
 

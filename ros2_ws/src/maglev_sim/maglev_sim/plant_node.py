@@ -68,6 +68,13 @@ def stamp_of(t: float) -> Time:
     return Time(sec=int(sec), nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
 
 
+def set_stamp(stamp: Time, t: float) -> None:
+    """Set a Time in place to t [s] (the same value as ``stamp_of``; no new message object)."""
+    sec = math.floor(t)
+    stamp.sec = int(sec)
+    stamp.nanosec = int(round((t - sec) * 1e9)) % 1_000_000_000
+
+
 class PlantNode(Node):
     """Wires maglev_sim.loop.ControlLoop to the sensor/command topics."""
 
@@ -85,6 +92,10 @@ class PlantNode(Node):
         self.lockstep = LockstepPolicy(p["command_timeout"])
         self._progress_every = max(1, self.n_steps // 10)
         self._clock_every = int(p["clock_every"])
+        # the per-step messages are built once and refilled each step (publish serialises at
+        # once): constructing a message with its Header and Time costs more than filling it
+        self._m_sensors, self._m_clock = SuspensionSensors(), Clock()
+        self._m_status, self._m_state = LoopStatus(), PlantState()
 
         self.pub_sensors = self.create_publisher(SuspensionSensors, topics.SENSORS, qos_for(topics.SENSORS))
         self.pub_state = self.create_publisher(PlantState, topics.STATE, qos_for(topics.STATE))
@@ -250,9 +261,9 @@ class PlantNode(Node):
         self._send(s)
 
     def _send(self, s: SensorSample) -> None:
-        stamp = stamp_of(s.time)
-        msg = SuspensionSensors(step=s.step)
-        msg.header.stamp = stamp
+        msg = self._m_sensors
+        msg.step = s.step
+        set_stamp(msg.header.stamp, s.time)
         msg.air_gap = s.air_gap.tolist()
         msg.magnet_acceleration = s.magnet_acceleration.tolist()
         msg.body_acceleration = s.body_acceleration.tolist()
@@ -261,7 +272,9 @@ class PlantNode(Node):
         self.pub_sensors.publish(msg)
         self._published[topics.SENSORS] += 1
         if s.step % self._clock_every == 0:
-            self.pub_clock.publish(Clock(clock=stamp))
+            clock = self._m_clock
+            clock.clock.sec, clock.clock.nanosec = msg.header.stamp.sec, msg.header.stamp.nanosec
+            self.pub_clock.publish(clock)
 
     def _release_held(self) -> None:
         """Send the sample held for a restarted controller, and go on (lock held)."""
@@ -273,16 +286,19 @@ class PlantNode(Node):
 
     def _publish_record(self, rec: StepRecord) -> None:
         """Loop status of step k, and the state after step k's forces were applied."""
-        st = LoopStatus(step=rec.step, primary_status=rec.statuses[0], secondary_status=rec.statuses[1],
-                        primary_round_trip=rec.round_trips[0], secondary_round_trip=rec.round_trips[1],
-                        step_wall_time=rec.wall_time, deadline_missed=rec.deadline_missed)
-        st.header.stamp = stamp_of(rec.step * self.plant.period)
+        st = self._m_status
+        st.step = rec.step
+        st.primary_status, st.secondary_status = rec.statuses
+        st.primary_round_trip, st.secondary_round_trip = rec.round_trips
+        st.step_wall_time, st.deadline_missed = rec.wall_time, rec.deadline_missed
+        set_stamp(st.header.stamp, rec.step * self.plant.period)
         self.pub_status.publish(st)
         self._published[topics.LOOP_STATUS] += 1
         if self.p["publish_state"]:
             tr = rec.truth  # at t_{k+1}
-            msg = PlantState(step=rec.step + 1)
-            msg.header.stamp = stamp_of((rec.step + 1) * self.plant.period)
+            msg = self._m_state
+            msg.step = rec.step + 1
+            set_stamp(msg.header.stamp, (rec.step + 1) * self.plant.period)
             msg.guideway_displacement = tr.y_i.tolist()
             msg.guideway_velocity = tr.dy_i.tolist()
             msg.primary_displacement = tr.y_p.tolist()

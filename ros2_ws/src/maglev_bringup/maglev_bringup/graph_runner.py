@@ -35,6 +35,7 @@ NODE_MODULES = {
     "foxglove": "maglev_analysis.foxglove_bridge_node",
 }
 LOOP_PROCESSES = ("plant", "primary", "secondary")   # realtime_priority applies to these
+BRIDGE_NICE = 10   # the Foxglove bridge's niceness: what it cannot keep up with, DDS drops for it (counted)
 
 
 class GraphRunError(RuntimeError):
@@ -197,7 +198,9 @@ def run_graph(cfg: RunConfig, run_dir: Path, single_process: bool = False, domai
             for name in ("foxglove", "recorder", "primary", "secondary", "plant"):
                 if (name == "recorder" and not cfg.record) or (name == "foxglove" and not cfg.foxglove):
                     continue
-                prefix = fifo if name in LOOP_PROCESSES else []
+                # the bridge is a viewer: below the loop's processes when they compete for the CPU
+                prefix = fifo if name in LOOP_PROCESSES else (["nice", "-n", str(BRIDGE_NICE)] if name == "foxglove"
+                                                              else [])
                 procs[name] = _Process(name, [*prefix, sys.executable, "-m", NODE_MODULES[name], *ros_args], env,
                                        run_dir / "logs" / f"{name}.log", echo,
                                        on_line=watch_plant if name == "plant" else None)

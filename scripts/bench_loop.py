@@ -415,10 +415,14 @@ def verdicts(res: dict[str, Any]) -> list[dict[str, Any]]:
                         "value": sps, "met": sps >= goal})
     for key in ("realtime_1000", "realtime_1000_fifo"):
         out += _rt_verdicts(m.get(key, {}), "" if key == "realtime_1000" else " (SCHED_FIFO)")
-    held = [r for r in (500, 800, 1000) if (m.get(f"realtime_{r}", {}).get("deadline_miss_fraction") or 1.0) < 0.01]
-    out.append({"target": "real time: the highest rate that holds < 1 % missed deadlines (recorder on)",
-                "measured": f"{max(held)} Hz" if held else "none of 500, 800, 1000 Hz", "value": max(held or [0]),
-                "met": bool(held) and max(held) >= 1000})
+    for tag, label in (("", ""), ("_fifo", ", SCHED_FIFO")):
+        tried = [r for r in (500, 800, 1000) if f"realtime_{r}{tag}" in m]
+        if not tried:
+            continue
+        held = [r for r in tried if (m[f"realtime_{r}{tag}"].get("deadline_miss_fraction") or 1.0) < 0.01]
+        out.append({"target": f"real time{label}: the highest rate that holds < 1 % missed deadlines (recorder on)",
+                    "measured": f"{max(held)} Hz" if held else f"none of {', '.join(map(str, tried))} Hz",
+                    "value": max(held or [0]), "met": bool(held) and max(held) >= 1000})
     return out
 
 

@@ -88,10 +88,20 @@ def test_runs_that_leave_the_fast_path_hand_over_exactly(settings: dict, codes: 
                                                          reached: list[int]) -> None:
     cfg = RunConfig(duration=0.5, record=False, **settings)
     fast, slow = _both(cfg)
-    assert len(reached) == 1 and 0 < reached[0] < 500   # handed over part-way
+    assert reached and 0 < reached[0] < 500   # handed over part-way (and may have taken over again)
     _assert_identical(fast, slow)
     assert codes <= {e["code"] for e in fast.summary["events"]}
     assert fast.exit_code == exit_code
+
+
+def test_after_the_first_violation_the_fast_path_takes_over_again_and_counts_the_rest(reached: list[int]) -> None:
+    # 30 s of roughness at 200 m/s dips below the 2 mm limit now and then (a sweep's fast corner)
+    cfg = RunConfig(scenario="roughness", duration=3.0, speed=200.0, seed=3, primary_gain=1.3e8, record=False)
+    fast, slow = _both(cfg)
+    _assert_identical(fast, slow)
+    below = fast.summary["air_gap"]["steps_below_limit"]
+    assert below > 1 and [e["code"] for e in fast.summary["events"]].count("air_gap_violation") == 1
+    assert len(reached) >= 2 and reached[-1] == 3000   # handed over once, then ran to the end
 
 
 def test_semi_active_and_other_discretisations_equal_the_general_loop(reached: list[int]) -> None:

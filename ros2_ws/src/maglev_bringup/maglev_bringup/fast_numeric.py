@@ -11,14 +11,18 @@ for every design and scenario, and through a hand-over).
 
 It applies when (``eligible``): one car with one magnet, ideal actuators, a rigid
 guideway, ideal sensors, the mean accelerometer, no fault schedule, no bag being written,
-the gap/guideway position estimator and the rectangular velocity integrator, at step 0.
+the gap/guideway position estimator and the rectangular velocity integrator; and it takes
+over (``resumable``) whenever both command gates are settled (every accepted step leaves
+them so).
 
-Hand-over: anything the general path reports (an air gap below the limit, a non-finite
-sample, command or state, a diverging loop) is never handled here. Before it commits
-step k, the fast path checks for each of them; if one occurs it writes its state back into
-the plant, the controllers, the command gates and the loop, and returns k, so the general
-path performs step k itself (with its events) and continues. Steps are deterministic, so
-redoing step k there gives what it would have given from the start.
+Hand-over: what the general path reports with an event (the first air gap below the limit,
+a touchdown, a non-finite sample, command or state, a diverging loop) is never handled here.
+Before it commits step k, the fast path checks for each of them; if one occurs it writes its
+state back into the plant, the controllers, the command gates and the loop, and returns k,
+so the general path performs step k itself (with its events); ``simulate`` then lets the
+fast path take over again. Steps are deterministic, so redoing step k there gives what it
+would have given from the start. Later air-gap violations (after the first, no touchdown)
+only count, and are counted here.
 """
 from __future__ import annotations
 
@@ -31,19 +35,23 @@ from maglev_sim.plant import affine4
 
 
 def eligible(loop: ControlLoop, primary: Any, secondary: Any, writing_bag: bool) -> bool:
-    """True if ``run`` applies to this loop and these controllers (see the module docstring)."""
+    """True if ``run`` applies to this run (see the module docstring)."""
     p = loop.plant
     pc, sc = primary.config, secondary.config
     return (p.scalar and p.ideal and p.beam is None and loop.sensors.config.ideal and not loop.faults
-            and not writing_bag and loop.settings.accelerometer == "mean" and p.step_index == 0
+            and not writing_bag and loop.settings.accelerometer == "mean"
             and pc.estimator == "gap_guideway" and pc.n_magnets == 1
-            and sc.integrator == "rectangular" and sc.n_cars == 1 and sc.n_magnets == 1
-            and primary.filter.scalar_state() == (0.0, 0.0) and secondary.fresh())
+            and sc.integrator == "rectangular" and sc.n_cars == 1 and sc.n_magnets == 1)
+
+
+def resumable(loop: ControlLoop) -> bool:
+    """True if the fast path can take the loop over at its current step."""
+    return not loop.done and all(ch.settled() for ch in loop.channels.values())
 
 
 def run(loop: ControlLoop, primary: Any, secondary: Any, recorder: Recorder, sensor_log: Any,
         progress: Callable[[int, int], None] | None = None) -> int:
-    """Run steps from 0 until the end of the run or a hand-over; returns the step reached.
+    """Run steps from the current one until the end of the run or a hand-over; returns the step reached.
 
     ``recorder`` (maglev_sim.loop.Recorder) and ``sensor_log`` (simulate's log: ``arrays``
     with step, time, air_gap, magnet_acceleration, body_acceleration, guideway_deflection,
@@ -53,7 +61,6 @@ def run(loop: ControlLoop, primary: Any, secondary: Any, recorder: Recorder, sen
     n_steps = loop.settings.n_steps
     T = plant.period
     g0 = plant.nominal_air_gap
-    gap_floor = max(loop.settings.min_air_gap, 0.0)   # below it the general path reports (violation, touchdown)
     diverged = DIVERGED_GAPS * plant.nominal_air_gap
     phi, gf = plant.scalar_coefficients()
     # the laws (maglev_control.controllers): coefficients and state as floats
@@ -65,15 +72,17 @@ def run(loop: ControlLoop, primary: Any, secondary: Any, recorder: Recorder, sen
     c_sky = sc.law.skyhook_damping
     share = secondary.share
     semi, g0_s, T_s = sc.semi_active, sc.nominal_air_gap, sc.control_period
-    v_s_est = 0.0
-    y_p_prev: float | None = None
+    v_s_est, y_p_prev = secondary.scalar_state()
     every = max(1, n_steps // 100)
+    gap_limit = loop.settings.min_air_gap
+    counted = loop.gap_violations > 0     # the first violation (its event) is the general path's
 
     x = plant.x.tolist()
-    v_prev_p = v_prev_s = 0.0
+    v_prev_p, v_prev_s = plant.previous_velocities()
     rows_state: list[tuple] = []
     rows_sensor: list[tuple] = []
     min_gap = loop.min_gap
+    violations = 0
     block_start, blk_yi, blk_dyi, blk_out, blk_xu = -1, None, None, None, None
 
     def block(k: int):
@@ -81,18 +90,20 @@ def run(loop: ControlLoop, primary: Any, secondary: Any, recorder: Recorder, sen
         return (start, b["y_i"][:, 0].tolist(), b["dy_i"][:, 0].tolist(), b["out_u"][:, :4].tolist(),
                 b["x_u"].tolist())
 
-    k = 0
+    k = plant.step_index
     # outputs at step k (after the update of step k-1): y_i, dy_i, y_p, y_s, v_p, v_s
-    block_start, blk_yi, blk_dyi, blk_out, blk_xu = block(0)
-    o = blk_out[0]
-    y_i, dy_i = blk_yi[0], blk_dyi[0]
+    block_start, blk_yi, blk_dyi, blk_out, blk_xu = block(k)
+    r = k - block_start
+    o = blk_out[r]
+    y_i, dy_i = blk_yi[r], blk_dyi[r]
     y_p, y_s, v_p, v_s = x[0] + o[0], x[1] + o[1], x[2] + o[2], x[3] + o[3]
     while k < n_steps:
         # read: the sensors (ideal: the true channels) and the air-gap watch
         a_p = (v_p - v_prev_p) / T
         a_s = (v_s - v_prev_s) / T
         gap = g0 + y_p - y_i
-        if not gap >= gap_floor:   # also NaN (a NaN in the guideway input or the state shows here or in s below)
+        below = not gap >= gap_limit   # also NaN (a NaN in the guideway input or the state shows here or in s below)
+        if below and not (counted and gap >= 0.0):   # NaN, touchdown, or the first violation: its event
             break
         # update: the lag-lead on the gap/guideway estimate, the skyhook on the integrated body accelerometer
         y_est = gap - g0_p + y_i
@@ -118,6 +129,8 @@ def run(loop: ControlLoop, primary: Any, secondary: Any, recorder: Recorder, sen
         # commit step k
         if gap < min_gap:
             min_gap = gap
+        if below:
+            violations += 1
         rows_sensor.append((k, k * T, gap, a_p, a_s, y_i))
         y_prev, u_prev, v_s_est = y_est, u, v_new
         if semi:
@@ -135,20 +148,20 @@ def run(loop: ControlLoop, primary: Any, secondary: Any, recorder: Recorder, sen
         rows_state.append((k, k * T, y_i, dy_i, y_p, v_p, y_s, v_s, f_p, f_s))
         if progress and k % every == 0:
             _write_back(loop, primary, secondary, recorder, sensor_log, rows_state, rows_sensor, k, x,
-                        (v_prev_p, v_prev_s), (f_p, f_s), (y_prev, u_prev), v_s_est, y_p_prev, min_gap)
-            rows_state, rows_sensor = [], []
+                        (v_prev_p, v_prev_s), (f_p, f_s), (y_prev, u_prev), v_s_est, y_p_prev, min_gap, violations)
+            rows_state, rows_sensor, violations = [], [], 0
             progress(k, n_steps)
-    if rows_state or k == 0 or rows_sensor:
-        last_f = (rows_state[-1][8], rows_state[-1][9]) if rows_state else (float(plant.f_p[0]), float(plant.f_s[0]))
+    if rows_state:
         _write_back(loop, primary, secondary, recorder, sensor_log, rows_state, rows_sensor, k, x,
-                    (v_prev_p, v_prev_s), last_f, (y_prev, u_prev), v_s_est, y_p_prev, min_gap)
+                    (v_prev_p, v_prev_s), (rows_state[-1][8], rows_state[-1][9]), (y_prev, u_prev), v_s_est,
+                    y_p_prev, min_gap, violations)
     return k
 
 
 def _write_back(loop: ControlLoop, primary: Any, secondary: Any, recorder: Recorder, sensor_log: Any,
                 rows_state: list[tuple], rows_sensor: list[tuple], k: int, x: list[float],
                 v_prev: tuple[float, float], forces: tuple[float, float], lag_lead: tuple[float, float],
-                v_s_est: float, y_p_prev: float | None, min_gap: float) -> None:
+                v_s_est: float, y_p_prev: float | None, min_gap: float, violations: int) -> None:
     """Put the fast path's state into the plant, laws, gates, loop and logs at step k."""
     plant = loop.plant
     done = len(rows_state)
@@ -188,4 +201,5 @@ def _write_back(loop: ControlLoop, primary: Any, secondary: Any, recorder: Recor
         if accepted:
             ch.last_force = np.array([f])
     loop.min_gap = min_gap
+    loop.gap_violations += violations
 

@@ -72,6 +72,9 @@ class _SensorLog:
         return {k: v[:self.count] for k, v in self.arrays.items()}
 
 
+FAST_BACKOFF_STEPS = 64   # steps the general loop runs before the fast path tries again after a hand-over at once
+
+
 def plant_values(params: dict[str, dict[str, Any]]) -> dict[str, Any]:
     """The plant's parameter values as the node declares them: spec defaults + the file."""
     values = {name: default for name, default, _ in parameter_spec()}
@@ -120,9 +123,16 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
     wall0 = time.monotonic()
     try:
         loop.start()
-        if fast and fast_numeric.eligible(loop, controllers["primary"], controllers["secondary"], writer is not None):
-            fast_numeric.run(loop, controllers["primary"], controllers["secondary"], rec, sensors, progress)
+        fast = fast and fast_numeric.eligible(loop, controllers["primary"], controllers["secondary"], writer is not None)
+        fast_from = 0   # the fast path takes over again from this step (after the general loop did one)
         while not loop.done:
+            if fast and plant.step_index >= fast_from and fast_numeric.resumable(loop):
+                k0 = plant.step_index
+                k = fast_numeric.run(loop, controllers["primary"], controllers["secondary"], rec, sensors, progress)
+                # the step it handed over is the general loop's; if it handed over at once, back off
+                fast_from = k + 1 if k > k0 else k + FAST_BACKOFF_STEPS
+                if loop.done:
+                    break
             for action, name in loop.faults.restarts(plant.step_index) if loop.faults else ():
                 if action == "start" and name in controllers:   # a restarted controller starts from scratch
                     controllers[name] = (make_primary if name == "primary" else make_secondary)(

@@ -121,6 +121,15 @@ class SecondaryController:
         """No sample seen yet."""
         return self._y_p_prev is None and self.body_velocity.at_rest
 
+    def scalar_state(self) -> tuple[float, float | None]:
+        """(integrated body velocity [m/s], last estimated magnet displacement [m] or None) of a
+        1-car, 1-link controller on the rectangular integrator."""
+        v = self.body_velocity.velocity
+        if v.size != 1 or self.config.n_magnets != 1:
+            raise ParameterError(f"scalar_state: the controller has {v.size} car(s) and {self.config.n_magnets} "
+                                 "link(s), expected 1 and 1")
+        return float(v[0]), None if self._y_p_prev is None else float(self._y_p_prev[0])
+
     def resume(self, body_velocity: float, y_p_prev: float | None) -> None:
         """Set the state of a 1-car, 1-link controller (a loop resumed from elsewhere):
         integrated body velocity [m/s], last estimated magnet displacement [m] or None."""

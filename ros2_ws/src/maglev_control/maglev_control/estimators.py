@@ -79,6 +79,11 @@ class VelocityIntegrator:
         """No sample integrated yet (velocity zero, no previous sample)."""
         return self._a_prev is None and not np.any(self._v)
 
+    @property
+    def velocity(self) -> np.ndarray:
+        """The integrated velocity now [m/s] (a copy)."""
+        return self._v.copy()
+
     def set_velocity(self, v: np.ndarray) -> None:
         """Set the integrated velocity [m/s] (a loop resumed from elsewhere)."""
         self._v = np.array(v, dtype=float).reshape(self._v.shape)

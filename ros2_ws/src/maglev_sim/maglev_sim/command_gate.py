@@ -150,6 +150,12 @@ class CommandChannel:
         self.counters.fallback_steps += 1
         return np.zeros(self.n), status, math.nan, event
 
+    def settled(self) -> bool:
+        """Alive, present, no miss in a row, nothing pending or heard ahead: the state every
+        accepted step leaves it in (the numeric fast path may take over from here)."""
+        return (not self.dead and not self.gone and self._misses == 0 and self._timeouts == 0
+                and not self._pending and not self._heard and not self._rejected_now)
+
     def declare_dead(self, reason: str) -> str | None:
         """Declare dead now (e.g. its publisher disappeared). Returns an event text."""
         self.gone = True

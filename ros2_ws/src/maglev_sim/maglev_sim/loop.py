@@ -132,7 +132,7 @@ class ControlLoop:
         self._round_trips: dict[str, list[float]] = {"primary": [], "secondary": []}
         self._step_wall: list[float] = []
         self.min_gap = math.inf
-        self._gap_violations = 0
+        self.gap_violations = 0
         self.deadline_misses = 0
         self.late_starts = 0
         self._wall_start: float | None = None
@@ -189,9 +189,9 @@ class ControlLoop:
         if gap < self.min_gap:
             self.min_gap = gap
         if gap < self.settings.min_air_gap:
-            self._gap_violations += 1
+            self.gap_violations += 1
             j = int(np.argmin(true.air_gap))
-            if self._gap_violations == 1:
+            if self.gap_violations == 1:
                 self.event(WARN, "air_gap_violation",
                            f"air gap {gap * 1e3:.3f} mm at magnet {j} ({plant.consist.magnet_label(j)}) below "
                            f"the limit {self.settings.min_air_gap * 1e3:.3f} mm")
@@ -356,7 +356,7 @@ class ControlLoop:
             "late_cycle_starts": self.late_starts,
             "commands": {n: c.counters.as_dict() for n, c in self.channels.items()},
             "fallback_steps": fallbacks,
-            "air_gap": {"min": self.min_gap, "limit": s.min_air_gap, "steps_below_limit": self._gap_violations,
+            "air_gap": {"min": self.min_gap, "limit": s.min_air_gap, "steps_below_limit": self.gap_violations,
                         "touchdown_steps": self._touchdown_steps, "touchdown": s.touchdown},
             "faults": [f.as_dict() for f in s.faults],
             "no_sample_steps": self.no_sample_steps,

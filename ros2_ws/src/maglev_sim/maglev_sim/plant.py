@@ -212,6 +212,10 @@ class Plant:
             raise ParameterError("scalar_coefficients: only the 1 x 1 rigid-guideway plant steps on floats")
         return self._phi4, self._gf4
 
+    def previous_velocities(self) -> tuple[float, float]:
+        """(v_p, v_s) [m/s] one step earlier (what the mean accelerometer differences), 1 x 1 plant."""
+        return float(self._v_prev[0][0]), float(self._v_prev[1][0])
+
     def resume(self, step: int, x: np.ndarray, v_prev: tuple[float, float], forces: tuple[float, float]) -> None:
         """Continue at ``step`` from state ``x`` (a 1 x 1 ideal plant stepped elsewhere on the
         same arithmetic, maglev_bringup.fast_numeric): ``v_prev`` = (v_p, v_s) one step

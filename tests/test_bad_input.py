@@ -619,11 +619,14 @@ def test_bag_of_another_message_type_exit_2(tmp_path: Path, capsys) -> None:
     ("empty_meta", lambda p: (p.mkdir(), (p / "metadata.yaml").write_text("")), "not a rosbag2 metadata file"),
     ("missing", lambda p: None, "no such file or directory"),
 ])
-@pytest.mark.parametrize("script", ["analyze_bag", "replay_bag"])
+@pytest.mark.parametrize("script", ["analyze_bag", "replay_bag", "view_bag"])
 def test_empty_and_foreign_bags_exit_2(tmp_path: Path, capsys, name: str, make, words: str, script: str) -> None:
     target = tmp_path / name
     make(target)
-    code, err = run_script(script, [str(target)] + (["--fast"] if script == "replay_bag" else []), capsys)
+    extra = {"replay_bag": ["--fast"], "view_bag": ["--port", "0"]}.get(script, [])
+    if script == "view_bag" and name == "magic_only.mcap":
+        words = "no CDR messages in this bag"     # its reader scans records; nothing to serve
+    code, err = run_script(script, [str(target)] + extra, capsys)
     assert code == 2 and name in err and words in err and "Traceback" not in err, err
 
 

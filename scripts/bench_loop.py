@@ -517,6 +517,11 @@ def make_figure(res: dict[str, Any], path: Path) -> None:
     base = m.get("baseline", {}).get("steps_per_second")
     if base:
         ax1.axhline(2 * base, color="C0", ls="--", lw=1, label="target 4 proc: 2x baseline")
+    for key, color, label in (("floor_mp", "C0", "floor, 3 processes (bare ping-pong)"),
+                              ("floor_sp", "C1", "floor, 1 process")):
+        floor = m.get(key, {}).get("steps_per_second")
+        if floor:
+            ax1.axhline(floor, color=color, ls=":", lw=1.5, label=f"{label}: {floor:,.0f}/s")
     ax1.axhline(TARGETS["sp_steps_per_second"], color="C1", ls="--", lw=1,
                 label=f"target single: {TARGETS['sp_steps_per_second']:,.0f}/s")
     ax1.set_yscale("log")

@@ -101,20 +101,23 @@ def loadavg() -> list[float] | None:
 
 
 # ---------------------------------------------------------------- the measurements
-def run_baseline(steps: int, domain: int, workdir: Path) -> dict[str, Any]:
+def _run_loop_script(script: Path, tag: str, steps: int, domain: int, workdir: Path,
+                     single: bool = False) -> dict[str, Any]:
+    """A benchmark loop script (baseline_loop / floor_loop): two controller processes and the
+    plant, or (``single``) its 'all' role in one process; returns the plant's JSON result."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    out = workdir / f"baseline_{domain}.json"
-    log = open(workdir / f"baseline_{domain}.log", "w", encoding="utf-8")
-    cmd = [sys.executable, str(BASELINE)]
-    procs = [subprocess.Popen(cmd + ["controller", "--name", n, "--steps", str(steps)], env=env,
-                              stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-             for n in ("primary", "secondary")]
+    out = workdir / f"{tag}_{domain}.json"
+    log = open(workdir / f"{tag}_{domain}.log", "w", encoding="utf-8")
+    cmd = [sys.executable, str(script)]
+    procs = [] if single else [subprocess.Popen(cmd + ["controller", "--name", n, "--steps", str(steps)], env=env,
+                                                stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+                               for n in ("primary", "secondary")]
     try:
-        plant = subprocess.run(cmd + ["plant", "--steps", str(steps), "--out", str(out)], env=env,
-                               stdout=log, stderr=subprocess.STDOUT, timeout=120 + steps / 50)
+        plant = subprocess.run(cmd + ["all" if single else "plant", "--steps", str(steps), "--out", str(out)],
+                               env=env, stdout=log, stderr=subprocess.STDOUT, timeout=180 + steps / 50)
         if plant.returncode != 0 or not out.exists():
-            raise RuntimeError(f"baseline plant failed (exit {plant.returncode}); see {log.name}")
+            raise RuntimeError(f"{tag} plant failed (exit {plant.returncode}); see {log.name}")
         return json.loads(out.read_text(encoding="utf-8"))
     finally:
         for p in procs:
@@ -129,31 +132,16 @@ def run_baseline(steps: int, domain: int, workdir: Path) -> dict[str, Any]:
         log.close()
 
 
+def run_baseline(steps: int, domain: int, workdir: Path) -> dict[str, Any]:
+    """maglev_bringup.baseline_loop: the naive three-process loop."""
+    return _run_loop_script(BASELINE, "baseline", steps, domain, workdir)
+
+
 def run_floor(steps: int, domain: int, workdir: Path, single: bool) -> dict[str, Any]:
     """maglev_bringup.floor_loop: the bare ping-pong with this project's messages (the floor)."""
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    out = workdir / f"floor_{domain}.json"
-    log = open(workdir / f"floor_{domain}.log", "w", encoding="utf-8")
-    cmd = [sys.executable, str(FLOOR)]
-    procs = [] if single else [subprocess.Popen(cmd + ["controller", "--name", n, "--steps", str(steps)], env=env,
-                                                stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-                               for n in ("primary", "secondary")]
-    try:
-        plant = subprocess.run(cmd + ["all" if single else "plant", "--steps", str(steps), "--out", str(out)],
-                               env=env, stdout=log, stderr=subprocess.STDOUT, timeout=180 + steps / 50)
-        if plant.returncode != 0 or not out.exists():
-            raise RuntimeError(f"floor plant failed (exit {plant.returncode}); see {log.name}")
-        r = json.loads(out.read_text(encoding="utf-8"))
-        r["round_trip_s"] = {}
-        return r
-    finally:
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        log.close()
+    r = _run_loop_script(FLOOR, "floor_sp" if single else "floor_mp", steps, domain, workdir, single)
+    r["round_trip_s"] = {}
+    return r
 
 
 def run_numeric(cfg: RunConfig) -> dict[str, Any]:

@@ -83,3 +83,17 @@ def test_a_controller_that_answered_is_waited_for_again_and_rejoins() -> None:
     ch.declare_dead("its publisher left")
     assert ch.ready(10) and ch.gone
     assert ch.present() and not ch.ready(10)    # back: waited for again
+
+
+def test_a_restarted_controller_is_waited_for_again_after_its_timeouts() -> None:
+    """Timed out dead_after times in a row: not waited for (a hung controller). Its restart
+    (rejoin) makes the plant wait for it again, so it rejoins on the step it answers."""
+    ch = CommandChannel("primary", n=1, dead_after=3)
+    for k in range(3):
+        assert not ch.ready(k)                  # waited for ...
+        ch.take(k, timed_out=True)              # ... and it did not answer in time
+    assert ch.dead and ch.ready(3)              # now the plant does not wait for it
+    ch.rejoin()
+    assert ch.dead and not ch.ready(3) and not ch.gone   # waited for again, still dead until it answers
+    ch.offer(3, [1.0], 3, 0.0)
+    assert ch.ready(3) and ch.take(3)[1] == STATUS_OK and not ch.dead and ch.counters.recoveries == 1

@@ -165,6 +165,12 @@ class CommandChannel:
         self.counters.deaths += 1
         return f"{self.name} controller lost ({reason}): actuator in passive fallback"
 
+    def rejoin(self) -> None:
+        """A restarted controller announced that it is ready: wait for it again from now on,
+        whatever its timeouts before the restart (it still counts as dead until it answers)."""
+        self.gone = False
+        self._timeouts = 0
+
     def present(self) -> bool:
         """Its publisher is back (a restarted controller): wait for it again. Returns True
         if it had been gone."""

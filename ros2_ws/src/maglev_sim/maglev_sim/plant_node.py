@@ -160,8 +160,10 @@ class PlantNode(Node):
             with self._lock:
                 if name is not None and name in self._restarting:   # a restarted node is back
                     self._restarting.discard(name)
-                    if self._held and not self._restarting:
-                        self._release_held()
+                    if name in self.loop.channels:   # wait for its answers again (its old timeouts do not count)
+                        self.loop.channels[name].rejoin()
+                    if self._held and not self._restarting and self._restart_matched():
+                        self._release_held()   # else the watchdog releases it once matched
         elif msg.code == "sensor_sample_rejected" and msg.source in CONTROLLER_NODES:
             with self._lock:   # it will not answer this step: no need to wait for it
                 if self._started and not self.loop.finished:
@@ -276,6 +278,15 @@ class PlantNode(Node):
             clock.clock.sec, clock.clock.nanosec = msg.header.stamp.sec, msg.header.stamp.nanosec
             self.pub_clock.publish(clock)
 
+    def _restart_matched(self) -> bool:
+        """Our side of the restarted node's endpoints is matched too: the sensor writer sees
+        every reader it needs, and each command reader a writer. A restarted node announces
+        node_ready when *it* sees our endpoints; discovery is not symmetric, and a reliable
+        sample written before our writer matched its reader never reaches it (measured: a
+        CI run under load lost samples 320-322 that way and the controller rejoined at 1059)."""
+        return (self.pub_sensors.get_subscription_count() >= self.p["required_sensor_subscribers"]
+                and all(sub.get_publisher_count() >= 1 for sub in self._command_subs.values()))
+
     def _release_held(self) -> None:
         """Send the sample held for a restarted controller, and go on (lock held)."""
         self._held = False
@@ -354,6 +365,9 @@ class PlantNode(Node):
                 return
             self._check_publishers()
             if self._held:
+                if not self._restarting and self._restart_matched():
+                    self._release_held()
+                    return
                 if time.monotonic() - self._held_since < self.p["startup_timeout"]:
                     return
                 self.loop.event(WARN, "controller_restart_timeout",

@@ -274,12 +274,27 @@ def dynamic_amplification(max_abs_midspan: float, layout: str, span_length: floa
     return float(max_abs_midspan) / static if static > 0 else None
 
 
+def _max_abs_on_grid(value, grid: np.ndarray, span_length: float) -> tuple[float, float]:
+    """(max |value(x)|, x) [m]: the grid's maximum refined by a bounded search between its
+    neighbours (``value`` maps an array of positions to deflections)."""
+    from scipy.optimize import minimize_scalar
+
+    n = len(grid)
+    w = np.abs(value(grid))
+    k = int(np.argmax(w))
+    dx = grid[1] - grid[0] if n > 1 else span_length
+    res = minimize_scalar(lambda s: -abs(float(value(np.array([s]))[0])),
+                          bounds=(grid[max(k - 1, 0)], grid[min(k + 1, n - 1)]), method="bounded",
+                          options={"xatol": 1e-9 * dx})
+    if -res.fun > w[k]:
+        return float(-res.fun), float(res.x)
+    return float(w[k]), float(grid[k])
+
+
 def _static_max(layout: str, span_length: float, stiffness: float, span: int, n_spans: int,
                 offsets: np.ndarray, weights: np.ndarray) -> tuple[float, float]:
     """(max |static midspan deflection| of ``span`` over vehicle position, the front
     position where it is reached) [m]."""
-    from scipy.optimize import minimize_scalar
-
     per_beam = 2 if layout == "two_span" else 1
     beam_start = (span // per_beam) * per_beam * span_length
     beam_end = beam_start + per_beam * span_length
@@ -293,22 +308,12 @@ def _static_max(layout: str, span_length: float, stiffness: float, span: int, n_
         return static_line_deflection(layout, span_length, stiffness, n_spans, np.broadcast_to(mid, (len(xf), 1)),
                                       loads, weights)[:, 0]
 
-    w = np.abs(value(grid))
-    k = int(np.argmax(w))
-    dx = grid[1] - grid[0] if n > 1 else span_length
-    res = minimize_scalar(lambda s: -abs(float(value(np.array([s]))[0])),
-                          bounds=(grid[max(k - 1, 0)], grid[min(k + 1, n - 1)]), method="bounded",
-                          options={"xatol": 1e-9 * dx})
-    if -res.fun > w[k]:
-        return float(-res.fun), float(res.x)
-    return float(w[k]), float(grid[k])
+    return _max_abs_on_grid(value, grid, span_length)
 
 
 def _static_under_magnet_max(layout: str, span_length: float, stiffness: float, j: int,
                              offsets: np.ndarray, weights: np.ndarray) -> tuple[float, float]:
     """(max |static deflection under magnet j| while it crosses a beam, its position there)."""
-    from scipy.optimize import minimize_scalar
-
     beam_length = span_length * (2 if layout == "two_span" else 1)
     n_spans = 2 if layout == "two_span" else 1
     n = int(math.ceil(beam_length / span_length * STATIC_GRID_PER_SPAN)) + 1
@@ -318,15 +323,7 @@ def _static_under_magnet_max(layout: str, span_length: float, stiffness: float, 
         loads = xj[:, None] + offsets[j] - offsets[None, :]
         return static_line_deflection(layout, span_length, stiffness, n_spans, xj[:, None], loads, weights)[:, 0]
 
-    w = np.abs(value(grid))
-    k = int(np.argmax(w))
-    dx = grid[1] - grid[0]
-    res = minimize_scalar(lambda s: -abs(float(value(np.array([s]))[0])),
-                          bounds=(grid[max(k - 1, 0)], grid[min(k + 1, n - 1)]), method="bounded",
-                          options={"xatol": 1e-9 * dx})
-    if -res.fun > w[k]:
-        return float(-res.fun), float(res.x)
-    return float(w[k]), float(grid[k])
+    return _max_abs_on_grid(value, grid, span_length)
 
 
 def _steps(topic: TopicData) -> np.ndarray:

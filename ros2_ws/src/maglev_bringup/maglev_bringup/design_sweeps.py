@@ -113,15 +113,12 @@ def compare(outcome: SweepOutcome, study=None, speed: float | None = None, ampli
             ) -> dict[str, Any]:
     """The time-domain rows beside the LTI numbers per gain, the differences and the verdict
     against TOLERANCE (JSON-able)."""
+    from maglev_control.design_report import roughness_of
     from maglev_control.designs import gain_sweep, step_metrics_of
     from maglev_sim.parameters import load_study_parameters
 
     study = study if study is not None else load_study_parameters()
-    rough = study.roughness
-    if speed is not None:
-        rough = rough.replace(speed=speed)
-    if amplitude is not None:
-        rough = rough.replace(amplitude=amplitude)
+    rough = roughness_of(study, speed, amplitude)
     by = {(r["scenario"], p, r.get(p)): r for r in outcome.rows for p in PARAMETERS if r.get(p) is not None}
     out: dict[str, Any] = {"tolerance": TOLERANCE, "design": DESIGN, "sweep_dir": str(outcome.out),
                            "backend": outcome.backend, "ran": outcome.ran, "skipped": outcome.skipped,

@@ -81,6 +81,16 @@ def _sweep(parameter: str, study: StudyParameters, roughness: RoughnessParameter
     return rows
 
 
+def roughness_of(study: StudyParameters, speed: float | None = None, amplitude: float | None = None):
+    """The study's guideway roughness with v [m/s] and A [m] overridden where given."""
+    rough = study.roughness
+    if speed is not None:
+        rough = rough.replace(speed=speed)
+    if amplitude is not None:
+        rough = rough.replace(amplitude=amplitude)
+    return rough
+
+
 def compute(study: StudyParameters | None = None, speed: float | None = None,
             amplitude: float | None = None, limit: LimitCurve | None = None) -> dict[str, Any]:
     """Every number of the report as a JSON-able dict.
@@ -90,11 +100,7 @@ def compute(study: StudyParameters | None = None, speed: float | None = None,
         limit: PSD limit curve for the verdicts (None: none).
     """
     study = study if study is not None else load_study_parameters()
-    rough = study.roughness
-    if speed is not None:
-        rough = rough.replace(speed=speed)
-    if amplitude is not None:
-        rough = rough.replace(amplitude=amplitude)
+    rough = roughness_of(study, speed, amplitude)
     designs = all_designs(study)
     data: dict[str, Any] = {
         "source": "Cai, Chen & Rote, Dynamics and Controls in Maglev Systems, ANL-92/43 (1992), Sec. 3",

@@ -1198,6 +1198,13 @@ def _fmt(x: float, d: int = 3) -> str:
     return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{d}f}"
 
 
+def _grid_and_legend(axes, **legend) -> None:
+    """A light grid and a legend (``legend``: matplotlib legend options) on every panel."""
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(**legend)
+
+
 def write_figures(out_dir: Path, result: dict[str, Any], grid: StudyGrid) -> list[Path]:
     """The PNG figures (matplotlib, Agg)."""
     import matplotlib
@@ -1265,9 +1272,7 @@ def write_figures(out_dir: Path, result: dict[str, Any], grid: StudyGrid) -> lis
     axes[2].set_ylabel("max |ydd_s| / (omega_1^2 |y_m|)")
     axes[2].set_xlabel("v / v_c")
     axes[0].set_title("Fig. 5: 2-DOF vehicle, maxima over the last span (single) / last beam (two-span)")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, ncol=2)
+    _grid_and_legend(axes, fontsize=7, ncol=2)
     save(fig, "fig05_max_ratios.png")
 
     # Figs. 6, 8, 9
@@ -1288,9 +1293,7 @@ def write_figures(out_dir: Path, result: dict[str, Any], grid: StudyGrid) -> lis
     axes[1].set_xlabel("time since the front magnet reached the first span [s]")
     axes[1].set_ylabel("body acceleration [g]")
     axes[1].set_title("Fig. 8: car-body acceleration (entry transient, then steady state)")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+    _grid_and_legend(axes, fontsize=8)
     save(fig, "fig06_08_magnets_100ms.png")
 
     fig, ax = plt.subplots(figsize=(8, 5))
@@ -1349,9 +1352,7 @@ def write_figures(out_dir: Path, result: dict[str, Any], grid: StudyGrid) -> lis
     axes[2].set_xlabel("time in the steady window [s]")
     axes[2].set_ylabel("body acceleration [g]")
     axes[2].set_title(f"Fig. 12: every car of the {longest}-car train, steady state")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+    _grid_and_legend(axes, fontsize=8)
     save(fig, "fig10_12_cars_100ms.png")
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 8), sharex=True)
@@ -1368,9 +1369,7 @@ def write_figures(out_dir: Path, result: dict[str, Any], grid: StudyGrid) -> lis
     axes[1].set_ylabel("steady peak-to-peak body acc. [g]")
     axes[1].set_title("Fig. 13: steady peak-to-peak car-body acceleration (dashed: mean over the cars)")
     axes[1].set_xlabel("speed [m/s]")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+    _grid_and_legend(axes, fontsize=8)
     save(fig, "fig11_13_cars_speed.png")
 
     inter = result["intercar"]
@@ -1385,9 +1384,7 @@ def write_figures(out_dir: Path, result: dict[str, Any], grid: StudyGrid) -> lis
     axes[0].set_ylabel("front car [g]")
     axes[1].set_ylabel("rear car [g]")
     axes[1].set_xlabel("time since the front magnet reached the first span [s]")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+    _grid_and_legend(axes, fontsize=7)
     save(fig, "fig14_intercar_stiffness.png")
 
     # Figs. 15-17

@@ -26,11 +26,11 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-for pkg in ("maglev_sim", "maglev_control", "maglev_analysis", "maglev_bringup"):
-    src = ROOT / "ros2_ws" / "src" / pkg
-    if src.is_dir() and str(src) not in sys.path:
-        sys.path.insert(0, str(src))
+if str(Path(__file__).resolve().parent) not in sys.path:   # a test loading this file by its path
+    sys.path.append(str(Path(__file__).resolve().parent))
+import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: scripts/_checkout.py)
+
+ROOT = _checkout.ROOT
 
 import numpy as np  # noqa: E402
 

@@ -62,12 +62,11 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-ROOT = Path(__file__).resolve().parent.parent
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # tiny matrices per step: no BLAS threads (docs/conventions.md)
-for pkg in ("maglev_sim", "maglev_control", "maglev_analysis", "maglev_bringup"):
-    src = ROOT / "ros2_ws" / "src" / pkg
-    if src.is_dir() and str(src) not in sys.path:
-        sys.path.insert(0, str(src))
+if str(Path(__file__).resolve().parent) not in sys.path:   # a test loading this file by its path
+    sys.path.append(str(Path(__file__).resolve().parent))
+import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: scripts/_checkout.py)
+
+ROOT = _checkout.ROOT
 
 from maglev_bringup.graph_config import RunConfig  # noqa: E402
 from maglev_bringup.graph_runner import GraphRunError, run_graph  # noqa: E402

@@ -29,13 +29,11 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-os.environ.setdefault("MPLBACKEND", "Agg")
-for _pkg in ("maglev_sim", "maglev_control", "maglev_analysis", "maglev_bringup"):
-    _src = ROOT / "ros2_ws" / "src" / _pkg
-    if _src.is_dir() and str(_src) not in sys.path:
-        sys.path.append(str(_src))
+if str(Path(__file__).resolve().parent) not in sys.path:   # a test loading this file by its path
+    sys.path.append(str(Path(__file__).resolve().parent))
+import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: scripts/_checkout.py)
+
+ROOT = _checkout.ROOT
 
 ROUGH = {"scenario": "roughness", "duration": 30.0}
 CROSSING = {"scenario": "crossing", "guideway": "single_span", "coupling": "coupled", "spans": 4, "speed": 100.0}

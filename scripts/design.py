@@ -31,18 +31,14 @@ we can cite (docs/design-toolkit.md).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-for pkg in ("maglev_sim", "maglev_control", "maglev_analysis", "maglev_bringup"):  # run from a checkout without colcon/PYTHONPATH
-    p = str(ROOT / "ros2_ws" / "src" / pkg)
-    if p not in sys.path:
-        sys.path.insert(0, p)
-os.environ.setdefault("MPLBACKEND", "Agg")
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+if str(Path(__file__).resolve().parent) not in sys.path:   # a test loading this file by its path
+    sys.path.append(str(Path(__file__).resolve().parent))
+import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: scripts/_checkout.py)
+
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -23,7 +23,9 @@ import os
 import sys
 from pathlib import Path
 
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+if str(Path(__file__).resolve().parent) not in sys.path:   # a test loading this file by its path
+    sys.path.append(str(Path(__file__).resolve().parent))
+import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: scripts/_checkout.py)
 
 
 def main(argv: list[str] | None = None) -> int:

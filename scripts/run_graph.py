@@ -25,21 +25,14 @@ Flags given on the command line override the file. Run inside the project enviro
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # tiny matrices per step: no BLAS threads (docs/conventions.md)
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+if str(Path(__file__).resolve().parent) not in sys.path:   # a test loading this file by its path
+    sys.path.append(str(Path(__file__).resolve().parent))
+import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: scripts/_checkout.py)
 
-
-def _use_source_tree() -> None:
-    """Run from a checkout too: put the packages of ros2_ws/src on the path if not installed."""
-    for pkg in ("maglev_sim", "maglev_control", "maglev_analysis", "maglev_bringup"):
-        src = ROOT / "ros2_ws" / "src" / pkg
-        if src.is_dir() and str(src) not in sys.path:
-            sys.path.append(str(src))
+ROOT = _checkout.ROOT
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -55,7 +48,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    _use_source_tree()
     args = build_parser().parse_args(argv)
     from maglev_bringup.cli import run_and_report
 

@@ -17,16 +17,14 @@ arrays in memory (no bag), call ``maglev_bringup.simulate.simulate(cfg)`` from P
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # tiny matrices per step: no BLAS threads (docs/conventions.md)
-for pkg in ("maglev_sim", "maglev_control", "maglev_analysis", "maglev_bringup"):
-    src = ROOT / "ros2_ws" / "src" / pkg
-    if src.is_dir() and str(src) not in sys.path:
-        sys.path.append(str(src))
+if str(Path(__file__).resolve().parent) not in sys.path:   # a test loading this file by its path
+    sys.path.append(str(Path(__file__).resolve().parent))
+import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: scripts/_checkout.py)
+
+ROOT = _checkout.ROOT
 
 
 def build_parser() -> argparse.ArgumentParser:

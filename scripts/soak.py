@@ -32,13 +32,11 @@ import threading
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-for pkg in ("maglev_sim", "maglev_control", "maglev_analysis", "maglev_bringup"):
-    src = ROOT / "ros2_ws" / "src" / pkg
-    if src.is_dir() and str(src) not in sys.path:
-        sys.path.append(str(src))
+if str(Path(__file__).resolve().parent) not in sys.path:   # a test loading this file by its path
+    sys.path.append(str(Path(__file__).resolve().parent))
+import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: scripts/_checkout.py)
+
+ROOT = _checkout.ROOT
 
 SENSOR_FAULTS = [
     lambda r: {"kind": "sensor_bias", "channel": "air_gap", "value": r.uniform(-2e-4, 2e-4)},

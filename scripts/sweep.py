@@ -32,19 +32,15 @@ multi-machine clusters.
 from __future__ import annotations
 
 import argparse
-import os
 import signal
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # tiny matrices per step: no BLAS threads (docs/conventions.md)
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-os.environ.setdefault("MPLBACKEND", "Agg")
-for _pkg in ("maglev_sim", "maglev_control", "maglev_analysis", "maglev_bringup"):
-    _src = ROOT / "ros2_ws" / "src" / _pkg
-    if _src.is_dir() and str(_src) not in sys.path:
-        sys.path.append(str(_src))
+if str(Path(__file__).resolve().parent) not in sys.path:   # a test loading this file by its path
+    sys.path.append(str(Path(__file__).resolve().parent))
+import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: scripts/_checkout.py)
+
+ROOT = _checkout.ROOT
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -256,9 +256,8 @@ class RunConfig:
         if round(self.duration * self.control_rate) < 1:
             raise ParameterError(f"duration = {self.duration!r} s: expected at least one control period "
                                  f"({self.control_period:g} s at control_rate = {self.control_rate:g} Hz)")
-        if self.realtime_priority > 99:
-            raise ParameterError(f"realtime_priority = {self.realtime_priority!r}: expected 0 (normal scheduling) or "
-                                 "a SCHED_FIFO priority 1..99")
+        from .realtime_priority import check_priority
+        check_priority(self.realtime_priority)
         if self.foxglove_port > 65535:
             raise ParameterError(f"foxglove_port = {self.foxglove_port!r}: expected a TCP port 0..65535 "
                                  "(0: any free port)")

@@ -9,6 +9,7 @@ RLIMIT_RTPRIO >= N (``ulimit -r``) is needed.
 """
 from __future__ import annotations
 
+import functools
 import shutil
 import subprocess
 
@@ -17,17 +18,30 @@ from maglev_sim.parameters import ParameterError
 MAX_PRIORITY = 99
 
 
+def check_priority(priority: int) -> int:
+    """``priority`` if it is 0 (normal scheduling) or a SCHED_FIFO priority 1..99, else ParameterError."""
+    if isinstance(priority, bool) or not isinstance(priority, int) or not 0 <= priority <= MAX_PRIORITY:
+        raise ParameterError(f"realtime_priority = {priority!r}: expected 0 (normal scheduling) or a SCHED_FIFO "
+                             f"priority 1..{MAX_PRIORITY}")
+    return priority
+
+
 def fifo_prefix(priority: int) -> list[str]:
     """The command prefix that runs a process under SCHED_FIFO ``priority`` ([] for 0).
+
+    Whether the OS allows it is asked once per priority and process (it does not change
+    while the process runs).
 
     Raises:
         ParameterError: the priority is out of 0..99, chrt is missing, or the OS refuses it.
     """
-    if isinstance(priority, bool) or not isinstance(priority, int) or not 0 <= priority <= MAX_PRIORITY:
-        raise ParameterError(f"realtime_priority = {priority!r}: expected 0 (normal scheduling) or a SCHED_FIFO "
-                             f"priority 1..{MAX_PRIORITY}")
-    if priority == 0:
+    if check_priority(priority) == 0:
         return []
+    return list(_allowed_prefix(priority))
+
+
+@functools.lru_cache(maxsize=None)
+def _allowed_prefix(priority: int) -> tuple[str, ...]:
     chrt = shutil.which("chrt")
     if chrt is None:
         raise ParameterError(f"realtime_priority = {priority}: needs the 'chrt' program (util-linux), not found "
@@ -37,4 +51,4 @@ def fifo_prefix(priority: int) -> list[str]:
         raise ParameterError(f"realtime_priority = {priority}: this user may not use SCHED_FIFO "
                              f"({probe.stderr.strip() or 'chrt failed'}); run as root, grant CAP_SYS_NICE or raise "
                              "RLIMIT_RTPRIO (ulimit -r), or use realtime_priority: 0")
-    return [chrt, "--fifo", str(priority)]
+    return (chrt, "--fifo", str(priority))

@@ -109,7 +109,7 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
               parameters: dict[str, dict[str, Any]] | None, fast: bool) -> SimulationResult:
     params = parameters or node_parameters(cfg, expect_recorder=False)
     setup = make_setup(plant_values(params))
-    writer = _BagOut(bag, setup.run_config_fields(), params) if bag is not None else None
+    writer = _BagOut(bag, setup.run_config_fields(), params, setup.values["clock_every"]) if bag is not None else None
     loop = build_loop(setup, on_event=writer.event if writer else None, clock=_nan_clock)
     if writer:
         loop.published = writer.published  # run_finished names what the bag holds
@@ -204,7 +204,8 @@ def simulate_run(cfg: RunConfig, run_dir: Path, progress: Callable[[int, int], N
 class _BagOut:
     """The graph's topics, serialised with rosbags, into a SafeBagWriter (recorder layout)."""
 
-    def __init__(self, path: Path, plant_fields: dict[str, Any], params: dict[str, dict[str, Any]]) -> None:
+    def __init__(self, path: Path, plant_fields: dict[str, Any], params: dict[str, dict[str, Any]],
+                 clock_every: int) -> None:
         from maglev_sim.msg_types import maglev_typestore
         from maglev_sim.recording import SafeBagWriter
 
@@ -219,7 +220,7 @@ class _BagOut:
         self.writer = SafeBagWriter(path, topics.TOPIC_TYPES, self.store)
         self.published = {topics.SENSORS: 0, topics.STATE: 0, topics.LOOP_STATUS: 0}
         self.guideway = plant_fields["guideway"]
-        self.clock_every = int(flatten(params[NODE_NAMES["plant"]]["ros__parameters"])["clock_every"])
+        self.clock_every = clock_every   # /clock on every clock_every-th sample, as the plant node
         if self.guideway["kind"] != "rigid":
             self.published[topics.GUIDEWAY] = 0
         cfg = json.loads(params[NODE_NAMES["plant"]]["ros__parameters"]["run_config"])

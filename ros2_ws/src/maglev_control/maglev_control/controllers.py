@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from maglev_sim.constants import NOMINAL_AIR_GAP
+from maglev_sim.finite import all_finite
 from maglev_sim.parameters import ParameterError, PrimaryControlParameters, SecondaryControlParameters
 
 from .estimators import PositionEstimator, VelocityIntegrator
@@ -28,7 +29,7 @@ def check_channel(name: str, values, expected_len: int) -> np.ndarray:
     arr = np.asarray(values, dtype=float)
     if arr.shape != (expected_len,):
         raise SensorSampleError(f"{name}: expected {expected_len} value(s), got {arr.size}")
-    if not np.isfinite(arr).all():
+    if not all_finite(arr):
         raise SensorSampleError(f"{name}: contains NaN/Inf: {arr.tolist()}")
     return arr
 

@@ -25,6 +25,7 @@ from scipy.linalg import expm
 from .actuators import PrimaryActuator, PrimaryActuatorConfig, SecondaryActuator, SecondaryActuatorConfig
 from .consist import Consist
 from .constants import NOMINAL_AIR_GAP
+from .finite import all_finite
 from .guideway_coupling import FlexibleGuideway
 from .guideway_inputs import GuidewayInput
 from .parameters import ParameterError, VehicleParameters
@@ -349,7 +350,7 @@ class Plant:
         self.f_s_cmd = self._check_command("secondary", f_s_command)
         t0 = self.time
         f = np.concatenate([self.f_p_cmd, self.f_s_cmd])
-        if not np.isfinite(f).all():
+        if not all_finite(f):
             # an actuator model would hide a NaN in its state (e.g. the ER damper's clipping)
             raise FloatingPointError(
                 f"non-finite force command while advancing to step {self.step_index + 1} "
@@ -378,7 +379,7 @@ class Plant:
                 u = np.concatenate([y_i, self.f_p, self.f_s])
                 self.x = self._ad @ self.x + self._bd @ u
         self._f_last = f if self.ideal else np.concatenate([self.f_p, self.f_s])
-        if not np.isfinite(self.x).all():
+        if not all_finite(self.x):
             raise FloatingPointError(
                 f"plant state is not finite at step {self.step_index + 1} (t = {t0 + self.period:.6f} s): "
                 f"x = {self.x.ravel().tolist()}, last forces f_p = {self.f_p.tolist()}, f_s = {self.f_s.tolist()}")

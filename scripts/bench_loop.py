@@ -37,7 +37,8 @@ Measurements (each repeated ``--repeat`` times, interleaved; medians reported):
                     types under EventsExecutor, 3 processes and 1 (maglev_bringup.floor_loop);
                     the table gives each graph row as a fraction of the floor of its kind
   levers            (only with --only ...,levers) the recorder rows again with /clock every
-                    step (clock_every 1, as before issue 12) and with SCHED_FIFO 50
+                    step (clock_every 1, as before issue 12), with a state / loop-status
+                    message per step (batch_steps 1) and with SCHED_FIFO 50
                     (realtime_priority), and real time at 800 Hz / 1 kHz with SCHED_FIFO
 
 Targets (issue 12): lockstep one process per node with the recorder >= 2x baseline;
@@ -451,6 +452,8 @@ def print_report(res: dict[str, Any]) -> None:
               "lockstep_sp_rec": "lockstep, --single-process, recorder",
               "lockstep_mp_rec_clock1": "  the same, 5 proc, /clock every step",
               "lockstep_sp_rec_clock1": "  the same, 1 proc, /clock every step",
+              "lockstep_mp_rec_batch1": "  the same, 5 proc, state/status every step",
+              "lockstep_sp_rec_batch1": "  the same, 1 proc, state/status every step",
               "lockstep_mp_rec_fifo": "  the same, 5 proc, SCHED_FIFO 50",
               "realtime_500": "real time 500 Hz, 5 proc + recorder",
               "realtime_800": "real time 800 Hz, 5 proc + recorder",
@@ -596,6 +599,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = RunConfig(duration=args.steps * period, record=True)
         plan.append(("lockstep_mp_rec_clock1", lambda d, c=cfg.replace(clock_every=1): run_project(c, False, d, workdir)))
         plan.append(("lockstep_sp_rec_clock1", lambda d, c=cfg.replace(clock_every=1): run_project(c, True, d, workdir)))
+        plan.append(("lockstep_mp_rec_batch1", lambda d, c=cfg.replace(batch_steps=1): run_project(c, False, d, workdir)))
+        plan.append(("lockstep_sp_rec_batch1", lambda d, c=cfg.replace(batch_steps=1): run_project(c, True, d, workdir)))
         plan.append(("lockstep_mp_rec_fifo",
                      lambda d, c=cfg.replace(realtime_priority=50): run_project(c, False, d, workdir)))
         for rate in (800, 1000):

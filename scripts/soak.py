@@ -9,8 +9,9 @@ or left behind.
 Each run: the default design on a roughness or step input, lockstep, one process per node
 with the recorder, 2-6 random faults (sensor, actuator and message faults; a controller
 killed and restarted in some runs). After each run it checks:
-  - every step is accounted for in the bag: /maglev/state and /maglev/loop_status have one
-    message per step, and per actuator accepted + fallback_steps = steps (summary.json);
+  - every step is accounted for in the bag: /maglev/state and /maglev/loop_status (read back
+    from their batches) have one row per step, and per actuator accepted + fallback_steps =
+    steps (summary.json);
   - every process of the run exited (no process whose command line names the run's
     params.yaml is left);
   - no Fast DDS shared-memory file was left behind in /dev/shm by the run (files the run's
@@ -167,7 +168,7 @@ def check_run(result, cfg, marker: str, shm_held: set[str], shm_before: set[str]
     for topic in ("/maglev/state", "/maglev/loop_status"):
         got = len(bag.topic(topic)) if bag.topic(topic) is not None else 0
         if got != steps:
-            problems.append(f"{topic}: {got} message(s) in the bag for {steps} steps")
+            problems.append(f"{topic}: {got} row(s) in the bag (batches read back per step) for {steps} steps")
     if not bag.complete:
         problems.append("the bag is not complete (an MCAP file cut short)")
     time.sleep(0.5)

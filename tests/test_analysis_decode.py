@@ -30,9 +30,9 @@ def run_dirs(tmp_path_factory) -> dict[str, Path]:
     events = [(0.2, 1, "command_rejected", "length 2, expected 1"), (0.9, 2, "fallback_passive", "timeout")]
     status = {"primary": (np.arange(N) % 97 == 0).astype(np.uint8), "secondary": np.zeros(N, np.uint8)}
     out = {}
-    for name, compress in (("plain", False), ("zstd", True)):
+    for name, compress, batch in (("plain", False, 64), ("zstd", True, 64), ("per_step", False, 0)):
         out[name] = write_synthetic_run(base / name, default_run_config(), t, s, events=events,
-                                        statuses=status, frame_id="car0", compress=compress)
+                                        statuses=status, frame_id="car0", compress=compress, batch_steps=batch)
     return out
 
 
@@ -67,9 +67,31 @@ def test_bulk_decoder_equals_rosbags(run_dirs, name):
     assert bulk.warnings == []
 
 
+def test_batched_and_per_step_bags_read_the_same(run_dirs):
+    """A bag with the ground truth and loop status in batches (64 steps per message, the last
+    one partial: 1500 = 23 x 64 + 28) reads as the same per-step arrays, dtypes and times as a
+    bag with one PlantState / LoopStatus per step (decoded by the bulk CDR decoder)."""
+    batched, per_step = read_bag(run_dirs["plain"]), read_bag(run_dirs["per_step"])
+    assert "/maglev/state_batch" not in batched.topics and "/maglev/loop_status_batch" not in batched.topics
+    for topic in ("/maglev/state", "/maglev/loop_status"):
+        a, b = batched.topics[topic], per_step.topics[topic]
+        assert len(a) == len(b) == N and a.msgtype == b.msgtype
+        assert np.array_equal(a.log_time, b.log_time), topic
+        assert set(a.fields) == set(b.fields), (topic, set(a.fields) ^ set(b.fields))
+        for name in a.fields:
+            x, y = a.fields[name], b.fields[name]
+            assert x.dtype == y.dtype and x.shape == y.shape, (topic, name, x.dtype, y.dtype, x.shape, y.shape)
+            assert np.array_equal(x, y), (topic, name)
+    scan = scan_mcap(next(run_dirs["plain"].glob("*.mcap")))
+    counts = {ch.topic: len(scan.positions.get(cid, [])) for cid, ch in scan.channels.items()}
+    assert counts["/maglev/state_batch"] == counts["/maglev/loop_status_batch"] == 24
+    assert "/maglev/state" not in counts
+    assert batched.warnings == [] and per_step.warnings == []
+
+
 def test_bulk_decoder_against_rosbags_deserialize_per_message(run_dirs):
     """The decoded arrays equal rosbags' deserialisation of each message."""
-    scan = scan_mcap(next(run_dirs["plain"].glob("*.mcap")))
+    scan = scan_mcap(next(run_dirs["per_step"].glob("*.mcap")))   # one LoopStatus per step
     store = maglev_typestore()
     cid = next(c for c, ch in scan.channels.items() if ch.topic == "/maglev/loop_status")
     dec = decode_messages(scan, cid, store, "maglev_msgs/msg/LoopStatus")
@@ -234,3 +256,26 @@ def test_foreign_and_corrupt_files(tmp_path):
     junk.write_bytes(b"\x89MCAP0\r\n" + bytes(range(256)) * 4)
     with pytest.raises(BagError, match="junk.mcap"):
         read_bag(junk)
+
+
+def test_unbatch_bag_writes_the_per_step_messages_byte_for_byte(run_dirs, tmp_path):
+    """scripts/unbatch_bag.py: the batched bag's copy holds the same per-step PlantState /
+    LoopStatus bytes as the bag written one message per step, and every other topic as it was."""
+    import importlib.util
+
+    from maglev_analysis.bag_reader import raw_messages
+
+    spec = importlib.util.spec_from_file_location("unbatch_bag", Path(__file__).parents[1] / "scripts" / "unbatch_bag.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    out = tmp_path / "copy"
+    assert script.main([str(run_dirs["plain"]), str(out)]) == 0
+    assert script.main([str(run_dirs["plain"]), str(out)]) == 2          # exists: not overwritten
+    assert script.main([str(tmp_path / "nothing"), str(tmp_path / "x")]) == 2
+    copy, _ = raw_messages(out)
+    want, _ = raw_messages(run_dirs["per_step"])
+    assert {m.topic for m in copy} == {m.topic for m in want}
+    for topic in ("/maglev/state", "/maglev/loop_status", "/maglev/sensors", "/maglev/events"):
+        a = [(m.log_time, m.data) for m in copy if m.topic == topic]
+        b = [(m.log_time, m.data) for m in want if m.topic == topic]
+        assert len(a) == len(b) > 0 and a == b, topic

@@ -456,7 +456,6 @@ def test_duplicate_and_past_commands_never_change_a_step(ros_domain: int, tmp_pa
     tests/test_plant_node.py::test_malformed_commands_are_rejected_counted_and_the_run_goes_on.)"""
     import json
 
-    from maglev_msgs.msg import PlantState
     from maglev_sim import topics
     from maglev_sim.plant_node import PlantNode
     from node_harness import FakeControllers, RosSession, zero_answer
@@ -478,7 +477,7 @@ def test_duplicate_and_past_commands_never_change_a_step(ros_domain: int, tmp_pa
     with RosSession(params) as s:
         plant = PlantNode()
         probe = FakeControllers(answer)
-        states = probe.listen(topics.STATE, PlantState)
+        states = probe.listen_rows(topics.STATE)
         s.add(probe)
         s.add(plant)
         assert s.spin_until(plant.done.done, timeout=30.0)

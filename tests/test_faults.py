@@ -214,7 +214,7 @@ def test_a_killed_recorder_is_restarted_into_a_second_bag(ros_domain: int, tmp_p
     """The recorder SIGKILLed at step 2500 (after at least two of its 1 s flushes at this
     loop's speed) and restarted at 2520 (the plant holds that step until the new recorder is
     ready): bag/ keeps what it had flushed (a truncated MCAP the analysis reads), bag_1/ has
-    every step from 2520 on; between them one clean gap."""
+    every step from 2520 on (the state from the batch that holds it); between them one clean gap."""
     cfg = RunConfig(**BASE, duration=3.5, faults=[{"kind": "recorder_restart", "start": 2500, "end": 2520}])
     result = run_graph(cfg, tmp_path / "r", domain_id=ros_domain, quiet=True)
     assert result.summary["steps"] == 3500
@@ -223,7 +223,9 @@ def test_a_killed_recorder_is_restarted_into_a_second_bag(ros_domain: int, tmp_p
     s1, s2 = first.topic("/maglev/state")["step"], second.topic("/maglev/state")["step"]
     assert np.all(np.diff(s1) == 1) and np.all(np.diff(s2) == 1)       # each part without holes
     assert s1[0] == 1 and s2[-1] == 3500                               # the start and the end are there
-    assert 1 <= s1[-1] <= 2500 and s2[0] == 2521                      # one gap, around the fault
+    # one gap, around the fault; the state travels in batches of 50 steps (the rows of steps
+    # 2500-2549, states 2501-2550, were sent at step 2549, after the new recorder joined)
+    assert 1 <= s1[-1] <= 2500 and s2[0] == 2501
     assert len(second.topic("/maglev/primary/command")) == 3500 - 2520   # its commands too
     # the first part lost at most the last flush period (1 s of wall time) before the kill
     assert s1[-1] > 0

@@ -28,7 +28,8 @@ pytest.importorskip("foxglove")
 
 from maglev_analysis.bag_reader import raw_messages  # noqa: E402
 from maglev_analysis.foxglove_bridge import (BridgeError, FoxgloveServer, bag_messages, message_step,  # noqa: E402
-                                             play_bag, probe_address, project_schemas)
+                                             StepRows, VIEW_TOPIC_TYPES, play_bag, probe_address,
+                                             project_schemas)
 from maglev_analysis.viewer_layouts import foxglove_layout, foxglove_paths, foxglove_x_paths  # noqa: E402
 from maglev_bringup.graph_config import RunConfig  # noqa: E402
 from maglev_sim import topics  # noqa: E402
@@ -342,7 +343,7 @@ def test_live_graph_to_a_websocket_client_matches_the_bag(tmp_path: Path) -> Non
     assert info["op"] == "serverInfo" and info["name"] == "maglev-sim"
     assert seen["subprotocol"] in SUBPROTOCOLS
     chans = seen["channels"]
-    assert {c["topic"]: c["schemaName"] for c in chans.values()} == topics.TOPIC_TYPES
+    assert {c["topic"]: c["schemaName"] for c in chans.values()} == VIEW_TOPIC_TYPES   # + the batches' rows
     store = typestore_from_advertised(chans)
     frames = seen["frames"]
     assert {t for t, _, _ in frames} == set(WATCHED), "only the subscribed topics arrive"
@@ -350,14 +351,19 @@ def test_live_graph_to_a_websocket_client_matches_the_bag(tmp_path: Path) -> Non
     # decoded with rosbags from the advertised schemas: equal to the bag of the same run
     run_a = _run_dir(tmp_path, "a")
     bag = {}
-    for m in raw_messages(run_a / "bag", topics=list(WATCHED))[0]:
-        bag[(m.topic, store.deserialize_cdr(m.data, m.msgtype).step)] = (m.log_time, m.data)
+    rows = StepRows()
+    for m in raw_messages(run_a / "bag", topics=[topics.SENSORS, topics.STATE_BATCH])[0]:
+        if m.topic == topics.STATE_BATCH:   # the bag has the batches; the client got their rows
+            for t, data in rows.rows(m.topic, m.data):
+                bag[(topics.STATE, store.deserialize_cdr(data, "maglev_msgs/msg/PlantState").step)] = (t, data)
+        else:
+            bag[(m.topic, store.deserialize_cdr(m.data, m.msgtype).step)] = (m.log_time, m.data)
     got = {t: 0 for t in WATCHED}
     for topic, log_time, payload in frames:
-        msg = store.deserialize_cdr(payload, topics.TOPIC_TYPES[topic])
+        msg = store.deserialize_cdr(payload, VIEW_TOPIC_TYPES[topic])
         bag_time, bag_data = bag[(topic, msg.step)]
         assert log_time == bag_time, "the message's own time (header stamp), as in the bag"
-        ref = store.deserialize_cdr(bag_data, topics.TOPIC_TYPES[topic])
+        ref = store.deserialize_cdr(bag_data, VIEW_TOPIC_TYPES[topic])
         for f, v in values(msg, SENSOR_FIELDS if topic == topics.SENSORS else STATE_FIELDS).items():
             np.testing.assert_array_equal(v, np.asarray(getattr(ref, f), dtype=float), err_msg=f"{topic}.{f}")
         assert len(msg.primary_displacement if topic == topics.STATE else msg.air_gap) == 4   # 2 x 2

@@ -1,7 +1,10 @@
-"""The loop-speed options of issue 12: /clock at a lower rate, SCHED_FIFO for the loop.
+"""The loop-speed options of issue 12: /clock at a lower rate, ground truth and loop status in
+batches, SCHED_FIFO for the loop.
 
 ``clock_every``: the plant publishes /clock on every N-th step only (tools read it; the
 lockstep handshake keys on the step index). The numeric path writes the same bag layout.
+``batch_steps``: one PlantStateBatch / LoopStatusBatch per K steps (and the rest at the end);
+the bag reads back the same per-step arrays whatever K.
 ``realtime_priority``: the graph runner starts the loop's processes under ``chrt --fifo``;
 a priority out of range or one the OS refuses is a clear error before anything starts.
 """
@@ -11,6 +14,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from maglev_bringup.graph_config import RunConfig
@@ -32,6 +36,30 @@ def test_numeric_bag_has_clock_on_every_nth_step(every: int, tmp_path) -> None:
                 steps.append(round(message.log_time / 1e6))   # stamped with the step's time (1 ms period)
     assert res.summary["steps"] == 100
     assert steps == list(range(0, 100, every))
+
+
+def test_numeric_bags_with_any_batch_size_read_back_the_same_steps(tmp_path) -> None:
+    """K = 1, 7 and 50 over 100 steps: ceil(100 / K) batch messages of each kind, the last one
+    partial, and read_bag gives identical per-step /maglev/state and /maglev/loop_status."""
+    from maglev_analysis import read_bag
+    from maglev_analysis.mcap_scan import scan_mcap
+
+    got = {}
+    for k in (1, 7, 50):
+        res = simulate_run(RunConfig(scenario="step", duration=0.1, batch_steps=k), tmp_path / f"k{k}")
+        scan = scan_mcap(next(res.bag_path.glob("*.mcap")))
+        counts = {ch.topic: len(scan.positions.get(cid, [])) for cid, ch in scan.channels.items()}
+        assert counts["/maglev/state_batch"] == counts["/maglev/loop_status_batch"] == -(-100 // k), counts
+        assert res.summary["published"]["/maglev/state_batch"] == -(-100 // k)
+        got[k] = read_bag(res.bag_path)
+    for topic in ("/maglev/state", "/maglev/loop_status"):
+        ref = got[1].topics[topic]
+        assert ref["step"].tolist() == list(range(1, 101) if topic == "/maglev/state" else range(100))
+        for k in (7, 50):
+            other = got[k].topics[topic]
+            assert other.log_time.tolist() == ref.log_time.tolist()
+            for name, col in ref.fields.items():
+                np.testing.assert_array_equal(other[name], col, err_msg=f"{topic}.{name} K={k}")
 
 
 def test_graph_publishes_clock_on_every_tenth_step_by_default(ros_domain: int, tmp_path) -> None:

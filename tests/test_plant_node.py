@@ -18,7 +18,7 @@ import control
 import numpy as np
 import pytest
 
-from maglev_msgs.msg import LoopStatus, PlantState, RunEvent
+from maglev_msgs.msg import LoopStatus, RunEvent
 from maglev_sim import topics
 from maglev_sim.parameters import load_study_parameters
 from maglev_sim.plant_node import PlantNode
@@ -49,9 +49,9 @@ def run_plant(params: dict, answer=zero_answer, timeout: float = 30.0, on_sensor
         plant = PlantNode()
         probe = FakeControllers(answer if on_sensors is None else
                                 (lambda msg: (on_sensors(probe, msg), answer(msg))[1]))
-        for topic, typ in ((topics.STATE, PlantState), (topics.LOOP_STATUS, LoopStatus),
-                           (topics.EVENTS, RunEvent)):
-            probe.listen(topic, typ)
+        probe.listen_rows(topics.STATE)
+        probe.listen_rows(topics.LOOP_STATUS)
+        probe.listen(topics.EVENTS, RunEvent)
         s.add(probe)
         s.add(plant)
         t0 = time.monotonic()
@@ -75,7 +75,7 @@ def by_step(messages) -> dict[int, object]:
 def test_zero_force_step_matches_passive_model(ros_domain: int, tmp_path: Path) -> None:
     period, start, amp, duration, g0 = 1.0e-3, 0.1, 1.0e-3, 0.5, 0.010
     probe, summary, _ = run_plant(plant_params(
-        tmp_path, duration=duration, control_period=period, substeps=10, nominal_air_gap=g0,
+        tmp_path, duration=duration, control_period=period, substeps=10, nominal_air_gap=g0, batch_steps=7,
         **{"scenario.kind": "step", "scenario.amplitude": amp, "scenario.start_time": start,
            "sensors.accelerometer": "mean"}))
     n = int(round(duration / period))
@@ -134,7 +134,8 @@ def test_zero_force_step_matches_passive_model(ros_domain: int, tmp_path: Path) 
     for name in ("primary", "secondary"):
         c = summary["commands"][name]
         assert c["accepted"] == n and c["rejected"] == 0 and c["fallback_steps"] == 0 and c["deaths"] == 0
-    assert summary["published"][topics.SENSORS] == n and summary["published"][topics.STATE] == n
+    assert summary["published"][topics.SENSORS] == n and summary["published"][topics.STATE_BATCH] == -(-n // 7)
+    assert summary["published"][topics.LOOP_STATUS_BATCH] == -(-n // 7)   # 71 of 7 rows, the last of 3
 
 
 def test_malformed_commands_are_rejected_counted_and_the_run_goes_on(ros_domain: int, tmp_path: Path) -> None:

@@ -16,7 +16,7 @@ import yaml
 from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader
 
-from maglev_msgs.msg import PlantState, RunEvent, SuspensionSensors
+from maglev_msgs.msg import PlantStateBatch, RunEvent, SuspensionSensors
 from maglev_sim import topics
 from maglev_analysis import BagError, read_bag
 from maglev_sim.msg_types import maglev_typestore
@@ -31,19 +31,27 @@ def sensor_msg(k: int) -> SuspensionSensors:
     return sensors(k, T0 + k * 1e-3, [0.01 + 1e-6 * k], [0.5 * k], [-0.25 * k, 3.0], [1e-4 * k])
 
 
-def state_msg(k: int) -> PlantState:
-    m = PlantState(step=k)
-    m.header.stamp = stamp(T0 + k * 1e-3)
-    m.guideway_displacement = [1e-3 * k]
-    m.guideway_velocity = [-1e-3 * k]
-    m.primary_displacement = [1e-6 * k]
-    m.primary_velocity = [2e-6 * k]
-    m.secondary_displacement = [3e-6 * k]
-    m.secondary_velocity = [4e-6 * k]
-    m.primary_force_command = [10.0 * k]
-    m.primary_force = [11.0 * k]
-    m.secondary_force_command = [-12.0 * k]
-    m.secondary_force = [-13.0 * k, 0.5]
+STATE_FIELDS = ("guideway_displacement", "guideway_velocity", "primary_displacement", "primary_velocity",
+                "secondary_displacement", "secondary_velocity", "primary_force_command", "primary_force",
+                "secondary_force_command", "secondary_force")
+
+
+def state_row(k: int) -> dict[str, list[float]]:
+    """The ground truth of step k as the test publishes it: 1 magnet, 1 car, 2 links."""
+    values = ([1e-3 * k], [-1e-3 * k], [1e-6 * k], [2e-6 * k], [3e-6 * k], [4e-6 * k], [10.0 * k], [11.0 * k],
+              [-12.0 * k, 0.25], [-13.0 * k, 0.5])
+    return dict(zip(STATE_FIELDS, values))
+
+
+def state_batch(ks: list[int]) -> PlantStateBatch:
+    """The rows of steps ``ks`` in one PlantStateBatch (the plant's format)."""
+    m = PlantStateBatch(n_magnets=1, n_cars=1, n_links=2)
+    m.header.stamp = stamp(T0 + ks[-1] * 1e-3)
+    m.step = ks
+    m.stamp_sec = [stamp(T0 + k * 1e-3).sec for k in ks]
+    m.stamp_nanosec = [stamp(T0 + k * 1e-3).nanosec for k in ks]
+    for f in STATE_FIELDS:
+        setattr(m, f, [v for k in ks for v in state_row(k)[f]])
     return m
 
 
@@ -55,10 +63,10 @@ def event_msg(k: int, code: str, detail: str) -> RunEvent:
 
 def start_probe(s: RosSession, n_recorders: int = 1, timeout: float = 40.0) -> Probe:
     probe = s.add(Probe())
-    for topic, typ in ((topics.SENSORS, SuspensionSensors), (topics.STATE, PlantState),
+    for topic, typ in ((topics.SENSORS, SuspensionSensors), (topics.STATE_BATCH, PlantStateBatch),
                        (topics.EVENTS, RunEvent)):
         probe.publisher(topic, typ)
-    assert s.spin_until(lambda: probe.matched(pubs=[topics.SENSORS, topics.STATE, topics.EVENTS],
+    assert s.spin_until(lambda: probe.matched(pubs=[topics.SENSORS, topics.STATE_BATCH, topics.EVENTS],
                                               n=n_recorders), timeout=timeout), \
         "recorder did not subscribe to the test topics"
     return probe
@@ -102,8 +110,8 @@ def test_sigint_closes_a_bag_rosbags_reads_with_every_message(ros_domain: int, t
         probe = start_probe(s)
         for k in range(n_s):
             probe.pubs[topics.SENSORS].publish(sensor_msg(k))
-        for k in range(n_p):
-            probe.pubs[topics.STATE].publish(state_msg(k))
+        for k0 in range(0, n_p, 3):   # 10 batches of 3 steps
+            probe.pubs[topics.STATE_BATCH].publish(state_batch(list(range(k0, k0 + 3))))
         for e in events:
             probe.pubs[topics.EVENTS].publish(e)
         wait_readable(s, bag, {topics.SENSORS: n_s, topics.STATE: n_p, topics.EVENTS: len(events)})
@@ -115,7 +123,7 @@ def test_sigint_closes_a_bag_rosbags_reads_with_every_message(ros_domain: int, t
     meta = yaml.safe_load((bag / "metadata.yaml").read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
     assert meta["storage_identifier"] == "mcap" and meta["relative_file_paths"] == ["bag_0.mcap"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
-    assert counts[topics.SENSORS] == n_s and counts[topics.STATE] == n_p and counts[topics.EVENTS] == 3
+    assert counts[topics.SENSORS] == n_s and counts[topics.STATE_BATCH] == n_p // 3 and counts[topics.EVENTS] == 3
     assert set(counts) == set(topics.TOPIC_TYPES)       # every topic of a run is declared
     for t in meta["topics_with_message_count"]:
         md = t["topic_metadata"]
@@ -135,22 +143,26 @@ def test_sigint_closes_a_bag_rosbags_reads_with_every_message(ros_domain: int, t
                                               else "VOLATILE")
         for conn, log_ns, raw in reader.messages():
             got.setdefault(conn.topic, []).append((log_ns, store.deserialize_cdr(raw, conn.msgtype)))
-    assert len(got[topics.SENSORS]) == n_s and len(got[topics.STATE]) == n_p
+    assert len(got[topics.SENSORS]) == n_s and len(got[topics.STATE_BATCH]) == n_p // 3
     for k, (log_ns, m) in enumerate(got[topics.SENSORS]):
         w = sensor_msg(k)
         assert m.step == k and log_ns == w.header.stamp.sec * 10**9 + w.header.stamp.nanosec
         assert m.air_gap.tolist() == list(w.air_gap) and m.magnet_acceleration.tolist() == list(w.magnet_acceleration)
         assert m.body_acceleration.tolist() == list(w.body_acceleration)
         assert m.guideway_deflection.tolist() == list(w.guideway_deflection)
-    fields = ("guideway_displacement", "guideway_velocity", "primary_displacement", "primary_velocity",
-              "secondary_displacement", "secondary_velocity", "primary_force_command", "primary_force",
-              "secondary_force_command", "secondary_force")
-    for k, (_, m) in enumerate(got[topics.STATE]):
-        w = state_msg(k)
-        assert m.step == k and (m.header.stamp.sec, m.header.stamp.nanosec) == (w.header.stamp.sec,
-                                                                                 w.header.stamp.nanosec)
-        for f in fields:
-            assert getattr(m, f).tolist() == list(getattr(w, f)), (k, f)
+    for b, (log_ns, m) in enumerate(got[topics.STATE_BATCH]):
+        ks = list(range(3 * b, 3 * b + 3))
+        w = state_batch(ks)
+        assert m.step.tolist() == ks and log_ns == w.header.stamp.sec * 10**9 + w.header.stamp.nanosec
+        assert m.stamp_sec.tolist() == list(w.stamp_sec) and m.stamp_nanosec.tolist() == list(w.stamp_nanosec)
+        for f in STATE_FIELDS:
+            assert getattr(m, f).tolist() == [v for k in ks for v in state_row(k)[f]], (ks, f)
+    # the analysis reads the rows back as one /maglev/state entry per step
+    state = read_bag(bag).topics[topics.STATE]
+    assert state["step"].tolist() == list(range(n_p))
+    np.testing.assert_array_equal(state.stamp, [T0 + k * 1e-3 for k in range(n_p)])
+    for f in STATE_FIELDS:
+        assert state[f].tolist() == [state_row(k)[f] for k in range(n_p)], f
     assert [(m.step, m.level, m.source, m.code, m.detail) for _, m in got[topics.EVENTS]] == \
         [(e.step, e.level, e.source, e.code, e.detail) for e in events]
 
@@ -158,7 +170,7 @@ def test_sigint_closes_a_bag_rosbags_reads_with_every_message(ros_domain: int, t
     with open(bag / "bag_0.mcap", "rb") as f:
         summary = make_reader(f).get_summary()
     schemas = {sc.name: sc for sc in summary.schemas.values()}
-    for name in ("maglev_msgs/msg/SuspensionSensors", "maglev_msgs/msg/PlantState", "maglev_msgs/msg/RunEvent"):
+    for name in ("maglev_msgs/msg/SuspensionSensors", "maglev_msgs/msg/PlantStateBatch", "maglev_msgs/msg/RunEvent"):
         assert schemas[name].encoding == "ros2msg"
         text = schemas[name].data.decode("utf-8")
         assert "MSG: std_msgs/Header" in text and "MSG: builtin_interfaces/Time" in text
@@ -204,7 +216,8 @@ def test_closes_and_exits_after_run_finished_with_the_published_counts(ros_domai
     n_early, n_late, n_state = 25, 5, 10
     finished = event_msg(n_early + n_late, "run_finished", json.dumps(
         {"steps": n_early + n_late, "exit_code": 0,
-         "published": {topics.SENSORS: n_early + n_late, topics.STATE: n_state, topics.LOOP_STATUS: 0}}))
+         "published": {topics.SENSORS: n_early + n_late, topics.STATE_BATCH: n_state,
+                       topics.LOOP_STATUS_BATCH: 0}}))
     (tmp_path / "p").mkdir()
     (tmp_path / "h").mkdir()
     with NodeProcess(MODULE, {"bag_path": str(patient), "drain_timeout": 10.0}, tmp_path / "p") as rec_p, \
@@ -214,7 +227,7 @@ def test_closes_and_exits_after_run_finished_with_the_published_counts(ros_domai
         for k in range(n_early):
             probe.pubs[topics.SENSORS].publish(sensor_msg(k))
         for k in range(n_state):
-            probe.pubs[topics.STATE].publish(state_msg(k))
+            probe.pubs[topics.STATE_BATCH].publish(state_batch([2 * k, 2 * k + 1]))
         probe.pubs[topics.EVENTS].publish(finished)
         t_finished = time.monotonic()
         # the hasty recorder gives up on the missing sensors and exits 5
@@ -232,7 +245,7 @@ def test_closes_and_exits_after_run_finished_with_the_published_counts(ros_domai
         meta = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))
         counts = {t["topic_metadata"]["name"]: t["message_count"]
                   for t in meta["rosbag2_bagfile_information"]["topics_with_message_count"]}
-        assert counts[topics.SENSORS] == n_sensors and counts[topics.STATE] == n_state
+        assert counts[topics.SENSORS] == n_sensors and counts[topics.STATE_BATCH] == n_state
         assert counts[topics.EVENTS] == 1
         b = read_bag(path)
         assert b.complete

@@ -155,6 +155,31 @@ class Probe(Node):
         self.subs[topic] = self.create_subscription(msg_type, topic, on_message, qos_for(topic))
         return box
 
+    def listen_rows(self, per_step_topic: str) -> list[Any]:
+        """Subscribe to the batch topic that carries ``per_step_topic``'s rows (topics.BATCHED)
+        and collect each row as an object with that per-step message's attributes
+        (``step``, ``header.stamp.sec/nanosec``, the fields), in arrival order."""
+        from types import SimpleNamespace
+
+        from maglev_msgs.msg import LoopStatusBatch, PlantStateBatch
+        from maglev_sim.step_batch import state_rows, status_rows
+
+        batch = next(b for b, p in topics.BATCHED.items() if p == per_step_topic)
+        is_state = per_step_topic == topics.STATE
+        rows_of, msg_type = (state_rows, PlantStateBatch) if is_state else (status_rows, LoopStatusBatch)
+        box = self.received.setdefault(per_step_topic, [])
+
+        def on_message(msg: Any) -> None:
+            cols = rows_of(msg)
+            for r in range(len(cols["step"])):
+                stamp = SimpleNamespace(sec=int(cols["header.stamp.sec"][r]), nanosec=int(cols["header.stamp.nanosec"][r]))
+                fields = {n: (v[r] if isinstance(v, list) else v[r].tolist()) for n, v in cols.items()
+                          if not n.startswith("header.")}
+                box.append(SimpleNamespace(header=SimpleNamespace(stamp=stamp), **fields))
+
+        self.subs[per_step_topic] = self.create_subscription(msg_type, batch, on_message, qos_for(batch))
+        return box
+
     def publisher(self, topic: str, msg_type: Any):
         pub = self.create_publisher(msg_type, topic, qos_for(topic))
         self.pubs[topic] = pub

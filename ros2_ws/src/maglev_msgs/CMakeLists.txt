@@ -12,6 +12,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/LoopStatus.msg"
   "msg/RunEvent.msg"
   "msg/GuidewayState.msg"
+  "msg/PlantStateBatch.msg"
+  "msg/LoopStatusBatch.msg"
   DEPENDENCIES std_msgs
 )
 

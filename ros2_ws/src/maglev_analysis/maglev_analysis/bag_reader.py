@@ -3,7 +3,11 @@
 ``read_bag(path)`` returns a :class:`Bag`: per topic the log times [ns], the decoded
 fields (see :mod:`.cdr_bulk`), the run configuration (the JSON of ``/maglev/run_config``)
 and the warnings collected on the way (truncated file, missing metadata, messages that
-needed the slow decoder). Anything that is not a bag of this project raises
+needed the slow decoder). The ground truth and the loop status are recorded in batches of
+K steps (``/maglev/state_batch``, ``/maglev/loop_status_batch``: maglev_sim.step_batch);
+the reader gives their rows as the per-step topics ``/maglev/state`` and
+``/maglev/loop_status``, one entry per step with the fields of PlantState / LoopStatus,
+the same as for a bag recorded one message per step (which it reads too). Anything that is not a bag of this project raises
 :class:`BagError` naming the file and what was expected.
 """
 from __future__ import annotations
@@ -20,8 +24,10 @@ from .cdr_bulk import DecodedMessages, decode_messages
 from .errors import BagError
 from .mcap_scan import McapScan, scan_mcap
 
+from maglev_sim.step_batch import pad_ragged, state_rows, status_rows  # noqa: E402
 from maglev_sim.topics import RUN_CONFIG as RUN_CONFIG_TOPIC  # noqa: E402  (topic names: one place)
-from maglev_sim.topics import RUN_CONFIG_FORMAT, TOPIC_TYPES  # noqa: E402,F401
+from maglev_sim.topics import BATCHED, RUN_CONFIG_FORMAT, PER_STEP_TOPIC_TYPES  # noqa: E402,F401
+from maglev_sim.topics import READABLE_TOPIC_TYPES as TOPIC_TYPES  # noqa: E402  (both bag formats)
 
 from maglev_sim.topics import GUIDEWAY as GUIDEWAY_TOPIC, STATE as STATE_TOPIC  # noqa: E402
 
@@ -181,10 +187,12 @@ def read_bag(path: str | Path, topics: list[str] | None = None, bulk: bool = Tru
                        f"one of {sorted(set(TOPIC_TYPES) - {'/clock'})}")
     store = _typestore(scans)
     parts: dict[str, list[tuple[np.ndarray, DecodedMessages, str]]] = {}
+    batches: dict[str, list[tuple[McapScan, int]]] = {}
     wrong_type: list[str] = []
+    wanted = None if topics is None else set(topics) | {b for b, per_step in BATCHED.items() if per_step in topics}
     for scan in scans:
         for cid, ch in scan.channels.items():
-            if topics is not None and ch.topic not in topics:
+            if wanted is not None and ch.topic not in wanted:
                 continue
             if ch.topic not in TOPIC_TYPES:
                 continue
@@ -197,6 +205,9 @@ def read_bag(path: str | Path, topics: list[str] | None = None, bulk: bool = Tru
             if ch.message_encoding != "cdr":
                 raise BagError(f"{scan.path}: topic {ch.topic} is encoded as "
                                f"{ch.message_encoding!r}, expected 'cdr'")
+            if ch.topic in BATCHED:
+                batches.setdefault(ch.topic, []).append((scan, cid))
+                continue
             decoded = decode_messages(scan, cid, store, msgtype, bulk=bulk)
             times = scan.log_times.get(cid, np.zeros(0, np.int64))
             if len(decoded.kept):
@@ -215,13 +226,54 @@ def read_bag(path: str | Path, topics: list[str] | None = None, bulk: bool = Tru
     out: dict[str, TopicData] = {}
     for topic, items in parts.items():
         out[topic] = _merge(topic, items)
+    n_batches: dict[str, int] = {}
+    for topic, items in batches.items():
+        per_step = BATCHED[topic]
+        rows, n_batches[topic] = _unbatch(topic, items, store, warnings)
+        if per_step in out:
+            warnings.append(f"{path}: both {per_step} and {topic} recorded; {topic} ignored")
+        elif rows is not None:
+            out[per_step] = rows
     for topic, expected in counts.items():
-        got = len(out[topic]) if topic in out else 0
+        got = n_batches.get(topic, 0) if topic in BATCHED else len(out[topic]) if topic in out else 0
         if topic in TOPIC_TYPES and got < expected:
             warnings.append(f"{path}: {topic}: {got} message(s) read, metadata.yaml lists {expected}")
     run_config = _run_config(out.get(RUN_CONFIG_TOPIC), warnings, path)
     complete = all(s.complete for s in scans)
     return Bag(path, files, out, run_config, warnings, complete)
+
+
+def _unbatch(topic: str, items: list[tuple[McapScan, int]], store: Any,
+             warnings: list[str]) -> tuple[TopicData | None, int]:
+    """The rows of a batch topic's messages as the per-step TopicData, and how many batch
+    messages were read. A message that does not decode, or whose lengths do not fit its
+    rows, is skipped with a warning naming it."""
+    msgtype = TOPIC_TYPES[topic]
+    rows_of = state_rows if topic.startswith("/maglev/state") else status_rows
+    chunks: list[dict[str, Any]] = []
+    for scan, cid in items:
+        for i in range(len(scan.positions.get(cid, []))):
+            try:
+                chunks.append(rows_of(store.deserialize_cdr(bytes(scan.payload(cid, i)), msgtype)))
+            except Exception as exc:  # noqa: BLE001 - a corrupt message is skipped, named
+                warnings.append(f"{scan.path}: {topic} message {i}: not a readable {msgtype} "
+                                f"({exc.__class__.__name__}: {exc}); its steps are missing")
+    if not chunks:
+        return None, 0
+    fields: dict[str, np.ndarray] = {}
+    for name in chunks[0]:
+        if isinstance(chunks[0][name], list):   # ragged per row (loaded spans)
+            dtype = np.uint32 if name == "loaded_spans" else np.float64
+            fields[name] = pad_ragged([r for c in chunks for r in c[name]], dtype)
+        else:
+            fields[name] = np.concatenate([c[name] for c in chunks])
+    log_time = fields["header.stamp.sec"].astype(np.int64) * 1_000_000_000 + fields["header.stamp.nanosec"]
+    order = np.argsort(fields["step"], kind="stable")
+    if np.any(order != np.arange(len(order))):
+        log_time = log_time[order]
+        fields = {k: v[order] for k, v in fields.items()}
+    per_step = BATCHED[topic]
+    return TopicData(per_step, PER_STEP_TOPIC_TYPES[per_step], log_time, fields, n_bulk=len(log_time)), len(chunks)
 
 
 def _guideway_ragged(decoded: DecodedMessages) -> bool:

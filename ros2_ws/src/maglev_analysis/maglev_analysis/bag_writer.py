@@ -14,6 +14,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .bag_reader import RUN_CONFIG_FORMAT, RUN_CONFIG_TOPIC, TOPIC_TYPES
+from maglev_sim.step_batch import DEFAULT_BATCH_STEPS, stamp_parts
+from maglev_sim.topics import BATCHED, TOPIC_TYPES as RECORDED_TOPICS
 from maglev_sim.recording import rename_to_rosbag2_layout
 from maglev_sim.msg_types import maglev_typestore
 
@@ -93,7 +95,7 @@ def write_synthetic_run(path: str | Path, config: Mapping[str, Any], t: np.ndarr
                         statuses: Mapping[str, np.ndarray] | None = None,
                         events: Sequence[tuple[float, int, str, str]] = (),
                         frame_id: str = "", compress: bool = False,
-                        topics: Sequence[str] | None = None) -> Path:
+                        topics: Sequence[str] | None = None, batch_steps: int = DEFAULT_BATCH_STEPS) -> Path:
     """Write a complete run from sampled signals.
 
     Args:
@@ -108,6 +110,10 @@ def write_synthetic_run(path: str | Path, config: Mapping[str, Any], t: np.ndarr
         statuses: "primary"/"secondary" LoopStatus codes per sample (default OK).
         events: (time [s], level, code, detail) RunEvent messages.
         topics: write only these topics (default all; the run config is always written).
+            ``/maglev/state`` and ``/maglev/loop_status`` stand for their batch topics.
+        batch_steps: rows per state / loop-status batch message, as the plant's parameter
+            (maglev_sim.step_batch); 0 writes one PlantState / LoopStatus per step, the format
+            of bags recorded before batching.
     Returns:
         The run directory.
     """
@@ -124,7 +130,11 @@ def write_synthetic_run(path: str | Path, config: Mapping[str, Any], t: np.ndarr
     st_p = np.asarray(st.get("primary", np.zeros(n, np.uint8)), np.uint8)
     st_s = np.asarray(st.get("secondary", np.zeros(n, np.uint8)), np.uint8)
     gap0 = float(config.get("nominal_air_gap", 0.0))
-    wanted = set(TOPIC_TYPES if topics is None else topics) | {RUN_CONFIG_TOPIC}
+    wanted = set(RECORDED_TOPICS if topics is None else topics) | {RUN_CONFIG_TOPIC}
+    for batch, per_step in BATCHED.items():   # either name stands for the format batch_steps says
+        if per_step in wanted or batch in wanted:
+            wanted -= {per_step, batch}
+            wanted.add(per_step if batch_steps == 0 else batch)
     with RunBagWriter(path, compress=compress, topics=[t for t in TOPIC_TYPES if t in wanted]) as w:
         T = w.store.types
         _write = w.write
@@ -158,6 +168,10 @@ def write_synthetic_run(path: str | Path, config: Mapping[str, Any], t: np.ndarr
                 header=hdr, step=k, force=a(s["f_p"])), ns)
             put("/maglev/secondary/command", T["maglev_msgs/msg/ActuatorCommand"](
                 header=hdr, step=k, force=a(s["f_s"])), ns)
+            if batch_steps:
+                if (k + 1) % batch_steps == 0 or k == n - 1:
+                    _put_batches(put, T, s, st_p, st_s, rt, t, k - k % batch_steps, k + 1, frame_id)
+                continue
             put("/maglev/state", T["maglev_msgs/msg/PlantState"](
                 header=hdr, step=k, guideway_displacement=a(s["y_i"]), guideway_velocity=a(s["v_i"]),
                 primary_displacement=a(s["y_p"]), primary_velocity=a(s["v_p"]),
@@ -170,3 +184,31 @@ def write_synthetic_run(path: str | Path, config: Mapping[str, Any], t: np.ndarr
                 primary_round_trip=float(rt[k]), secondary_round_trip=float(rt[k]),
                 step_wall_time=1e-5, deadline_missed=False), ns)
     return path
+
+
+def _put_batches(put: Any, T: Any, s: dict[str, np.ndarray], st_p: np.ndarray, st_s: np.ndarray,
+                 rt: np.ndarray, t: np.ndarray, k0: int, k1: int, frame_id: str) -> None:
+    """Steps k0..k1-1 as one PlantStateBatch and one LoopStatusBatch (the plant's layout)."""
+    rows = np.arange(k0, k1, dtype=np.uint64)
+    stamps = [stamp_parts(float(x)) for x in t[k0:k1]]
+    sec = np.array([a for a, _ in stamps], dtype=np.int32)
+    nsec = np.array([b for _, b in stamps], dtype=np.uint32)
+    hdr = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=int(sec[-1]), nanosec=int(nsec[-1])),
+                                   frame_id=frame_id)
+    ns = int(sec[-1]) * 1_000_000_000 + int(nsec[-1])
+    f = lambda x: np.ascontiguousarray(x[k0:k1], dtype=np.float64).ravel()  # noqa: E731
+    no_f, no_u = np.zeros(0, dtype=np.float64), np.zeros(0, dtype=np.uint32)
+    put("/maglev/state_batch", T["maglev_msgs/msg/PlantStateBatch"](
+        header=hdr, n_magnets=s["y_p"].shape[1], n_cars=s["y_s"].shape[1], n_links=s["f_s"].shape[1], step=rows,
+        stamp_sec=sec, stamp_nanosec=nsec, guideway_displacement=f(s["y_i"]), guideway_velocity=f(s["v_i"]),
+        primary_displacement=f(s["y_p"]), primary_velocity=f(s["v_p"]),
+        secondary_displacement=f(s["y_s"]), secondary_velocity=f(s["v_s"]),
+        primary_force_command=f(s["f_p"]), primary_force=f(s["f_p"]),
+        secondary_force_command=f(s["f_s"]), secondary_force=f(s["f_s"]),
+        beam_deflection=no_f, loaded_span_count=no_u, loaded_spans=no_u, midspan_deflection=no_f), ns)
+    m = k1 - k0
+    put("/maglev/loop_status_batch", T["maglev_msgs/msg/LoopStatusBatch"](
+        header=hdr, step=rows, stamp_sec=sec, stamp_nanosec=nsec, primary_status=st_p[k0:k1].copy(),
+        secondary_status=st_s[k0:k1].copy(), primary_round_trip=np.asarray(rt[k0:k1], np.float64).copy(),
+        secondary_round_trip=np.asarray(rt[k0:k1], np.float64).copy(), step_wall_time=np.full(m, 1e-5),
+        deadline_missed=np.zeros(m, dtype=np.bool_)), ns)

@@ -31,13 +31,17 @@ from typing import Any, Callable
 
 from maglev_sim import topics
 
+from .step_rows import StepRows
+
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
 DEFAULT_BACKLOG = 1024
 SERVER_NAME = "maglev-sim"
 #: topics whose messages carry a step index that goes up by one per message (gaps = lost)
-STEPPED_TOPICS = (topics.SENSORS, topics.PRIMARY_COMMAND, topics.SECONDARY_COMMAND, topics.STATE,
-                  topics.LOOP_STATUS, topics.GUIDEWAY)
+STEPPED_TOPICS = (topics.SENSORS, topics.PRIMARY_COMMAND, topics.SECONDARY_COMMAND, topics.GUIDEWAY)
+#: the channels a client sees: every topic of a run, and the rows of the batch topics as the
+#: per-step /maglev/state and /maglev/loop_status (one message per step: what a plot needs)
+VIEW_TOPIC_TYPES = {**topics.TOPIC_TYPES, **topics.PER_STEP_TOPIC_TYPES}
 
 
 class BridgeError(RuntimeError):
@@ -174,7 +178,7 @@ def project_schemas(topic_types: dict[str, str] | None = None) -> dict[str, Sche
 
     store = maglev_typestore()
     return {topic: Schema(msgtype, "ros2msg", ros2msg_schema(msgtype, store).encode())
-            for topic, msgtype in (topic_types or topics.TOPIC_TYPES).items()}
+            for topic, msgtype in (topic_types or VIEW_TOPIC_TYPES).items()}
 
 
 @dataclass
@@ -291,6 +295,7 @@ def bag_messages(path: str | Path) -> tuple[dict[str, Schema], list[tuple[int, s
     files, _, warnings = _bag_files(path)
     schemas: dict[str, Schema] = {}
     out: list[tuple[int, str, bytes]] = []
+    unbatch = None
     for f in files:
         scan = scan_mcap(f)
         warnings.extend(scan.warnings)
@@ -301,8 +306,18 @@ def bag_messages(path: str | Path) -> tuple[dict[str, Schema], list[tuple[int, s
                 continue
             schemas.setdefault(ch.topic, Schema(s.name, s.encoding, bytes(s.data)))
             times = scan.log_times.get(cid)
+            batched = topics.BATCHED.get(ch.topic) if s.name == topics.TOPIC_TYPES.get(ch.topic) else None
+            if batched is not None and unbatch is None:
+                unbatch = StepRows()
+                schemas.update(project_schemas(topics.PER_STEP_TOPIC_TYPES))
             for i in range(len(scan.positions.get(cid, []))):
-                out.append((int(times[i]), ch.topic, bytes(scan.payload(cid, i))))
+                data = bytes(scan.payload(cid, i))
+                out.append((int(times[i]), ch.topic, data))
+                if batched is not None:   # its rows, one message per step, for the plots
+                    try:
+                        out.extend((t, batched, row) for t, row in unbatch.rows(ch.topic, data))
+                    except ValueError as err:
+                        warnings.append(f"{f}: message {i}: {err}; its rows are not shown")
     if not out:
         raise BagError(f"{path}: no CDR messages in this bag")
     out.sort(key=lambda m: m[0])

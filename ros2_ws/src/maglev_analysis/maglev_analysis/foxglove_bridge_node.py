@@ -11,7 +11,10 @@ does not wait for it), each callback only hands the CDR bytes to the SDK (non-bl
 the SDK drops the oldest queued message of a client that reads too slowly). What it
 could not forward is counted: gaps in the step index of the stepped topics while the run
 goes, and at the end the plant's own publish counts (its ``run_finished`` event) against
-what arrived; the slow-client drops the SDK reports. The counts go to the log, to the
+what arrived; the slow-client drops the SDK reports. The batch topics (ground truth and
+loop status, K steps per message) are forwarded as they are and, while a client
+subscribes to them, also as their rows: per-step ``/maglev/state`` and
+``/maglev/loop_status`` messages, so the layout's plots work live. The counts go to the log, to the
 connected clients as a status message, and to ``stats_path`` (JSON) when the node stops.
 """
 from __future__ import annotations
@@ -31,7 +34,7 @@ from maglev_sim.recorder_node import STAMPED_TYPES, message_class, stamp_ns
 from maglev_sim.ros_common import declare, qos_for, run_node
 
 from .foxglove_bridge import (DEFAULT_BACKLOG, DEFAULT_HOST, DEFAULT_PORT, STEPPED_TOPICS, BridgeError,
-                              FoxgloveServer, message_step, project_schemas)
+                              FoxgloveServer, StepRows, message_step, project_schemas)
 
 NODE_NAME = "maglev_foxglove_bridge"
 READER_DEPTH = 1000
@@ -65,6 +68,7 @@ class FoxgloveBridgeNode(Node):
         except BridgeError as err:
             raise ParameterError(str(err)) from None
         self._last_stamp = 0
+        self._rows: StepRows | None = None   # made when a client first plots a batch's rows
         self._last_step: dict[str, int] = {}
         self.gaps = {t: 0 for t in STEPPED_TOPICS}
         self.published: dict[str, int] | None = None
@@ -83,11 +87,15 @@ class FoxgloveBridgeNode(Node):
         stepped = topic in STEPPED_TOPICS
         last = self._last_step
         gaps = self.gaps
+        per_step = topics.BATCHED.get(topic)
+        rows_channel = self.server.channels.get(per_step) if per_step else None
 
         def on_message(data: bytes) -> None:
             if stamped:
                 self._last_stamp = stamp_ns(data)
             log(topic, data, self._last_stamp)
+            if rows_channel is not None and rows_channel.has_sinks():   # only for a client that plots them
+                self._log_rows(topic, per_step, data)
             if stepped:
                 k = message_step(data)
                 prev = last.get(topic)
@@ -98,6 +106,16 @@ class FoxgloveBridgeNode(Node):
             elif topic == topics.EVENTS:
                 self._on_event(data)
         return on_message
+
+    def _log_rows(self, topic: str, per_step: str, data: bytes) -> None:
+        """The rows of a batch as per-step messages on their own channel."""
+        if self._rows is None:
+            self._rows = StepRows()
+        try:
+            for t, row in self._rows.rows(topic, data):
+                self.server.log(per_step, row, t)
+        except ValueError as err:
+            self.get_logger().warning(f"{err}: its rows are not shown")
 
     def _on_event(self, data: bytes) -> None:
         event = deserialize_message(data, RunEvent)   # a few per run: the only message decoded here

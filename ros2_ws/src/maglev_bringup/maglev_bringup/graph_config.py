@@ -38,6 +38,7 @@ from maglev_sim.guideway_inputs import SCENARIO_KINDS
 from maglev_sim.pacing import MODES
 from maglev_sim.parameters import ParameterError, load_study_parameters
 from maglev_sim.sensors import SensorConfig
+from maglev_sim.step_batch import DEFAULT_BATCH_STEPS
 from maglev_sim.topics import RUN_CONFIG_FORMAT
 
 NODE_NAMES = {"plant": "maglev_plant", "primary": "maglev_primary_controller",
@@ -207,6 +208,9 @@ class RunConfig:
     record: bool = run_param(True, "record the bag", cli=None)
     clock_every: int = run_param(10, "publish /clock on every this many steps (tools only: the lockstep "
                                      "handshake keys on the step index in the messages)", "steps", minimum=1)
+    batch_steps: int = run_param(DEFAULT_BATCH_STEPS, "steps of ground truth and loop status per message "
+                                 "(/maglev/state_batch, /maglev/loop_status_batch; 1: a message per step)",
+                                 "steps", minimum=1)
     realtime_priority: int = run_param(0, "SCHED_FIFO priority (1-99) of the plant and controller processes, "
                                           "via chrt; 0: normal scheduling. Needs root or an RLIMIT_RTPRIO that "
                                           "allows it (docs/benchmarks.md)", minimum=0)
@@ -615,6 +619,7 @@ def node_parameters(cfg: RunConfig, bag_path: str = "", summary_path: str = "",
         "required_subscribers_all_topics": 1 if expect_recorder else 0,
         "summary_path": summary_path, "run_config": json.dumps(run_config), "executor": cfg.executor,
         "faults": json.dumps(cfg.faults), "touchdown": cfg.touchdown, "clock_every": int(cfg.clock_every),
+        "batch_steps": int(cfg.batch_steps),
         "consist": {**consist.as_dict(), "magnet_positions": [float(x) for x in consist.magnet_positions]},
         "vehicle": vehicle.as_dict(),
         "scenario": {"kind": cfg.scenario, "amplitude": cfg.amplitude, "start_time": cfg.start_time,

@@ -27,6 +27,7 @@ from maglev_sim import topics
 from maglev_sim.loop import CHANNELS, ERROR, ControlLoop, Recorder, SensorSample, StepRecord, write_summary
 from maglev_sim.plant_setup import build_loop, flatten, make_setup, parameter_spec
 from maglev_sim.recording import RecordingError
+from maglev_sim.step_batch import StepBatcher, as_numpy, stamp_parts
 
 from . import fast_numeric
 from .graph_config import NODE_NAMES, RunConfig, node_parameters, write_parameter_file
@@ -109,10 +110,16 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
               parameters: dict[str, dict[str, Any]] | None, fast: bool) -> SimulationResult:
     params = parameters or node_parameters(cfg, expect_recorder=False)
     setup = make_setup(plant_values(params))
-    writer = _BagOut(bag, setup.run_config_fields(), params, setup.values["clock_every"]) if bag is not None else None
-    loop = build_loop(setup, on_event=writer.event if writer else None, clock=_nan_clock)
-    if writer:
-        loop.published = writer.published  # run_finished names what the bag holds
+    loop = build_loop(setup, on_event=None, clock=_nan_clock)
+    writer = None
+    if bag is not None:
+        c = setup.consist
+        batcher = StepBatcher(setup.values["batch_steps"], loop.plant.period, c.n_magnets, c.n_cars,
+                              setup.guideway.flexible)
+        writer = _BagOut(bag, setup.run_config_fields(), params, setup.values["clock_every"], batcher)
+        loop.on_event = writer.event
+        loop.published = writer.published   # run_finished names what the bag holds
+        loop.before_finish = writer.flush    # the last, partial batch first (as the plant node)
     controllers = {"primary": make_primary(params[NODE_NAMES["primary"]]["ros__parameters"]),
                    "secondary": make_secondary(params[NODE_NAMES["secondary"]]["ros__parameters"])}
     plant = loop.plant
@@ -205,7 +212,7 @@ class _BagOut:
     """The graph's topics, serialised with rosbags, into a SafeBagWriter (recorder layout)."""
 
     def __init__(self, path: Path, plant_fields: dict[str, Any], params: dict[str, dict[str, Any]],
-                 clock_every: int) -> None:
+                 clock_every: int, batcher: StepBatcher) -> None:
         from maglev_sim.msg_types import maglev_typestore
         from maglev_sim.recording import SafeBagWriter
 
@@ -213,14 +220,15 @@ class _BagOut:
         t = self.store.types
         self._Time, self._Header = t["builtin_interfaces/msg/Time"], t["std_msgs/msg/Header"]
         self._Sensors, self._Command = t["maglev_msgs/msg/SuspensionSensors"], t["maglev_msgs/msg/ActuatorCommand"]
-        self._State, self._Status = t["maglev_msgs/msg/PlantState"], t["maglev_msgs/msg/LoopStatus"]
+        self._State, self._Status = t["maglev_msgs/msg/PlantStateBatch"], t["maglev_msgs/msg/LoopStatusBatch"]
         self._Event, self._Clock = t["maglev_msgs/msg/RunEvent"], t["rosgraph_msgs/msg/Clock"]
         self._String = t["std_msgs/msg/String"]
         self._Guideway = t["maglev_msgs/msg/GuidewayState"]
         self.writer = SafeBagWriter(path, topics.TOPIC_TYPES, self.store)
-        self.published = {topics.SENSORS: 0, topics.STATE: 0, topics.LOOP_STATUS: 0}
+        self.published = {topics.SENSORS: 0, topics.STATE_BATCH: 0, topics.LOOP_STATUS_BATCH: 0}
         self.guideway = plant_fields["guideway"]
         self.clock_every = clock_every   # /clock on every clock_every-th sample, as the plant node
+        self.batcher = batcher           # the plant node's batches of state and loop status
         if self.guideway["kind"] != "rigid":
             self.published[topics.GUIDEWAY] = 0
         cfg = json.loads(params[NODE_NAMES["plant"]]["ros__parameters"]["run_config"])
@@ -230,8 +238,8 @@ class _BagOut:
         self._put(topics.RUN_CONFIG, 0, self._String(data=json.dumps(cfg)))
 
     def _stamp(self, t: float):
-        sec = math.floor(t)
-        return self._Time(sec=int(sec), nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
+        sec, nanosec = stamp_parts(t)
+        return self._Time(sec=sec, nanosec=nanosec)
 
     @staticmethod
     def _ns(stamp) -> int:
@@ -265,33 +273,32 @@ class _BagOut:
             force=np.asarray(force, dtype=np.float64)))
 
     def record(self, r: StepRecord, period: float) -> None:
-        stamp = self._stamp(r.step * period)
-        self._put(topics.LOOP_STATUS, self._ns(stamp), self._Status(
-            header=self._Header(stamp=stamp, frame_id=""), step=r.step, primary_status=r.statuses[0],
-            secondary_status=r.statuses[1], primary_round_trip=r.round_trips[0],
-            secondary_round_trip=r.round_trips[1], step_wall_time=r.wall_time, deadline_missed=r.deadline_missed))
-        self.published[topics.LOOP_STATUS] += 1
-        tr = r.truth
-        stamp = self._stamp((r.step + 1) * period)
+        if self.batcher.add(r):
+            self.flush()
         g = r.guideway
-        empty_f, empty_u = np.zeros(0), np.zeros(0, dtype=np.uint32)
-        self._put(topics.STATE, self._ns(stamp), self._State(
-            header=self._Header(stamp=stamp, frame_id=""), step=r.step + 1,
-            guideway_displacement=tr.y_i, guideway_velocity=tr.dy_i, primary_displacement=tr.y_p,
-            primary_velocity=tr.v_p, secondary_displacement=tr.y_s, secondary_velocity=tr.v_s,
-            primary_force_command=r.f_p_command, primary_force=tr.f_p,
-            secondary_force_command=r.f_s_command, secondary_force=tr.f_s,
-            beam_deflection=empty_f if g is None else tr.beam_deflection,
-            loaded_spans=empty_u if g is None else g.spans.astype(np.uint32),
-            midspan_deflection=empty_f if g is None else g.midspan[g.spans]))
-        self.published[topics.STATE] += 1
         if g is not None:
+            stamp = self._stamp((r.step + 1) * period)
             self._put(topics.GUIDEWAY, self._ns(stamp), self._Guideway(
                 header=self._Header(stamp=stamp, frame_id=""), step=r.step + 1, n_spans=g.midspan.size,
                 n_modes=g.modal.shape[1], span_length=float(self.guideway["beam"]["span_length"]),
                 front_position=g.front_position, loaded_spans=g.spans.astype(np.uint32), midspan_deflection=g.midspan,
                 modal_beams=g.beams.astype(np.uint32), modal_amplitude=g.modal.ravel()))
             self.published[topics.GUIDEWAY] += 1
+
+    def flush(self) -> None:
+        """Write the waiting rows as one state and one loop-status batch (as the plant node)."""
+        if not len(self.batcher):
+            return
+        state, status = (as_numpy(f) for f in self.batcher.take())
+        for topic, cls, fields, extra in ((topics.LOOP_STATUS_BATCH, self._Status, status, {}),
+                                          (topics.STATE_BATCH, self._State, state, self.batcher.widths)):
+            stamp = self._Time(sec=int(fields["stamp_sec"][-1]), nanosec=int(fields["stamp_nanosec"][-1]))
+            if topic == topics.STATE_BATCH:
+                empty_f, empty_u = np.zeros(0), np.zeros(0, dtype=np.uint32)
+                fields = {"beam_deflection": empty_f, "loaded_span_count": empty_u, "loaded_spans": empty_u,
+                          "midspan_deflection": empty_f, **fields}
+            self._put(topic, self._ns(stamp), cls(header=self._Header(stamp=stamp, frame_id=""), **extra, **fields))
+            self.published[topic] += 1
 
     def close(self, loop: ControlLoop) -> None:
         self.writer.close()

@@ -14,6 +14,7 @@ from rclpy.node import Node
 
 from maglev_msgs.msg import ActuatorCommand, RunEvent, SuspensionSensors
 from maglev_sim import topics
+from maglev_sim.cdr_wire import WireFormatError, WireSensors, read_sensors
 from maglev_sim.ros_common import declare, qos_for
 
 from .controllers import SensorSampleError
@@ -36,8 +37,9 @@ class ControllerNode(Node):
         self.controller = self.make_controller()
         self.pub = self.create_publisher(ActuatorCommand, self.p["command_topic"], qos_for(topics.PRIMARY_COMMAND))
         self.pub_events = self.create_publisher(RunEvent, topics.EVENTS, qos_for(topics.EVENTS))
-        self.sub = self.create_subscription(SuspensionSensors, topics.SENSORS, self._on_sensors,
-                                            qos_for(topics.SENSORS))
+        # raw: the sample is read from its CDR bytes (maglev_sim.cdr_wire), no message objects
+        self.sub = self.create_subscription(SuspensionSensors, topics.SENSORS, self._on_sensor_bytes,
+                                            qos_for(topics.SENSORS), raw=True)
         self._last_step: int | None = None
         self._out = ActuatorCommand()     # refilled each step (publish serialises at once)
         self._out.header.frame_id = self.get_name()
@@ -58,11 +60,30 @@ class ControllerNode(Node):
     def make_controller(self):  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def compute(self, msg: SuspensionSensors) -> np.ndarray:  # pragma: no cover - abstract
+    def compute(self, msg: WireSensors) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def _on_sensors(self, msg: SuspensionSensors) -> None:
-        step = int(msg.step)
+    def _on_sensor_bytes(self, data: bytes) -> None:
+        try:
+            msg = read_sensors(data)
+        except WireFormatError as err:
+            # no step to name: the plant's command timeout covers the step it was meant to be
+            self._unusable(0, 0, 0, f"a message on {topics.SENSORS} that is not readable: {err}",
+                           code="sensor_sample_unreadable")
+            return
+        self._on_sensors(msg)
+
+    def _unusable(self, step: int, sec: int, nanosec: int, text: str, code: str = "sensor_sample_rejected") -> None:
+        """Not answered: an error in the log and an event for the plant (sensor_sample_rejected:
+        it need not wait for this step's command)."""
+        self.unusable += 1
+        self.get_logger().error(text)
+        event = RunEvent(step=step, level=RunEvent.ERROR, source=self.get_name(), code=code, detail=text)
+        event.header.stamp.sec, event.header.stamp.nanosec = sec, nanosec
+        self.pub_events.publish(event)
+
+    def _on_sensors(self, msg: WireSensors) -> None:
+        step = msg.step
         if self._last_step is not None and step <= self._last_step:
             if step == 0:
                 self.controller = self.make_controller()
@@ -72,18 +93,12 @@ class ControllerNode(Node):
         try:
             force = self.compute(msg)
         except SensorSampleError as err:
-            self.unusable += 1
-            text = f"sensor sample of step {step} unusable: {err}"
-            self.get_logger().error(text)
-            event = RunEvent(step=step, level=RunEvent.ERROR, source=self.get_name(),
-                             code="sensor_sample_rejected", detail=text)
-            event.header.stamp = msg.header.stamp
-            self.pub_events.publish(event)
+            self._unusable(step, msg.sec, msg.nanosec, f"sensor sample of step {step} unusable: {err}")
             return
         out = self._out
         out.step = step
         out.force = force.tolist()
-        out.header.stamp = msg.header.stamp
+        out.header.stamp.sec, out.header.stamp.nanosec = msg.sec, msg.nanosec
         self.pub.publish(out)
         self.answered += 1
 

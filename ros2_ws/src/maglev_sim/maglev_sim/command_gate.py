@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .finite import all_finite
+
 STATUS_OK, STATUS_LATE, STATUS_REJECTED, STATUS_FALLBACK = 0, 1, 2, 3   # = LoopStatus constants
 
 
@@ -81,7 +83,7 @@ class CommandChannel:
             self.counters.rejected += 1
             self._rejected_now = True
             return f"{self.name} command has {f.size} force(s), expected {self.n}"
-        if not np.isfinite(f).all():
+        if not all_finite(f):
             self.counters.rejected += 1
             self._rejected_now = True
             return f"{self.name} command contains NaN/Inf: {f.tolist()}"
@@ -90,6 +92,13 @@ class CommandChannel:
             return None
         self._pending[step] = (f, arrival)
         return None
+
+    def reject_unreadable(self, why: str) -> str:
+        """A message arrived on the command topic that is not a readable command: counted as
+        rejected. Returns the reason."""
+        self.counters.rejected += 1
+        self._rejected_now = True
+        return f"{self.name} command unreadable: {why}"
 
     def ready(self, step: int) -> bool:
         """True if the plant has heard from the controller for ``step``, or must not wait."""

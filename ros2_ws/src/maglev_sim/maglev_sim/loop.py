@@ -138,6 +138,9 @@ class ControlLoop:
         self._wall_start: float | None = None
         self._wall_end: float | None = None
         self.published: dict[str, int] = {}
+        #: called once when the run finishes, before run_finished is recorded (the plant
+        #: sends its last, partial state / loop-status batch there, so the counts include it)
+        self.before_finish: Callable[[], None] | None = None
         self.faults = FaultInjector(settings.faults, plant.period)
         self._touchdown_steps = 0
         self.no_sample_steps = 0
@@ -234,6 +237,12 @@ class ControlLoop:
             self.event(WARN, "command_rejected", reason)
         return reason
 
+    def reject_unreadable(self, channel: str, why: str) -> None:
+        """Bytes on a command topic that are not a command (maglev_sim.cdr_wire): rejected, with
+        a command_rejected event."""
+        if not self.finished:
+            self.event(WARN, "command_rejected", self.channels[channel].reject_unreadable(why))
+
     def ready(self) -> bool:
         """Both gates have a command for the current step, or must not be waited for."""
         k = self.plant.step_index
@@ -329,6 +338,8 @@ class ControlLoop:
         self.finished = True
         self.exit_code = exit_code
         self._wall_end = self.clock()
+        if self.before_finish is not None:
+            self.before_finish()
         counts = {n: c.counters.as_dict() for n, c in self.channels.items()}
         fallbacks = {n: c["fallback_steps"] for n, c in counts.items() if c["fallback_steps"]}
         detail = {"steps": self.plant.step_index, "published": dict(self.published),

@@ -4,7 +4,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-MAGLEV_TYPES = ("SuspensionSensors", "ActuatorCommand", "PlantState", "LoopStatus", "RunEvent", "GuidewayState")
+MAGLEV_TYPES = ("SuspensionSensors", "ActuatorCommand", "PlantState", "LoopStatus", "RunEvent", "GuidewayState",
+               "PlantStateBatch", "LoopStatusBatch")
 
 
 def msg_dir() -> Path | None:

@@ -1,7 +1,9 @@
 """Plant node: the guideway/vehicle with its sensors and actuator hardware, on DDS.
 
-Publishes /maglev/sensors every control step, /maglev/state (ground truth),
-/maglev/loop_status, /maglev/events, /maglev/run_config and /clock; subscribes to
+Publishes /maglev/sensors every control step, the ground truth and the loop status in
+batches of ``batch_steps`` steps (/maglev/state_batch, /maglev/loop_status_batch:
+maglev_sim.step_batch), /maglev/events, /maglev/run_config and /clock (every
+``clock_every`` steps); subscribes to
 /maglev/primary/command and /maglev/secondary/command. The loop (read / update / write,
 command gates, statistics, summary) is maglev_sim.loop; its pacing maglev_sim.pacing;
 the physics maglev_sim.plant, built by maglev_sim.plant_setup. This file wires them to
@@ -17,6 +19,7 @@ Modes:
 """
 from __future__ import annotations
 
+import array
 import json
 import math
 import sys
@@ -33,7 +36,8 @@ from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from maglev_msgs.msg import ActuatorCommand, GuidewayState, LoopStatus, PlantState, RunEvent, SuspensionSensors
+from maglev_msgs.msg import (ActuatorCommand, GuidewayState, LoopStatusBatch, PlantStateBatch, RunEvent,
+                             SuspensionSensors)
 
 from . import topics
 from .loop import ERROR, EXIT_STARTUP_TIMEOUT, INFO, WARN, Event, SensorSample, StepRecord, write_summary
@@ -42,6 +46,8 @@ from .parameters import ParameterError
 from .plant_setup import build_loop, make_setup
 from .plant_setup import parameter_spec as physics_spec
 from .ros_common import declare, qos_for, run_node
+from .cdr_wire import WireFormatError, read_command
+from .step_batch import TYPECODES, StepBatcher, stamp_parts
 
 
 CONTROLLER_NODES = {"maglev_primary_controller": "primary", "maglev_secondary_controller": "secondary"}
@@ -55,7 +61,7 @@ def parameter_spec() -> list[tuple[str, Any, str]]:
         ("required_sensor_subscribers", 2, "sensor subscribers (controllers) needed before step 0"),
         ("required_ready_nodes", [""], "nodes whose RunEvent 'node_ready' must arrive before step 0"),
         ("required_subscribers_all_topics", 0, "subscribers needed on every published topic (recorder: 1)"),
-        ("publish_state", True, "publish /maglev/state every step"),
+        ("publish_state", True, "publish the ground truth (/maglev/state_batch)"),
         ("summary_path", "", "write the run summary JSON here at the end ('' = don't)"),
         ("run_config", "", "JSON of the orchestrator's run configuration, published on /maglev/run_config"),
         ("executor", "events", "events | single"),
@@ -64,15 +70,21 @@ def parameter_spec() -> list[tuple[str, Any, str]]:
 
 def stamp_of(t: float) -> Time:
     """builtin_interfaces/Time of t [s]."""
-    sec = math.floor(t)
-    return Time(sec=int(sec), nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
+    sec, nanosec = stamp_parts(t)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def set_stamp(stamp: Time, t: float) -> None:
     """Set a Time in place to t [s] (the same value as ``stamp_of``; no new message object)."""
-    sec = math.floor(t)
-    stamp.sec = int(sec)
-    stamp.nanosec = int(round((t - sec) * 1e9)) % 1_000_000_000
+    stamp.sec, stamp.nanosec = stamp_parts(t)
+
+
+def fill_batch(msg: Any, fields: dict[str, list]) -> None:
+    """Set a batch message's sequence fields from StepBatcher lists (array.array: the
+    generated setters take them without a per-element check; bool[] takes a list)."""
+    for name, values in fields.items():
+        code = TYPECODES.get(name, "d")
+        setattr(msg, name, values if code == "?" else array.array(code, values))
 
 
 class PlantNode(Node):
@@ -95,23 +107,31 @@ class PlantNode(Node):
         # the per-step messages are built once and refilled each step (publish serialises at
         # once): constructing a message with its Header and Time costs more than filling it
         self._m_sensors, self._m_clock = SuspensionSensors(), Clock()
-        self._m_status, self._m_state = LoopStatus(), PlantState()
+        self._m_status, self._m_state = LoopStatusBatch(), PlantStateBatch()
+        c = self.setup.consist
+        self.batcher = StepBatcher(p["batch_steps"], self.plant.period, c.n_magnets, c.n_cars,
+                                   self.setup.guideway.flexible)
+        for name, value in self.batcher.widths.items():
+            setattr(self._m_state, name, value)
+        self.loop.before_finish = self._send_batches   # the last, partial batch before run_finished
 
         self.pub_sensors = self.create_publisher(SuspensionSensors, topics.SENSORS, qos_for(topics.SENSORS))
-        self.pub_state = self.create_publisher(PlantState, topics.STATE, qos_for(topics.STATE))
-        self.pub_status = self.create_publisher(LoopStatus, topics.LOOP_STATUS, qos_for(topics.LOOP_STATUS))
+        self.pub_state = self.create_publisher(PlantStateBatch, topics.STATE_BATCH, qos_for(topics.STATE_BATCH))
+        self.pub_status = self.create_publisher(LoopStatusBatch, topics.LOOP_STATUS_BATCH,
+                                                qos_for(topics.LOOP_STATUS_BATCH))
         self.pub_events = self.create_publisher(RunEvent, topics.EVENTS, qos_for(topics.EVENTS))
         self.pub_config = self.create_publisher(String, topics.RUN_CONFIG, qos_for(topics.RUN_CONFIG))
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, qos_for(topics.CLOCK))
         # every run has the publisher (the recorder waits for a publisher on every topic);
         # it publishes only with a flexible guideway
         self.pub_guideway = self.create_publisher(GuidewayState, topics.GUIDEWAY, qos_for(topics.GUIDEWAY))
+        # raw: the commands are read from their CDR bytes (maglev_sim.cdr_wire), no message objects
         self.sub_primary = self.create_subscription(
-            ActuatorCommand, topics.PRIMARY_COMMAND, lambda m: self._on_command("primary", m),
-            qos_for(topics.PRIMARY_COMMAND))
+            ActuatorCommand, topics.PRIMARY_COMMAND, lambda data: self._on_command("primary", data),
+            qos_for(topics.PRIMARY_COMMAND), raw=True)
         self.sub_secondary = self.create_subscription(
-            ActuatorCommand, topics.SECONDARY_COMMAND, lambda m: self._on_command("secondary", m),
-            qos_for(topics.SECONDARY_COMMAND))
+            ActuatorCommand, topics.SECONDARY_COMMAND, lambda data: self._on_command("secondary", data),
+            qos_for(topics.SECONDARY_COMMAND), raw=True)
         self._command_subs = {"primary": self.sub_primary, "secondary": self.sub_secondary}
         self._required_ready = {n for n in p["required_ready_nodes"] if n}
         self._ready: set[str] = set()
@@ -121,7 +141,7 @@ class PlantNode(Node):
         self._lock = threading.RLock()
         self._started = False
         self._published = self.loop.published
-        self._published.update({t: 0 for t in (topics.SENSORS, topics.STATE, topics.LOOP_STATUS)})
+        self._published.update({t: 0 for t in (topics.SENSORS, topics.STATE_BATCH, topics.LOOP_STATUS_BATCH)})
         if self.setup.guideway.flexible:
             self._published[topics.GUIDEWAY] = 0
         self._publish_config()
@@ -296,54 +316,53 @@ class PlantNode(Node):
             self._pump()
 
     def _publish_record(self, rec: StepRecord) -> None:
-        """Loop status of step k, and the state after step k's forces were applied."""
-        st = self._m_status
-        st.step = rec.step
-        st.primary_status, st.secondary_status = rec.statuses
-        st.primary_round_trip, st.secondary_round_trip = rec.round_trips
-        st.step_wall_time, st.deadline_missed = rec.wall_time, rec.deadline_missed
-        set_stamp(st.header.stamp, rec.step * self.plant.period)
-        self.pub_status.publish(st)
-        self._published[topics.LOOP_STATUS] += 1
-        if self.p["publish_state"]:
-            tr = rec.truth  # at t_{k+1}
-            msg = self._m_state
-            msg.step = rec.step + 1
-            set_stamp(msg.header.stamp, (rec.step + 1) * self.plant.period)
-            msg.guideway_displacement = tr.y_i.tolist()
-            msg.guideway_velocity = tr.dy_i.tolist()
-            msg.primary_displacement = tr.y_p.tolist()
-            msg.primary_velocity = tr.v_p.tolist()
-            msg.secondary_displacement = tr.y_s.tolist()
-            msg.secondary_velocity = tr.v_s.tolist()
-            msg.primary_force_command = rec.f_p_command.tolist()
-            msg.primary_force = tr.f_p.tolist()
-            msg.secondary_force_command = rec.f_s_command.tolist()
-            msg.secondary_force = tr.f_s.tolist()
-            g = rec.guideway
-            if g is not None:
-                msg.beam_deflection = tr.beam_deflection.tolist()
-                msg.loaded_spans = g.spans.tolist()
-                msg.midspan_deflection = g.midspan[g.spans].tolist()
-            self.pub_state.publish(msg)
-            self._published[topics.STATE] += 1
-            if g is not None:
-                gm = GuidewayState(step=rec.step + 1, n_spans=g.midspan.size, n_modes=self.plant.beam.n_modes,
-                                   span_length=self.setup.guideway.beam.span_length, front_position=g.front_position)
-                gm.header.stamp = msg.header.stamp
-                gm.loaded_spans = g.spans.tolist()
-                gm.midspan_deflection = g.midspan.tolist()
-                gm.modal_beams = g.beams.tolist()
-                gm.modal_amplitude = g.modal.ravel().tolist()
-                self.pub_guideway.publish(gm)
-                self._published[topics.GUIDEWAY] += 1
+        """Loop status of step k and the state after step k's forces were applied: a row of
+        the current batch (sent when full); a flexible guideway's state every step."""
+        if self.batcher.add(rec):
+            self._send_batches()
+        g = rec.guideway
+        if g is not None:
+            gm = GuidewayState(step=rec.step + 1, n_spans=g.midspan.size, n_modes=self.plant.beam.n_modes,
+                               span_length=self.setup.guideway.beam.span_length, front_position=g.front_position)
+            set_stamp(gm.header.stamp, (rec.step + 1) * self.plant.period)
+            gm.loaded_spans = g.spans.tolist()
+            gm.midspan_deflection = g.midspan.tolist()
+            gm.modal_beams = g.beams.tolist()
+            gm.modal_amplitude = g.modal.ravel().tolist()
+            self.pub_guideway.publish(gm)
+            self._published[topics.GUIDEWAY] += 1
 
-    def _on_command(self, channel: str, msg: ActuatorCommand) -> None:
+    def _send_batches(self) -> None:
+        """Publish the rows waiting in the batcher (loop status; state unless publish_state
+        is false) and start a new batch. Nothing to send: nothing published."""
+        if not len(self.batcher):
+            return
+        state, status = self.batcher.take()
+        st = self._m_status
+        fill_batch(st, status)
+        st.header.stamp.sec, st.header.stamp.nanosec = status["stamp_sec"][-1], status["stamp_nanosec"][-1]
+        self.pub_status.publish(st)
+        self._published[topics.LOOP_STATUS_BATCH] += 1
+        if self.p["publish_state"]:
+            msg = self._m_state
+            fill_batch(msg, state)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = state["stamp_sec"][-1], state["stamp_nanosec"][-1]
+            self.pub_state.publish(msg)
+            self._published[topics.STATE_BATCH] += 1
+
+    def _on_command(self, channel: str, data: bytes) -> None:
         arrival = time.monotonic()
+        try:
+            cmd = read_command(data)
+        except WireFormatError as err:
+            with self._lock:
+                if self._started and not self.loop.finished:
+                    self.loop.reject_unreadable(channel, str(err))
+            return
         with self._lock:
             if not self._started or self.loop.finished:
                 return
-            self.loop.offer(channel, int(msg.step), msg.force, arrival)
+            self.loop.offer(channel, cmd.step, cmd.force, arrival)
             if self.p["mode"] == "lockstep":
                 self._pump()
 

@@ -27,6 +27,7 @@ from .pacing import MODES
 from .parameters import ParameterError, RoughnessParameters, VehicleParameters, load_study_parameters
 from .plant import Plant
 from .sensors import SensorConfig, SensorModel
+from .step_batch import DEFAULT_BATCH_STEPS, check_batch_steps
 
 ParamSpec = list[tuple[str, Any, str]]
 
@@ -51,6 +52,7 @@ def parameter_spec() -> ParamSpec:
         ("faults", "[]", "fault schedule, JSON list of faults (maglev_sim.faults; '[]' = none)"),
         ("touchdown", "stop", "air gap < 0: stop (exit 6) | continue (no contact model; reported)"),
         ("clock_every", 10, "publish /clock on every this many steps (for tools; the loop keys on the step index)"),
+        ("batch_steps", DEFAULT_BATCH_STEPS, "steps per /maglev/state_batch and /maglev/loop_status_batch message"),
         ("consist.n_cars", cs.n_cars, "cars M"),
         ("consist.magnets_per_car", cs.magnets_per_car, "magnets per car N"),
         ("consist.car_length", cs.car_length, "car front to next car front [m]"),
@@ -181,6 +183,10 @@ def make_setup(values: dict[str, Any]) -> PlantSetup:
                              "(a rigid guideway has nothing to cross)")
     if isinstance(p["clock_every"], bool) or not isinstance(p["clock_every"], int) or p["clock_every"] < 1:
         raise ParameterError(f"parameter 'clock_every' = {p['clock_every']!r}: expected an integer >= 1 [steps]")
+    try:
+        check_batch_steps(p["batch_steps"])
+    except ValueError as err:
+        raise ParameterError(str(err)) from None
     if p["touchdown"] not in TOUCHDOWN_MODES:
         raise ParameterError(f"parameter 'touchdown' = {p['touchdown']!r}: expected one of {TOUCHDOWN_MODES}")
     try:

@@ -1,13 +1,19 @@
 """Topic names and types of a run: the one place they are written down (no rclpy).
 
-QoS (see ros_common.qos_for): data topics reliable/keep-all, /clock best-effort depth 1,
-/maglev/run_config and /maglev/events transient-local so late joiners get them.
+A run publishes and records TOPIC_TYPES; the ground truth and the loop status travel in
+batches of K steps (maglev_sim.step_batch). QoS (see ros_common.qos_for): data topics
+reliable/keep-all, /clock best-effort depth 1, /maglev/run_config and /maglev/events
+transient-local so late joiners get them.
 """
 from __future__ import annotations
 
 SENSORS = "/maglev/sensors"
 PRIMARY_COMMAND = "/maglev/primary/command"
 SECONDARY_COMMAND = "/maglev/secondary/command"
+STATE_BATCH = "/maglev/state_batch"
+LOOP_STATUS_BATCH = "/maglev/loop_status_batch"
+#: the per-step topics the batches stand for: bags recorded before issue 12 have them, and
+#: the bag reader gives a batched bag's rows under these names (maglev_sim.step_batch)
 STATE = "/maglev/state"
 LOOP_STATUS = "/maglev/loop_status"
 EVENTS = "/maglev/events"
@@ -21,13 +27,20 @@ TOPIC_TYPES: dict[str, str] = {
     SENSORS: "maglev_msgs/msg/SuspensionSensors",
     PRIMARY_COMMAND: "maglev_msgs/msg/ActuatorCommand",
     SECONDARY_COMMAND: "maglev_msgs/msg/ActuatorCommand",
-    STATE: "maglev_msgs/msg/PlantState",
-    LOOP_STATUS: "maglev_msgs/msg/LoopStatus",
+    STATE_BATCH: "maglev_msgs/msg/PlantStateBatch",
+    LOOP_STATUS_BATCH: "maglev_msgs/msg/LoopStatusBatch",
     EVENTS: "maglev_msgs/msg/RunEvent",
     GUIDEWAY: "maglev_msgs/msg/GuidewayState",
     CLOCK: "rosgraph_msgs/msg/Clock",
     RUN_CONFIG: "std_msgs/msg/String",
 }
+
+#: batch topic -> the per-step topic whose rows it carries
+BATCHED: dict[str, str] = {STATE_BATCH: STATE, LOOP_STATUS_BATCH: LOOP_STATUS}
+#: per-step types of those topics (bags of the per-step format still read)
+PER_STEP_TOPIC_TYPES: dict[str, str] = {STATE: "maglev_msgs/msg/PlantState", LOOP_STATUS: "maglev_msgs/msg/LoopStatus"}
+#: every topic a bag of this project may have
+READABLE_TOPIC_TYPES: dict[str, str] = {**TOPIC_TYPES, **PER_STEP_TOPIC_TYPES}
 
 LATCHED_TOPICS = (RUN_CONFIG, EVENTS)
 BEST_EFFORT_TOPICS = (CLOCK,)

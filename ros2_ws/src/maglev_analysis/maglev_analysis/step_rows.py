@@ -1,0 +1,97 @@
+"""The rows of the batch topics as per-step messages, and a bag copy that has them.
+
+A run records the ground truth and the loop status in batches of K steps
+(``/maglev/state_batch``, ``/maglev/loop_status_batch``: maglev_sim.step_batch). A plot
+takes one value per message, so the viewers get the rows as the per-step ``PlantState`` /
+``LoopStatus`` messages of ``/maglev/state`` and ``/maglev/loop_status``: :class:`StepRows`
+serialises them (used by the live Foxglove bridge and by ``scripts/view_bag.py``), and
+:func:`unbatch_bag` writes a copy of a bag with them in place of the batches, for tools
+that open the file themselves (PlotJuggler, ``ros2 bag play`` into per-step consumers).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from maglev_sim import topics
+
+
+class StepRows:
+    """Batch messages (PlantStateBatch, LoopStatusBatch CDR) -> the per-step PlantState /
+    LoopStatus CDR messages of their rows, serialised with rosbags (a plot in Foxglove or
+    PlotJuggler takes one value per message). Measured: ~15 us per row."""
+
+    def __init__(self) -> None:
+        from maglev_sim.msg_types import maglev_typestore
+
+        self.store = maglev_typestore()
+        t = self.store.types
+        self._Header, self._Time = t["std_msgs/msg/Header"], t["builtin_interfaces/msg/Time"]
+        self._types = {topic: t[name] for topic, name in topics.PER_STEP_TOPIC_TYPES.items()}
+
+    def rows(self, topic: str, data: bytes | memoryview) -> list[tuple[int, bytes]]:
+        """[(stamp [ns], CDR of the per-step message)] of batch topic ``topic``'s message ``data``.
+        Raises ValueError if the batch does not decode or its lengths do not fit its rows."""
+        from maglev_sim.step_batch import state_rows, status_rows
+
+        per_step = topics.BATCHED[topic]
+        try:
+            msg = self.store.deserialize_cdr(bytes(data), topics.TOPIC_TYPES[topic])
+        except Exception as exc:  # noqa: BLE001 - any decoding failure is the same bad input
+            raise ValueError(f"{topic}: not a readable {topics.TOPIC_TYPES[topic]} ({exc})") from None
+        cols = (state_rows if per_step == topics.STATE else status_rows)(msg)
+        cls, typename = self._types[per_step], topics.PER_STEP_TOPIC_TYPES[per_step]
+        names = [n for n in cols if not n.startswith("header.") and n != "step"]
+        out = []
+        for r in range(len(cols["step"])):
+            sec, ns = int(cols["header.stamp.sec"][r]), int(cols["header.stamp.nanosec"][r])
+            values = {}
+            for n in names:
+                v = cols[n][r]
+                if isinstance(v, np.ndarray):
+                    values[n] = v if n != "loaded_spans" else v.astype(np.uint32)
+                else:
+                    values[n] = v.item()
+            m = cls(header=self._Header(stamp=self._Time(sec=sec, nanosec=ns), frame_id=str(cols["header.frame_id"][r])),
+                    step=int(cols["step"][r]), **values)
+            out.append((sec * 1_000_000_000 + ns, bytes(self.store.serialize_cdr(m, typename))))
+        return out
+
+
+def unbatch_bag(src: str | Path, dst: str | Path, progress: Callable[[int, int], None] | None = None
+                ) -> tuple[dict[str, int], list[str]]:
+    """Copy bag ``src`` to the new rosbag2 directory ``dst`` with every batch replaced by its
+    per-step messages (same CDR bytes for every other topic, same log times). Returns the
+    message count per topic written and the warnings of reading ``src`` (a cut file).
+    Raises BagError (not a bag of this project), FileExistsError (``dst`` exists) or
+    ValueError (a batch whose lengths do not fit its rows)."""
+    from .bag_reader import raw_messages
+    from .bag_writer import RunBagWriter
+
+    dst = Path(dst)
+    if dst.exists():
+        raise FileExistsError(f"{dst} exists already: not overwriting (expected a new directory)")
+    msgs, warnings = raw_messages(src)
+    rows = StepRows()
+    present = {m.topic for m in msgs}
+    out_topics = [t for t in topics.READABLE_TOPIC_TYPES
+                  if (t in present and t not in topics.BATCHED)
+                  or any(topics.BATCHED[b] == t for b in present if b in topics.BATCHED)]
+    counts = {t: 0 for t in out_topics}
+    expanded = []
+    for i, m in enumerate(msgs):
+        if m.topic in topics.BATCHED:
+            per_step = topics.BATCHED[m.topic]
+            expanded.extend((t, per_step, data) for t, data in rows.rows(m.topic, m.data))
+        else:
+            expanded.append((m.log_time, m.topic, m.data))
+        if progress and i % 1000 == 0:
+            progress(i, len(msgs))
+    expanded.sort(key=lambda x: x[0])
+    with RunBagWriter(dst, topics=out_topics) as w:
+        for t, topic, data in expanded:
+            w.write_raw(topic, data, t)
+            counts[topic] += 1
+    return counts, warnings

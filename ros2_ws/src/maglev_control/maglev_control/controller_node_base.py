@@ -4,6 +4,9 @@ A controller answers every SuspensionSensors sample with one ActuatorCommand car
 same step index and stamp (the lockstep handshake). A sample it cannot use (wrong length,
 NaN/Inf) is not answered: it reports a RunEvent and the plant counts the missing command.
 A step index that goes back to 0 means a new run: the controller state is reset.
+The sample is read straight from its CDR bytes (a raw subscription, maglev_sim.cdr_wire:
+no message object per step); bytes that are no SuspensionSensors get an event
+``sensor_sample_unreadable`` and no answer.
 """
 from __future__ import annotations
 

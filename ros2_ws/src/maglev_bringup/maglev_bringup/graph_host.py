@@ -10,11 +10,10 @@ import sys
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
-from rclpy.parameter import Parameter
 
 from maglev_sim.parameters import ParameterError
 from maglev_sim.plant_node import PlantNode
-from maglev_sim.recorder_node import IN_PROCESS_TOPICS, RecorderNode
+from maglev_sim.recorder_node import RecorderNode
 from maglev_sim.ros_common import ensure_localhost_discovery, make_executor, shutdown, spin_until_done
 
 from maglev_control.primary_controller_node import PrimaryControllerNode
@@ -37,18 +36,13 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, _stop)
     try:
-        if with_recorder:   # the plant hands it the loop's messages itself (recorder_node docstring)
-            nodes.append(RecorderNode(in_process=True))
+        if with_recorder:
+            nodes.append(RecorderNode())
         if with_foxglove:
             from maglev_analysis.foxglove_bridge_node import FoxgloveBridgeNode
             nodes.append(FoxgloveBridgeNode())
-        # with the recorder in this process the commands have one DDS reader: the plant
-        one_reader = [Parameter("required_command_subscribers", value=1)] if with_recorder else None
-        nodes += [PrimaryControllerNode(parameter_overrides=one_reader),
-                  SecondaryControllerNode(parameter_overrides=one_reader)]
+        nodes += [PrimaryControllerNode(), SecondaryControllerNode()]
         plant = PlantNode()
-        if with_recorder:
-            plant.attach_recorder(nodes[0].record, IN_PROCESS_TOPICS)
         nodes.append(plant)
         executor = make_executor(plant.executor_kind)
         for node in nodes:

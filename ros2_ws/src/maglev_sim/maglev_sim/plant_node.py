@@ -31,7 +31,6 @@ from typing import Any
 import rclpy
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
 from rclpy.task import Future
 from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
@@ -156,9 +155,6 @@ class PlantNode(Node):
         self._held = False                    # the current step's sample waits for one of them
         self._held_since = 0.0
         self._held_sample: SensorSample | None = None
-        self._tap: Any = None                 # an in-process recorder's record(topic, bytes), or None
-        self._tapped: frozenset[str] = frozenset()
-        self._command_topic = {"primary": topics.PRIMARY_COMMAND, "secondary": topics.SECONDARY_COMMAND}
         c = self.setup.consist
         self.get_logger().info(
             f"plant ready: design={p['design']} mode={p['mode']} scenario={self.setup.scenario.kind} "
@@ -166,21 +162,6 @@ class PlantNode(Node):
             f"substeps={p['substeps']}")
 
     # ------------------------------------------------------------------ start-up
-    def attach_recorder(self, record: Any, tapped: tuple[str, ...]) -> None:
-        """A recorder in this process (graph_host): hand it the bytes of ``tapped`` topics (the
-        samples as published, the commands as received) instead of DDS delivering them to it
-        a second time. Call before the executor spins."""
-        self._tap, self._tapped = record, frozenset(tapped)
-
-    def _publish(self, pub: Any, topic: str, msg: Any) -> None:
-        """Publish; with an in-process recorder, serialise once and give it the same bytes."""
-        if self._tap is None or topic not in self._tapped:
-            pub.publish(msg)
-            return
-        data = serialize_message(msg)
-        pub.publish(data)   # rclpy publishes bytes as they are
-        self._tap(topic, data)
-
     def _publish_config(self) -> None:
         cfg = json.loads(self.p["run_config"]) if self.p["run_config"] else {}
         if not isinstance(cfg, dict):
@@ -215,8 +196,6 @@ class PlantNode(Node):
         if missing:
             return False, f"waiting for 'node_ready' of {sorted(missing)}"
         need = self.p["required_sensor_subscribers"]
-        if topics.SENSORS in self._tapped:   # the in-process recorder is not a DDS reader
-            need -= self.p["required_subscribers_all_topics"]
         have = self.pub_sensors.get_subscription_count()
         if have < need:
             return False, f"{have}/{need} sensor subscribers"
@@ -226,14 +205,12 @@ class PlantNode(Node):
         all_need = self.p["required_subscribers_all_topics"]
         for pub in (self.pub_sensors, self.pub_state, self.pub_status, self.pub_events, self.pub_config,
                     self.pub_guideway):
-            need = 0 if pub.topic_name in self._tapped else all_need   # an in-process recorder has them
-            if pub.get_subscription_count() < need:
-                return False, f"{pub.topic_name}: {pub.get_subscription_count()}/{need} subscribers"
+            if pub.get_subscription_count() < all_need:
+                return False, f"{pub.topic_name}: {pub.get_subscription_count()}/{all_need} subscribers"
         # the recorder must also see the controllers' commands: plant + recorder subscribe there
         for topic in (topics.PRIMARY_COMMAND, topics.SECONDARY_COMMAND):
-            need = 1 + (0 if topic in self._tapped else all_need)
-            if all_need and self.count_subscribers(topic) < need:
-                return False, f"{topic}: {self.count_subscribers(topic)}/{need} subscribers"
+            if all_need and self.count_subscribers(topic) < 1 + all_need:
+                return False, f"{topic}: {self.count_subscribers(topic)}/{1 + all_need} subscribers"
         return True, "connected"
 
     def _wait_for_graph(self) -> None:
@@ -314,7 +291,7 @@ class PlantNode(Node):
         msg.body_acceleration = s.body_acceleration.tolist()
         msg.guideway_deflection = s.guideway_deflection.tolist()
         self.lockstep.sample_sent()
-        self._publish(self.pub_sensors, topics.SENSORS, msg)
+        self.pub_sensors.publish(msg)
         self._published[topics.SENSORS] += 1
         if s.step % self._clock_every == 0:
             clock = self._m_clock
@@ -364,19 +341,17 @@ class PlantNode(Node):
         st = self._m_status
         fill_batch(st, status)
         st.header.stamp.sec, st.header.stamp.nanosec = status["stamp_sec"][-1], status["stamp_nanosec"][-1]
-        self._publish(self.pub_status, topics.LOOP_STATUS_BATCH, st)
+        self.pub_status.publish(st)
         self._published[topics.LOOP_STATUS_BATCH] += 1
         if self.p["publish_state"]:
             msg = self._m_state
             fill_batch(msg, state)
             msg.header.stamp.sec, msg.header.stamp.nanosec = state["stamp_sec"][-1], state["stamp_nanosec"][-1]
-            self._publish(self.pub_state, topics.STATE_BATCH, msg)
+            self.pub_state.publish(msg)
             self._published[topics.STATE_BATCH] += 1
 
     def _on_command(self, channel: str, data: bytes) -> None:
         arrival = time.monotonic()
-        if self._tap is not None:   # an in-process recorder records what arrived, as a subscriber would
-            self._tap(self._command_topic[channel], data)
         try:
             cmd = read_command(data)
         except WireFormatError as err:

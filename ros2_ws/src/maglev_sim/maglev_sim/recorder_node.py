@@ -8,13 +8,6 @@ latest seen. SIGINT/SIGTERM close the bag cleanly; SIGKILL loses at most the las
 When the plant announces ``run_finished`` with its publish counts, the recorder waits
 until it has that many messages of each data topic (or ``drain_timeout``), closes the bag
 and exits: the orchestrator knows the bag is complete when this process has ended.
-
-In one process with the plant (``run_graph.py --single-process``, maglev_bringup.graph_host)
-the recorder is made with ``in_process=True``: the plant hands it the bytes of the loop's
-topics (:data:`IN_PROCESS_TOPICS`: the sample it publishes, the commands it receives)
-through :meth:`RecorderNode.record`, instead of DDS delivering every one of them a
-second time inside the process (measured: ~17 us per message, three per step). The bag is
-the same; the other topics are subscribed as always.
 """
 from __future__ import annotations
 
@@ -22,7 +15,6 @@ import importlib
 import json
 import math
 import struct
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -39,11 +31,6 @@ from .recording import SafeBagWriter
 from .ros_common import declare, qos_for, run_node
 
 STAMPED_TYPES = {t for t in topics.TOPIC_TYPES.values() if t.startswith(("maglev_msgs/", "rosgraph_msgs/"))}
-#: what the plant hands an in-process recorder itself: the per-step topics (stamped). The
-#: batches (one per 50 steps) stay subscribed: rclpy's serialize_message pads a message with
-#: empty sequences to Fast CDR's size estimate (4 bytes each, measured), which a strict CDR
-#: reader refuses, while what DDS delivers has the exact size
-IN_PROCESS_TOPICS = (topics.SENSORS, topics.PRIMARY_COMMAND, topics.SECONDARY_COMMAND)
 
 
 def message_class(typename: str):
@@ -59,10 +46,7 @@ def stamp_ns(data: bytes) -> int:
 
 
 class RecorderNode(Node):
-    """Args: in_process: the plant in the same process hands over :data:`IN_PROCESS_TOPICS`
-    (:meth:`record`); they are not subscribed."""
-
-    def __init__(self, in_process: bool = False) -> None:
+    def __init__(self) -> None:
         super().__init__("maglev_recorder")
         p = declare(self, [
             ("bag_path", "", "bag directory to create (required; must not exist)"),
@@ -85,15 +69,11 @@ class RecorderNode(Node):
         self.p = p
         self.writer = SafeBagWriter(p["bag_path"], topics.TOPIC_TYPES, maglev_typestore(), p["flush_period"])
         self._last_stamp = 0
-        self._write_lock = threading.Lock()   # the plant's real-time thread may call record()
-        self.in_process = bool(in_process)
         self._expected: dict[str, int] | None = None
         self._drain_deadline = 0.0
         self.done = Future()
         self._subs = []
         for topic, typename in topics.TOPIC_TYPES.items():
-            if self.in_process and topic in IN_PROCESS_TOPICS:
-                continue
             stamped = typename in STAMPED_TYPES
             self._subs.append(self.create_subscription(
                 message_class(typename), topic, self._make_callback(topic, stamped), qos_for(topic), raw=True))
@@ -102,9 +82,7 @@ class RecorderNode(Node):
         self._ready_timer = self.create_timer(0.05, self._announce_ready)
         # bound what a SIGKILL loses even when messages stop coming (write() flushes only on a message)
         self._flush_timer = self.create_timer(min(0.1, p["flush_period"] / 2), self.writer.flush_if_due)
-        self.get_logger().info(f"recording {len(self._subs)} topics"
-                               + (f" and {len(IN_PROCESS_TOPICS)} handed over in-process" if self.in_process else "")
-                               + f" to {p['bag_path']}")
+        self.get_logger().info(f"recording {len(self._subs)} topics to {p['bag_path']}")
 
     def _announce_ready(self) -> None:
         """RunEvent 'node_ready' once every topic's subscription has a matched publisher."""
@@ -114,22 +92,13 @@ class RecorderNode(Node):
         self.pub_events.publish(RunEvent(step=0, level=RunEvent.INFO, source=self.get_name(), code="node_ready",
                                          detail=f"all {len(self._subs)} topics matched"))
 
-    def record(self, topic: str, data: bytes) -> None:
-        """A message of one of :data:`IN_PROCESS_TOPICS`, as CDR bytes, from a node in this
-        process (thread-safe)."""
-        with self._write_lock:
-            if not self.writer.closed:
-                self._last_stamp = stamp_ns(data)
-                self.writer.write(topic, self._last_stamp, data)
-
     def _make_callback(self, topic: str, stamped: bool):
-        write, lock = self.writer.write, self._write_lock
+        write = self.writer.write
 
         def on_message(data: bytes) -> None:
-            with lock:
-                if stamped:
-                    self._last_stamp = stamp_ns(data)
-                write(topic, self._last_stamp, data)
+            if stamped:
+                self._last_stamp = stamp_ns(data)
+            write(topic, self._last_stamp, data)
             if topic == topics.EVENTS:
                 self._on_event(data)
         return on_message
@@ -162,8 +131,7 @@ class RecorderNode(Node):
     def close(self) -> None:
         writer = getattr(self, "writer", None)
         if writer is not None and not writer.closed:
-            with self._write_lock:
-                writer.close()
+            writer.close()
             self.get_logger().info(f"bag closed: {sum(self.writer.counts.values())} messages "
                                    f"({self.writer.counts})")
 

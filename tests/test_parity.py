@@ -41,6 +41,28 @@ def test_graph_and_numeric_path_record_identical_state(design: str, scenario: st
         assert np.max(np.abs(numeric.state["primary_force"])) > 1.0
 
 
+def test_the_single_process_bag_holds_every_sample_and_command(ros_domain: int, tmp_path) -> None:
+    """--single-process with a 2 x 2 semi-active consist: the bag has every sample and every
+    command, each decodable by the strict readers (no warning), with the numeric path's values."""
+    cfg = RunConfig(design="active_primary_semiactive_secondary", scenario="roughness", duration=0.3,
+                    fade_in=0.1, start_time=0.0, cars=2, magnets_per_car=2, semi_active=True)
+    graph = run_graph(cfg, tmp_path / "graph", single_process=True, domain_id=ros_domain, quiet=True)
+    numeric = simulate(cfg)
+    bag = read_bag(graph.bag_path)
+    assert bag.warnings == [] and bag.complete
+    sensors = bag.topic("/maglev/sensors")
+    assert sensors["step"].tolist() == list(range(300)) and sensors.n_fallback == 0
+    for name in ("air_gap", "magnet_acceleration", "body_acceleration", "guideway_deflection"):
+        np.testing.assert_array_equal(sensors[name], numeric.sensors[name], err_msg=name)
+    np.testing.assert_array_equal(sensors.log_time, np.arange(300) * 1_000_000)   # their stamps [ns]
+    for topic, field in (("/maglev/primary/command", "primary_force_command"),
+                         ("/maglev/secondary/command", "secondary_force_command")):
+        cmd = bag.topic(topic)
+        assert cmd["step"].tolist() == list(range(300))
+        np.testing.assert_array_equal(cmd["force"], numeric.state[field], err_msg=topic)
+    assert_state_identical(graph.bag_path, numeric)
+
+
 def test_parity_holds_for_a_multicar_consist_with_separate_processes(ros_domain: int, tmp_path) -> None:
     cfg = RunConfig(design="active_primary_semiactive_secondary", scenario="roughness", duration=0.3,
                     fade_in=0.1, start_time=0.0, cars=2, magnets_per_car=3, intercar_stiffness=2.0e5,

@@ -162,11 +162,11 @@ class Probe(Node):
         from types import SimpleNamespace
 
         from maglev_msgs.msg import LoopStatusBatch, PlantStateBatch
-        from maglev_sim.step_batch import state_rows, status_rows
+        from maglev_sim.step_batch import rows_reader
 
         batch = next(b for b, p in topics.BATCHED.items() if p == per_step_topic)
-        is_state = per_step_topic == topics.STATE
-        rows_of, msg_type = (state_rows, PlantStateBatch) if is_state else (status_rows, LoopStatusBatch)
+        rows_of = rows_reader(batch)
+        msg_type = PlantStateBatch if batch == topics.STATE_BATCH else LoopStatusBatch
         box = self.received.setdefault(per_step_topic, [])
 
         def on_message(msg: Any) -> None:

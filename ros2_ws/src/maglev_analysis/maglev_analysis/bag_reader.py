@@ -24,7 +24,7 @@ from .cdr_bulk import DecodedMessages, decode_messages
 from .errors import BagError
 from .mcap_scan import McapScan, scan_mcap
 
-from maglev_sim.step_batch import pad_ragged, state_rows, status_rows  # noqa: E402
+from maglev_sim.step_batch import pad_ragged, rows_reader  # noqa: E402
 from maglev_sim.topics import RUN_CONFIG as RUN_CONFIG_TOPIC  # noqa: E402  (topic names: one place)
 from maglev_sim.topics import BATCHED, RUN_CONFIG_FORMAT, PER_STEP_TOPIC_TYPES  # noqa: E402,F401
 from maglev_sim.topics import READABLE_TOPIC_TYPES as TOPIC_TYPES  # noqa: E402  (both bag formats)
@@ -249,7 +249,7 @@ def _unbatch(topic: str, items: list[tuple[McapScan, int]], store: Any,
     messages were read. A message that does not decode, or whose lengths do not fit its
     rows, is skipped with a warning naming it."""
     msgtype = TOPIC_TYPES[topic]
-    rows_of = state_rows if topic.startswith("/maglev/state") else status_rows
+    rows_of = rows_reader(topic)
     chunks: list[dict[str, Any]] = []
     for scan, cid in items:
         for i in range(len(scan.positions.get(cid, []))):

@@ -85,8 +85,8 @@ def default_run_config(**overrides: Any) -> dict[str, Any]:
 
 
 def _stamp(store, t: float):
-    sec = int(np.floor(t))
-    return store.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=int(round((t - sec) * 1e9)))
+    sec, nanosec = stamp_parts(t)
+    return store.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
 
 
 def write_synthetic_run(path: str | Path, config: Mapping[str, Any], t: np.ndarray,

@@ -34,14 +34,14 @@ class StepRows:
     def rows(self, topic: str, data: bytes | memoryview) -> list[tuple[int, bytes]]:
         """[(stamp [ns], CDR of the per-step message)] of batch topic ``topic``'s message ``data``.
         Raises ValueError if the batch does not decode or its lengths do not fit its rows."""
-        from maglev_sim.step_batch import state_rows, status_rows
+        from maglev_sim.step_batch import rows_reader
 
         per_step = topics.BATCHED[topic]
         try:
             msg = self.store.deserialize_cdr(bytes(data), topics.TOPIC_TYPES[topic])
         except Exception as exc:  # noqa: BLE001 - any decoding failure is the same bad input
             raise ValueError(f"{topic}: not a readable {topics.TOPIC_TYPES[topic]} ({exc})") from None
-        cols = (state_rows if per_step == topics.STATE else status_rows)(msg)
+        cols = rows_reader(topic)(msg)
         cls, typename = self._types[per_step], topics.PER_STEP_TOPIC_TYPES[per_step]
         names = [n for n in cols if not n.startswith("header.") and n != "step"]
         out = []
@@ -51,7 +51,7 @@ class StepRows:
             for n in names:
                 v = cols[n][r]
                 if isinstance(v, np.ndarray):
-                    values[n] = v if n != "loaded_spans" else v.astype(np.uint32)
+                    values[n] = v
                 else:
                     values[n] = v.item()
             m = cls(header=self._Header(stamp=self._Time(sec=sec, nanosec=ns), frame_id=str(cols["header.frame_id"][r])),

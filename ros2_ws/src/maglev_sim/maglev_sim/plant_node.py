@@ -19,7 +19,6 @@ Modes:
 """
 from __future__ import annotations
 
-import array
 import json
 import math
 import sys
@@ -47,7 +46,7 @@ from .plant_setup import build_loop, make_setup
 from .plant_setup import parameter_spec as physics_spec
 from .ros_common import declare, qos_for, run_node
 from .cdr_wire import WireFormatError, read_command
-from .step_batch import TYPECODES, StepBatcher, stamp_parts
+from .step_batch import StepBatcher, as_arrays, stamp_parts
 
 
 CONTROLLER_NODES = {"maglev_primary_controller": "primary", "maglev_secondary_controller": "secondary"}
@@ -80,11 +79,9 @@ def set_stamp(stamp: Time, t: float) -> None:
 
 
 def fill_batch(msg: Any, fields: dict[str, list]) -> None:
-    """Set a batch message's sequence fields from StepBatcher lists (array.array: the
-    generated setters take them without a per-element check; bool[] takes a list)."""
-    for name, values in fields.items():
-        code = TYPECODES.get(name, "d")
-        setattr(msg, name, values if code == "?" else array.array(code, values))
+    """Set a batch message's sequence fields from StepBatcher lists."""
+    for name, values in as_arrays(fields).items():
+        setattr(msg, name, values)
 
 
 class PlantNode(Node):

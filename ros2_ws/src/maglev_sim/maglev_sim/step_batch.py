@@ -16,10 +16,13 @@ either format.
 """
 from __future__ import annotations
 
+import array
 import math
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
+
+from . import topics
 
 #: the plant's default: one batch per 50 steps (50 ms of simulated time at 1 kHz)
 DEFAULT_BATCH_STEPS = 50
@@ -135,6 +138,13 @@ class StepBatcher:
         return out
 
 
+def as_arrays(fields: dict[str, list]) -> dict[str, Any]:
+    """The lists of :meth:`StepBatcher.take` as the values rclpy's generated setters take
+    without a per-element check: ``array.array`` of the field's typecode (bool[]: the list)."""
+    return {name: values if TYPECODES.get(name, "d") == "?" else array.array(TYPECODES.get(name, "d"), values)
+            for name, values in fields.items()}
+
+
 def as_numpy(fields: dict[str, list]) -> dict[str, np.ndarray]:
     """The lists of :meth:`StepBatcher.take` as numpy arrays of the message's types."""
     out = {}
@@ -220,3 +230,11 @@ def pad_ragged(rows: list[np.ndarray], dtype: Any) -> np.ndarray:
     for i, r in enumerate(rows):
         out[i, :len(r)] = r
     return out
+
+
+def rows_reader(batch_topic: str) -> Callable[[Any], dict[str, Any]]:
+    """:func:`state_rows` or :func:`status_rows`, for a topic of ``topics.BATCHED``."""
+    readers = {topics.STATE_BATCH: state_rows, topics.LOOP_STATUS_BATCH: status_rows}
+    if batch_topic not in readers:
+        raise ValueError(f"{batch_topic!r} is not a batch topic; expected one of {sorted(readers)}")
+    return readers[batch_topic]

@@ -16,8 +16,9 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as every entry point (docs/conventions.md)
 
 # Domain ids 20..119, distinct per test in this session; offset by pid so two sessions
-# on one machine rarely collide. Fast DDS supports domain ids 0..232.
-_domains = itertools.count(20 + (os.getpid() % 5) * 20)
+# on one machine rarely collide (MAGLEV_TEST_DOMAIN_BASE sets the first id, for suites run
+# side by side on purpose). Fast DDS supports domain ids 0..232.
+_domains = itertools.count(int(os.environ.get("MAGLEV_TEST_DOMAIN_BASE", 20 + (os.getpid() % 5) * 20)))
 
 
 @pytest.fixture

@@ -146,7 +146,7 @@ def run_floor(steps: int, domain: int, workdir: Path, single: bool) -> dict[str,
 
 def run_numeric(cfg: RunConfig) -> dict[str, Any]:
     """The numeric loop in this process; steps/s of the loop (set-up excluded)."""
-    from maglev_bringup.simulate import simulate
+    from maglev_numeric.simulate import simulate
 
     s = simulate(cfg).summary
     return {"steps_per_second": s["steps_per_second"], "steps": s["steps"], "wall_time_s": s["wall_time"],

@@ -47,7 +47,7 @@ def _load() -> list[float]:
 def direct(points, split: bool) -> dict:
     """run_point in this process, one after the other (after one warm-up point)."""
     from maglev_bringup.graph_config import RunConfig, node_parameters
-    from maglev_bringup.simulate import plant_values, simulate
+    from maglev_numeric.simulate import plant_values, simulate
     from maglev_bringup.sweep import run_point
     from maglev_bringup.sweep_metrics import point_metrics
     from maglev_sim.plant_setup import make_setup

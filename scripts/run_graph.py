@@ -51,7 +51,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from maglev_bringup.cli import run_and_report
 
-    return run_and_report(args, "graph")
+    from maglev_bringup.cli import run_graph_one as run_one
+
+    return run_and_report(args, "graph", run_one)
 
 
 if __name__ == "__main__":

@@ -41,7 +41,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from maglev_bringup.cli import run_and_report
 
-    return run_and_report(args, "simulate")
+    from maglev_numeric.simulate import run_one
+
+    return run_and_report(args, "simulate", run_one)
 
 
 if __name__ == "__main__":

@@ -28,7 +28,7 @@ from maglev_analysis.bag_writer import default_run_config, write_synthetic_run
 from maglev_analysis.viewer_layouts import (foxglove_layout, foxglove_paths, plotjuggler_curves,
                                             plotjuggler_layout)
 from maglev_bringup.graph_config import RunConfig
-from maglev_bringup.simulate import simulate_run
+from maglev_numeric.simulate import simulate_run
 
 ROOT = Path(__file__).resolve().parent.parent
 AMPLITUDE = 1.0e-3

@@ -45,7 +45,7 @@ from maglev_analysis.guideway_analysis import (simply_supported_influence, stati
 from maglev_analysis.viewer_layouts import (foxglove_layout, foxglove_paths, foxglove_x_paths, plotjuggler_layout,
                                             plotjuggler_series)
 from maglev_bringup.graph_config import RunConfig
-from maglev_bringup.simulate import simulate_run
+from maglev_numeric.simulate import simulate_run
 from maglev_sim.constants import STANDARD_GRAVITY
 from maglev_sim.guideway import BeamModes, load_beam_parameters
 

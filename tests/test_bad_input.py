@@ -296,7 +296,7 @@ def test_the_study_designs_pass_the_check(design: str, rate: float, mode: str) -
 def test_the_check_agrees_with_the_loop_itself() -> None:
     """Below the boundary the check finds (about 9.8e9 N/m at 1 kHz) the numeric loop stays
     bounded; above it, run with allow_unstable, it grows period by period."""
-    from maglev_bringup.simulate import simulate
+    from maglev_numeric.simulate import simulate
 
     def y_p(gain: float) -> np.ndarray:
         cfg = RunConfig(primary_gain=gain, duration=0.6, allow_unstable=True)
@@ -726,7 +726,7 @@ def test_run_directories_are_claimed_exclusively(tmp_path: Path) -> None:
 
 
 def test_simulate_run_into_a_used_run_directory_refuses_before_writing(tmp_path: Path) -> None:
-    from maglev_bringup.simulate import simulate_run
+    from maglev_numeric.simulate import simulate_run
 
     run_dir = tmp_path / "run"
     simulate_run(RunConfig(duration=0.01), run_dir)

@@ -8,10 +8,10 @@ import pytest
 from maglev_analysis import read_bag
 from maglev_bringup.graph_config import RunConfig
 from maglev_bringup.graph_runner import run_graph
-from maglev_bringup.simulate import simulate
+from maglev_numeric.simulate import simulate
 from maglev_sim.parameters import ParameterError
 from maglev_sim.plant_setup import make_setup
-from maglev_bringup.simulate import plant_values
+from maglev_numeric.simulate import plant_values
 from maglev_bringup.graph_config import node_parameters
 
 A = 1.0e-3

@@ -12,7 +12,7 @@ import pytest
 from maglev_analysis import read_bag
 from maglev_bringup.graph_config import RunConfig
 from maglev_bringup.graph_runner import GraphRunError, run_graph
-from maglev_bringup.simulate import simulate
+from maglev_numeric.simulate import simulate
 from maglev_sim.loop import EXIT_DIVERGED, EXIT_TOUCHDOWN
 from maglev_sim.parameters import ParameterError
 from state_compare import assert_state_identical
@@ -195,7 +195,7 @@ def test_a_killed_controller_is_restarted_and_rejoins(ros_domain: int, tmp_path)
 
 def test_the_report_shows_the_fault_windows(tmp_path) -> None:
     from maglev_analysis import analyze_run, write_report
-    from maglev_bringup.simulate import simulate_run
+    from maglev_numeric.simulate import simulate_run
     import json
 
     cfg = RunConfig(**BASE, duration=0.4, faults=[

@@ -144,7 +144,7 @@ def test_schema_is_the_one_the_bag_embeds_and_the_step_parser(tmp_path: Path) ->
     and message_step reads the step of real CDR messages (any frame_id length)."""
     from rclpy.serialization import serialize_message
 
-    from maglev_bringup.simulate import simulate_run
+    from maglev_numeric.simulate import simulate_run
     from maglev_msgs.msg import ActuatorCommand, SuspensionSensors
 
     run = simulate_run(RunConfig(duration=0.05, cars=2, magnets_per_car=2), tmp_path / "run")
@@ -393,7 +393,7 @@ def test_view_bag_replays_every_message_with_its_time(tmp_path: Path) -> None:
     client subscribed before the first message gets every message of its topics, in order."""
     import threading
 
-    from maglev_bringup.simulate import simulate_run
+    from maglev_numeric.simulate import simulate_run
 
     run = simulate_run(RunConfig(duration=0.2, cars=1, magnets_per_car=3), tmp_path / "run")
     _, msgs, _ = bag_messages(run.bag_path)

@@ -15,7 +15,7 @@ import pytest
 from maglev_control.designs import DESIGN_NAMES, get_design, transfer_functions
 from maglev_bringup.graph_config import RunConfig
 from maglev_bringup.graph_runner import run_graph
-from maglev_bringup.simulate import simulate
+from maglev_numeric.simulate import simulate
 from maglev_analysis import read_bag
 from maglev_sim.step_metrics import step_metrics, step_response_metrics
 from state_compare import assert_state_identical

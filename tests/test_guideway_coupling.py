@@ -8,7 +8,7 @@ import pytest
 
 from maglev_bringup.graph_config import RunConfig
 from maglev_bringup.graph_runner import run_graph
-from maglev_bringup.simulate import simulate
+from maglev_numeric.simulate import simulate
 from maglev_sim.constants import STANDARD_GRAVITY
 from maglev_sim.guideway import load_beam_parameters, moving_force_response, static_midspan_deflection
 from maglev_sim.parameters import ParameterError, load_study_parameters

@@ -20,7 +20,7 @@ import pytest
 from maglev_bringup.graph_config import RunConfig
 from maglev_bringup.graph_runner import GraphRunError, run_graph
 from maglev_bringup.realtime_priority import fifo_prefix
-from maglev_bringup.simulate import simulate_run
+from maglev_numeric.simulate import simulate_run
 from maglev_sim.parameters import ParameterError
 
 

@@ -15,7 +15,7 @@ import pytest
 from maglev_analysis import read_bag
 from maglev_bringup.graph_config import RunConfig
 from maglev_bringup.graph_runner import run_graph
-from maglev_bringup.simulate import simulate
+from maglev_numeric.simulate import simulate
 from maglev_control.designs import DESIGN_NAMES
 from state_compare import assert_state_identical
 
@@ -86,7 +86,7 @@ def test_numeric_bag_reads_like_a_graph_bag(tmp_path) -> None:
 
 
 def test_simulate_run_writes_a_run_directory_the_tools_read(tmp_path) -> None:
-    from maglev_bringup.simulate import simulate_run
+    from maglev_numeric.simulate import simulate_run
     import json
     import yaml
 

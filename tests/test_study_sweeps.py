@@ -21,7 +21,7 @@ from maglev_analysis.guideway_analysis import dynamic_amplification, static_max_
 from maglev_bringup import design_sweeps as ds
 from maglev_bringup import sweep as sw
 from maglev_bringup.graph_config import RunConfig
-from maglev_bringup.simulate import simulate
+from maglev_numeric.simulate import simulate
 from maglev_bringup.sweep_metrics import point_metrics
 
 L, EI = 25.0, 7.16e9

@@ -24,7 +24,7 @@ import pytest
 
 from maglev_bringup import sweep as sw
 from maglev_bringup.graph_config import RunConfig
-from maglev_bringup.simulate import simulate
+from maglev_numeric.simulate import simulate
 from maglev_bringup.sweep_metrics import METRICS, point_metrics
 from maglev_sim.ride_comfort import LimitCurve, example_limit_curve_path
 

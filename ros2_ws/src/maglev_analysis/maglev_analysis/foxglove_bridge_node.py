@@ -30,8 +30,8 @@ from rclpy.serialization import deserialize_message
 from maglev_msgs.msg import RunEvent
 from maglev_sim import topics
 from maglev_sim.parameters import ParameterError
-from maglev_sim.recorder_node import STAMPED_TYPES, message_class, stamp_ns
-from maglev_sim.ros_common import declare, qos_for, run_node
+from maglev_sim.recorder_node import STAMPED_TYPES, stamp_ns
+from maglev_sim.ros_common import declare, message_class, qos_for, run_node
 
 from .foxglove_bridge import (DEFAULT_BACKLOG, DEFAULT_HOST, DEFAULT_PORT, STEPPED_TOPICS, BridgeError,
                               FoxgloveServer, StepRows, message_step, project_schemas)

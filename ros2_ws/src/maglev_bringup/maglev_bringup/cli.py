@@ -144,9 +144,15 @@ def configs_from_args(args: argparse.Namespace) -> list[RunConfig]:
     return configs
 
 
-def run_and_report(args: argparse.Namespace, runner: str) -> int:
-    """The body of run_graph.py (``runner='graph'``) and simulate.py (``'simulate'``):
-    one run directory per scenario under OUT/<time>-<design>/, each with its report.
+#: one run of a scenario into its run directory: (summary.json path, bag path or None);
+#: raises RuntimeError when it failed (``exit_code`` set when the loop stopped it)
+RunOne = Callable[[RunConfig, Path, argparse.Namespace], "tuple[Path, Path | None]"]
+
+
+def run_and_report(args: argparse.Namespace, runner: str, run_one: RunOne) -> int:
+    """The body of run_graph.py (``runner='graph'``, ``run_one=run_graph_one``) and
+    simulate.py (``'simulate'``, maglev_numeric.simulate.run_one): one run directory per
+    scenario under OUT/<time>-<design>/, each with its report.
 
     Exit codes: 0 done, 1 a run failed, 2 bad settings, 4 the loop diverged, 6 touchdown
     (the run directory is complete up to the stop), 130 interrupted.
@@ -187,7 +193,7 @@ def run_and_report(args: argparse.Namespace, runner: str) -> int:
         t0 = time.monotonic()
         stopped = None
         try:
-            summary_path, bag = _run_one(runner, cfg, run_dir, args)
+            summary_path, bag = run_one(cfg, run_dir, args)
         except KeyboardInterrupt:
             print(f"[{runner}] stopped by the user; the recording so far is in {run_dir / 'bag'}", file=sys.stderr)
             return 130
@@ -279,18 +285,10 @@ def claim_run_root(out: Path, name: str) -> Path:
     return root
 
 
-def _run_one(runner: str, cfg: RunConfig, run_dir: Path, args: argparse.Namespace) -> tuple[Path, Path | None]:
-    """(summary path, bag path or None) of one run. Raises RuntimeError when it failed."""
+def run_graph_one(cfg: RunConfig, run_dir: Path, args: argparse.Namespace) -> tuple[Path, Path | None]:
+    """One run of the node graph (run_graph.py): (summary path, bag path or None). Raises RuntimeError."""
     import sys
 
-    if runner == "simulate":
-        from .simulate import simulate_run
-
-        def progress(k: int, n: int) -> None:
-            if k % max(1, n // 10) == 0:
-                print(f"[simulate] progress {100 * k // n:3d} % (step {k} of {n})", file=sys.stderr)
-        result = simulate_run(cfg, run_dir, progress=progress)
-        return run_dir / "summary.json", result.bag_path
     from .graph_runner import run_graph
     if cfg.foxglove:
         host = "localhost" if cfg.foxglove_host in ("127.0.0.1", "::1") else cfg.foxglove_host

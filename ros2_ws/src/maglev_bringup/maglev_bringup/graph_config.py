@@ -590,7 +590,8 @@ def check_loop_stability(cfg: RunConfig) -> None:
 
 
 def node_parameters(cfg: RunConfig, bag_path: str = "", summary_path: str = "",
-                    expect_recorder: bool = True, foxglove_stats_path: str = "") -> dict[str, dict[str, Any]]:
+                    expect_recorder: bool = True, foxglove_stats_path: str = "",
+                    requests_path: str = "") -> dict[str, dict[str, Any]]:
     """ROS parameter file content: ``{node_name: {"ros__parameters": {...}}}``."""
     study = load_study_parameters()
     vehicle_car, primary, secondary = control_laws(cfg)
@@ -617,7 +618,8 @@ def node_parameters(cfg: RunConfig, bag_path: str = "", summary_path: str = "",
         "required_ready_nodes": [NODE_NAMES["primary"], NODE_NAMES["secondary"]]
         + ([NODE_NAMES["recorder"]] if expect_recorder else []),
         "required_subscribers_all_topics": 1 if expect_recorder else 0,
-        "summary_path": summary_path, "run_config": json.dumps(run_config), "executor": cfg.executor,
+        "summary_path": summary_path, "requests_path": requests_path, "run_config": json.dumps(run_config),
+        "executor": cfg.executor,
         "faults": json.dumps(cfg.faults), "touchdown": cfg.touchdown, "clock_every": int(cfg.clock_every),
         "batch_steps": int(cfg.batch_steps),
         "consist": {**consist.as_dict(), "magnet_positions": [float(x) for x in consist.magnet_positions]},

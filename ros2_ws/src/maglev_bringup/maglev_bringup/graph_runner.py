@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import queue
-import re
 import signal
 import subprocess
 import sys
@@ -76,7 +74,7 @@ def graph_env(domain_id: int | None = None) -> dict[str, str]:
     return env
 
 
-def _pump(stream: IO[bytes], sinks: list[IO[str]], prefix: str, echo_filter, on_line=None) -> None:
+def _pump(stream: IO[bytes], sinks: list[IO[str]], prefix: str, echo_filter) -> None:
     for raw in iter(stream.readline, b""):
         line = raw.decode(errors="replace")
         for sink in sinks:
@@ -85,17 +83,37 @@ def _pump(stream: IO[bytes], sinks: list[IO[str]], prefix: str, echo_filter, on_
         if echo_filter(line):
             sys.stderr.write(f"{prefix}{line}")
             sys.stderr.flush()
-        if on_line is not None:
-            on_line(line)
 
 
-# the plant's fault events that ask the runner to kill / restart a controller process
-_RESTART = re.compile(r"\[fault_(start|end)\] (?:controller_restart \{'controller': '(primary|secondary)'"
-                      r"|(recorder)_restart)")
+class _Requests:
+    """The plant's process-restart requests (its ``requests_path``: one JSON line each), read as they come."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._offset = 0
+        self._partial = ""
+
+    def new(self) -> list[tuple[str, str]]:
+        """(action, node) of the requests written since the last call."""
+        try:
+            with open(self.path, encoding="utf-8") as stream:
+                stream.seek(self._offset)
+                text = stream.read()
+                self._offset = stream.tell()
+        except FileNotFoundError:
+            return []
+        lines = (self._partial + text).split("\n")
+        self._partial = lines.pop()   # an unfinished last line waits for the rest
+        out = []
+        for line in lines:
+            if line.strip():
+                request = json.loads(line)
+                out.append((request["action"], request["node"]))
+        return out
 
 
 class _Process:
-    def __init__(self, name: str, cmd: list[str], env: dict[str, str], log_path: Path, echo, on_line=None,
+    def __init__(self, name: str, cmd: list[str], env: dict[str, str], log_path: Path, echo,
                  append: bool = False) -> None:
         self.name = name
         self.cmd, self.env, self.echo = cmd, env, echo
@@ -103,8 +121,8 @@ class _Process:
         self.log = open(log_path, "a" if append else "w", encoding="utf-8")
         self.proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, start_new_session=True)
-        self.thread = threading.Thread(target=_pump, args=(self.proc.stdout, [self.log], f"[{name}] ", echo,
-                                                           on_line), daemon=True)
+        self.thread = threading.Thread(target=_pump, args=(self.proc.stdout, [self.log], f"[{name}] ", echo),
+                                       daemon=True)
         self.thread.start()
 
     def poll(self) -> int | None:
@@ -165,7 +183,8 @@ def run_graph(cfg: RunConfig, run_dir: Path, single_process: bool = False, domai
     summary_path = run_dir / "summary.json"
     foxglove_stats = run_dir / "foxglove_bridge.json"
     params = node_parameters(cfg, bag_path=str(bag) if bag else "", summary_path=str(summary_path),
-                             expect_recorder=cfg.record, foxglove_stats_path=str(foxglove_stats) if cfg.foxglove else "")
+                             expect_recorder=cfg.record, foxglove_stats_path=str(foxglove_stats) if cfg.foxglove else "",
+                             requests_path=str(run_dir / "restart_requests.jsonl"))
     params_path = write_parameter_file(run_dir / "params.yaml", params)
     (run_dir / "run_config.json").write_text(json.dumps(cfg.as_dict(), indent=2), encoding="utf-8")
     env = graph_env(domain_id)
@@ -176,7 +195,7 @@ def run_graph(cfg: RunConfig, run_dir: Path, single_process: bool = False, domai
         timeout = 120.0 + 20.0 * cfg.duration + (cfg.duration / cfg.control_period) / 200.0
     procs: dict[str, _Process] = {}
     recorder_drained = True
-    restarts: "queue.Queue[tuple[str, str]]" = queue.Queue()
+    requests = _Requests(run_dir / "restart_requests.jsonl")
     if cfg.faults and any(f.get("kind") in ("controller_restart", "recorder_restart") for f in cfg.faults) \
             and single_process:
         raise GraphRunError("a controller_restart or recorder_restart fault kills and restarts a node's process: "
@@ -184,10 +203,6 @@ def run_graph(cfg: RunConfig, run_dir: Path, single_process: bool = False, domai
     if cfg.faults and any(f.get("kind") == "recorder_restart" for f in cfg.faults) and not cfg.record:
         raise GraphRunError("a recorder_restart fault needs the recorder (record: true)")
 
-    def watch_plant(line: str) -> None:
-        m = _RESTART.search(line)
-        if m:
-            restarts.put(("kill" if m.group(1) == "start" else "start", m.group(2) or m.group(3)))
     try:
         if single_process:
             extra = ([] if cfg.record else ["--no-recorder"]) + (["--foxglove"] if cfg.foxglove else [])
@@ -202,15 +217,13 @@ def run_graph(cfg: RunConfig, run_dir: Path, single_process: bool = False, domai
                 prefix = fifo if name in LOOP_PROCESSES else (["nice", "-n", str(BRIDGE_NICE)] if name == "foxglove"
                                                               else [])
                 procs[name] = _Process(name, [*prefix, sys.executable, "-m", NODE_MODULES[name], *ros_args], env,
-                                       run_dir / "logs" / f"{name}.log", echo,
-                                       on_line=watch_plant if name == "plant" else None)
+                                       run_dir / "logs" / f"{name}.log", echo)
             main = procs["plant"]
         deadline = time.monotonic() + timeout
         reported: set[str] = set()
         killed: set[str] = set()
         while main.poll() is None:
-            while not restarts.empty():   # controller_restart faults: the plant names the step
-                action, name = restarts.get()
+            for action, name in requests.new():   # restart faults: the plant asks at the fault's steps
                 p = procs[name]
                 if action == "kill":
                     killed.add(name)

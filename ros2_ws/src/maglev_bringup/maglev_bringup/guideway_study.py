@@ -36,7 +36,7 @@ from maglev_sim.guideway import (BeamParameters, load_beam_parameters, moving_fo
 from maglev_sim.parameters import load_study_parameters
 
 from .graph_config import RunConfig
-from .simulate import simulate
+from maglev_numeric.simulate import simulate
 
 JSON_NAME = "guideway_study.json"
 SUMMARY_NAME = "summary.md"

@@ -32,8 +32,7 @@ from maglev_sim.constants import NOMINAL_AIR_GAP
 from maglev_analysis import read_bag
 from maglev_analysis.bag_reader import raw_messages
 from maglev_analysis.errors import BagError
-from maglev_sim.recorder_node import message_class
-from maglev_sim.ros_common import ensure_localhost_discovery, qos_for
+from maglev_sim.ros_common import ensure_localhost_discovery, message_class, qos_for
 
 CONTROLLERS = ("primary", "secondary")
 

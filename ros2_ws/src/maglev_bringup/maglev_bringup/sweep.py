@@ -331,7 +331,7 @@ def run_point(config: dict[str, Any], key: str, options: dict[str, Any] | None =
     """
     import numpy as np
 
-    from .simulate import simulate, simulate_run
+    from maglev_numeric.simulate import simulate, simulate_run
     from .sweep_metrics import instability, point_metrics
 
     options = options or {}
@@ -1103,7 +1103,7 @@ def verify_points(outcome: SweepOutcome, n: int, seed: int = 0, single_process: 
     from maglev_analysis import read_bag
 
     from .graph_runner import run_graph
-    from .simulate import simulate
+    from maglev_numeric.simulate import simulate
 
     stream = stream or sys.stderr
     ok = [p for p in outcome.points if p.config is not None and outcome.records.get(p.key, {}).get("status") == "ok"]

@@ -18,6 +18,7 @@ from rclpy.node import Node
 from maglev_msgs.msg import ActuatorCommand, RunEvent, SuspensionSensors
 from maglev_sim import topics
 from maglev_sim.cdr_wire import WireFormatError, WireSensors, read_sensors
+from maglev_sim.loop_messages import LoopMessages
 from maglev_sim.ros_common import declare, qos_for
 
 from .controllers import SensorSampleError
@@ -44,8 +45,8 @@ class ControllerNode(Node):
         self.sub = self.create_subscription(SuspensionSensors, topics.SENSORS, self._on_sensor_bytes,
                                             qos_for(topics.SENSORS), raw=True)
         self._last_step: int | None = None
-        self._out = ActuatorCommand()     # refilled each step (publish serialises at once)
-        self._out.header.frame_id = self.get_name()
+        self._messages = LoopMessages()   # the project's one serializer (maglev_sim.loop_messages)
+        self._name = self.get_name()
         self.answered = 0
         self.unusable = 0
         self._ready_timer = self.create_timer(0.05, self._announce_ready)
@@ -56,9 +57,8 @@ class ControllerNode(Node):
                 or self.sub.get_publisher_count() < 1:
             return
         self._ready_timer.cancel()
-        event = RunEvent(step=0, level=RunEvent.INFO, source=self.get_name(), code="node_ready",
-                         detail=f"{self.pub.get_subscription_count()} command reader(s) matched")
-        self.pub_events.publish(event)
+        self.pub_events.publish(self._messages.event(0, 0.0, RunEvent.INFO, self._name, "node_ready",
+                                                     f"{self.pub.get_subscription_count()} command reader(s) matched"))
 
     def make_controller(self):  # pragma: no cover - abstract
         raise NotImplementedError
@@ -81,9 +81,8 @@ class ControllerNode(Node):
         it need not wait for this step's command)."""
         self.unusable += 1
         self.get_logger().error(text)
-        event = RunEvent(step=step, level=RunEvent.ERROR, source=self.get_name(), code=code, detail=text)
-        event.header.stamp.sec, event.header.stamp.nanosec = sec, nanosec
-        self.pub_events.publish(event)
+        self.pub_events.publish(self._messages.event(step, 0.0, RunEvent.ERROR, self._name, code, text,
+                                                     stamp=(sec, nanosec)))
 
     def _on_sensors(self, msg: WireSensors) -> None:
         step = msg.step
@@ -98,11 +97,7 @@ class ControllerNode(Node):
         except SensorSampleError as err:
             self._unusable(step, msg.sec, msg.nanosec, f"sensor sample of step {step} unusable: {err}")
             return
-        out = self._out
-        out.step = step
-        out.force = force.tolist()
-        out.header.stamp.sec, out.header.stamp.nanosec = msg.sec, msg.nanosec
-        self.pub.publish(out)
+        self.pub.publish(self._messages.command(step, msg.sec, msg.nanosec, force, self._name))
         self.answered += 1
 
 

@@ -16,8 +16,8 @@ import numpy as np
 from maglev_sim.constants import NOMINAL_AIR_GAP
 from maglev_sim.parameters import PrimaryControlParameters, SecondaryControlParameters, load_study_parameters
 
-from .controllers import (PrimaryController, PrimaryControllerConfig, SecondaryController,
-                          SecondaryControllerConfig)
+from .controllers import (PrimaryController, PrimaryControllerConfig, ScalarPrimaryController,
+                          ScalarSecondaryController, SecondaryController, SecondaryControllerConfig)
 
 ParamSpec = list[tuple[str, Any, str]]
 
@@ -65,6 +65,13 @@ class PrimaryAnswer(PrimaryController):
         return self.update(sample.air_gap, sample.magnet_acceleration, sample.guideway_deflection)
 
 
+class ScalarPrimaryAnswer(ScalarPrimaryController):
+    """The one-magnet primary controller on floats answering whole sensor samples."""
+
+    def answer(self, sample: Any) -> list[float]:
+        return self.update(sample.air_gap, sample.magnet_acceleration, sample.guideway_deflection)
+
+
 class SecondaryAnswer(SecondaryController):
     """The secondary controller answering whole sensor samples."""
 
@@ -72,19 +79,32 @@ class SecondaryAnswer(SecondaryController):
         return self.update(sample.body_acceleration, sample.air_gap, sample.guideway_deflection)
 
 
-def make_primary(values: dict[str, Any]) -> PrimaryAnswer:
+class ScalarSecondaryAnswer(ScalarSecondaryController):
+    """The one-car, one-link secondary controller on floats answering whole sensor samples."""
+
+    def answer(self, sample: Any) -> list[float]:
+        return self.update(sample.body_acceleration, sample.air_gap, sample.guideway_deflection)
+
+
+def make_primary(values: dict[str, Any]) -> PrimaryAnswer | ScalarPrimaryAnswer:
+    """The primary controller of these parameters (one magnet, gap/guideway estimator: on floats)."""
     p = with_defaults(primary_parameter_spec(), values)
     law = PrimaryControlParameters(gain=p["gain"], zero=p["zero"], pole=p["pole"])
-    return PrimaryAnswer(PrimaryControllerConfig(
+    config = PrimaryControllerConfig(
         law=law, control_period=p["control_period"], nominal_air_gap=p["nominal_air_gap"],
         estimator=p["estimator"], estimator_crossover_hz=p["estimator_crossover_hz"],
-        discretisation=p["discretisation"], n_magnets=p["n_magnets"]))
+        discretisation=p["discretisation"], n_magnets=p["n_magnets"])
+    scalar = config.n_magnets == 1 and config.estimator == "gap_guideway"
+    return (ScalarPrimaryAnswer if scalar else PrimaryAnswer)(config)
 
 
-def make_secondary(values: dict[str, Any]) -> SecondaryAnswer:
+def make_secondary(values: dict[str, Any]) -> SecondaryAnswer | ScalarSecondaryAnswer:
+    """The secondary controller of these parameters (one car on one link, rectangular: on floats)."""
     p = with_defaults(secondary_parameter_spec(), values)
-    return SecondaryAnswer(SecondaryControllerConfig(
+    config = SecondaryControllerConfig(
         law=SecondaryControlParameters(skyhook_damping=p["skyhook_damping"]),
         control_period=p["control_period"], nominal_air_gap=p["nominal_air_gap"],
         semi_active=p["semi_active"], velocity_washout_hz=p["velocity_washout_hz"],
-        integrator=p["integrator"], n_cars=p["n_cars"], n_magnets=p["n_magnets"]))
+        integrator=p["integrator"], n_cars=p["n_cars"], n_magnets=p["n_magnets"])
+    scalar = config.n_cars == 1 and config.n_magnets == 1 and config.integrator == "rectangular"
+    return (ScalarSecondaryAnswer if scalar else SecondaryAnswer)(config)

@@ -7,6 +7,7 @@ node then answers nothing for that step, which the plant counts and handles.
 from __future__ import annotations
 
 import math
+from math import isfinite
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -80,6 +81,38 @@ class PrimaryController:
         return self.filter.update(self.estimator.update(gap, guide, acc))
 
 
+def scalar_channel(name: str, values) -> float:
+    """The one value of a one-element channel after checking its length and finiteness
+    (``check_channel`` for a single actuator, on a float)."""
+    if type(values) is list and len(values) == 1 and isfinite(values[0]):
+        return values[0]
+    return float(check_channel(name, values, 1)[0])
+
+
+class ScalarPrimaryController(PrimaryController):
+    """The primary controller of one magnet with the gap/guideway estimator, on floats: the
+    same arithmetic as ``PrimaryController`` in the same order (bit-identical), without
+    one-element arrays; forces come as a one-element list. ``make_primary`` chooses it."""
+
+    def __init__(self, config: PrimaryControllerConfig) -> None:
+        if config.n_magnets != 1 or config.estimator != "gap_guideway":
+            raise ParameterError("ScalarPrimaryController: expected one magnet and the gap_guideway estimator")
+        super().__init__(config)
+        self.filter = LagLeadFilter(config.law, config.control_period, config.discretisation)   # floats
+        self._g0 = config.nominal_air_gap
+
+    def update(self, air_gap, magnet_acceleration, guideway_deflection) -> list[float]:
+        try:
+            (gap,), (acc,), (guide,) = air_gap, magnet_acceleration, guideway_deflection
+        except (TypeError, ValueError):
+            gap = acc = guide = math.nan   # not one value each: the checks below name the channel
+        if not (isfinite(gap) and isfinite(acc) and isfinite(guide)):   # NaN/Inf (or the above): say which
+            gap = scalar_channel("air_gap", air_gap)
+            scalar_channel("magnet_acceleration", magnet_acceleration)
+            guide = scalar_channel("guideway_deflection", guideway_deflection)
+        return [self.filter.update(gap - self._g0 + guide)]
+
+
 @dataclass(frozen=True)
 class SecondaryControllerConfig:
     """Secondary (skyhook) controller settings."""
@@ -122,21 +155,6 @@ class SecondaryController:
         """No sample seen yet."""
         return self._y_p_prev is None and self.body_velocity.at_rest
 
-    def scalar_state(self) -> tuple[float, float | None]:
-        """(integrated body velocity [m/s], last estimated magnet displacement [m] or None) of a
-        1-car, 1-link controller on the rectangular integrator."""
-        v = self.body_velocity.velocity
-        if v.size != 1 or self.config.n_magnets != 1:
-            raise ParameterError(f"scalar_state: the controller has {v.size} car(s) and {self.config.n_magnets} "
-                                 "link(s), expected 1 and 1")
-        return float(v[0]), None if self._y_p_prev is None else float(self._y_p_prev[0])
-
-    def resume(self, body_velocity: float, y_p_prev: float | None) -> None:
-        """Set the state of a 1-car, 1-link controller (a loop resumed from elsewhere):
-        integrated body velocity [m/s], last estimated magnet displacement [m] or None."""
-        self.body_velocity.set_velocity([body_velocity])
-        self._y_p_prev = None if y_p_prev is None else np.array([y_p_prev])
-
     def update(self, body_acceleration, air_gap=None, guideway_deflection=None) -> np.ndarray:
         """Force per secondary link [N] on the body (reaction on the bogie). Raises SensorSampleError."""
         c = self.config
@@ -154,3 +172,42 @@ class SecondaryController:
             self._y_p_prev = y_p
             force = clip_semi_active(force, v_s[self._car] - v_p)
         return force
+
+
+class ScalarSecondaryController(SecondaryController):
+    """The skyhook of one car on one link with the rectangular integrator, on floats: the
+    same arithmetic as ``SecondaryController`` in the same order (bit-identical), forces as a
+    one-element list. ``make_secondary`` chooses it."""
+
+    def __init__(self, config: SecondaryControllerConfig) -> None:
+        if config.n_cars != 1 or config.n_magnets != 1 or config.integrator != "rectangular":
+            raise ParameterError("ScalarSecondaryController: expected one car, one link and the rectangular "
+                                 "integrator")
+        super().__init__(config)
+        self._v = 0.0
+        self._leak, self._dt = self.body_velocity.leak, self.body_velocity.dt
+        self._c = config.law.skyhook_damping
+        self._yp_prev: float | None = None
+
+    def fresh(self) -> bool:
+        return self._yp_prev is None and self._v == 0.0
+
+    def update(self, body_acceleration, air_gap=None, guideway_deflection=None) -> list[float]:
+        c = self.config
+        try:
+            (acc,) = body_acceleration
+        except (TypeError, ValueError):
+            acc = math.nan
+        if not isfinite(acc):   # not one finite value: the check names what is wrong
+            acc = scalar_channel("body_acceleration", body_acceleration)
+        v = self._v = self._leak * self._v + self._dt * acc
+        force = -self._c * v
+        if c.semi_active:
+            gap = scalar_channel("air_gap", air_gap)
+            guide = scalar_channel("guideway_deflection", guideway_deflection)
+            y_p = gap - c.nominal_air_gap + guide
+            v_p = 0.0 if self._yp_prev is None else (y_p - self._yp_prev) / c.control_period
+            self._yp_prev = y_p
+            if not force * (v - v_p) < 0.0:
+                force = 0.0
+        return [force]

@@ -84,10 +84,6 @@ class VelocityIntegrator:
         """The integrated velocity now [m/s] (a copy)."""
         return self._v.copy()
 
-    def set_velocity(self, v: np.ndarray) -> None:
-        """Set the integrated velocity [m/s] (a loop resumed from elsewhere)."""
-        self._v = np.array(v, dtype=float).reshape(self._v.shape)
-
     def update(self, acceleration: np.ndarray) -> np.ndarray:
         if self.method == "rectangular":
             self._v = self.leak * self._v + self.dt * np.asarray(acceleration, dtype=float)

@@ -79,20 +79,6 @@ class LagLeadFilter:
         self._y_prev = y0
         self._u_prev = dc * y0
 
-    def scalar_state(self) -> tuple[float, float]:
-        """(y[k-1] [m], u[k-1] [N]) of a single filter (n = None or 1), as floats."""
-        y, u = np.ravel(self._y_prev), np.ravel(self._u_prev)
-        if y.size != 1:
-            raise ParameterError(f"scalar_state: the filter bank has {y.size} filters, expected 1")
-        return float(y[0]), float(u[0])
-
-    def set_scalar_state(self, y_prev: float, u_prev: float) -> None:
-        """Set (y[k-1], u[k-1]) of a single filter, keeping its float / one-element form."""
-        if isinstance(self._y_prev, np.ndarray):
-            self._y_prev, self._u_prev = np.array([y_prev]), np.array([u_prev])
-        else:
-            self._y_prev, self._u_prev = float(y_prev), float(u_prev)
-
     def update(self, y):
         """Feed y_p[k] [m] (float, or array of n); return the force F_p[k] [N] = -C(z) y_p."""
         u = self._b0 * y + self._b1 * self._y_prev - self._a1 * self._u_prev

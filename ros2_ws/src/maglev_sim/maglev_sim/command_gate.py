@@ -78,15 +78,26 @@ class CommandChannel:
             self.counters.rejected += 1
             self._rejected_now = True
             return f"{self.name} command answers step {step}, but step {expected_step} is current"
-        f = np.asarray(forces, dtype=float)
-        if f.shape != (self.n,):
+        if type(forces) is list and (len(forces) == 1 and type(forces[0]) is float
+                                     or all(type(v) is float for v in forces)):
+            f = forces            # a law on floats (maglev_control.controllers.Scalar*): used as it is
+        else:
+            try:
+                f = np.asarray(forces, dtype=float)
+            except (TypeError, ValueError):
+                f = None
+            if f is None or f.ndim != 1:
+                self.counters.rejected += 1
+                self._rejected_now = True
+                return f"{self.name} command is not a sequence of {self.n} number(s): {str(forces)[:80]}"
+        if len(f) != self.n:
             self.counters.rejected += 1
             self._rejected_now = True
-            return f"{self.name} command has {f.size} force(s), expected {self.n}"
+            return f"{self.name} command has {len(f)} force(s), expected {self.n}"
         if not all_finite(f):
             self.counters.rejected += 1
             self._rejected_now = True
-            return f"{self.name} command contains NaN/Inf: {f.tolist()}"
+            return f"{self.name} command contains NaN/Inf: {list(map(float, f))}"
         if step in self._pending:   # the first answer stands; a second one is counted, not applied
             self.counters.duplicates += 1
             return None
@@ -117,12 +128,22 @@ class CommandChannel:
         sample was sent for this step (not the controller's miss). ``timed_out``: the
         plant stopped waiting for it (counts towards not waiting any more).
         """
+        pending = self._pending
+        entry = pending.pop(step, None)
+        if entry is not None and not pending and not self._heard and not self.dead and not self._rejected_now:
+            # the common step: its command arrived and nothing else is waiting (the rules below, in short)
+            self._timeouts = self._misses = 0
+            self.counters.accepted += 1
+            self.last_force = entry[0]
+            return entry[0], STATUS_OK, entry[1], None
         event = None
-        entry = self._pending.pop(step, None)
-        heard = step in self._heard
-        for old in [k for k in self._pending if k < step]:
-            del self._pending[old]
-        self._heard = {k for k in self._heard if k > step}
+        if pending:
+            for old in [k for k in pending if k < step]:
+                del pending[old]
+        heard = False
+        if self._heard:
+            heard = step in self._heard
+            self._heard = {k for k in self._heard if k > step}
         if heard or entry is not None:
             self._timeouts = 0
         elif timed_out and asked:
@@ -158,12 +179,6 @@ class CommandChannel:
             return self.last_force, status, math.nan, event
         self.counters.fallback_steps += 1
         return np.zeros(self.n), status, math.nan, event
-
-    def settled(self) -> bool:
-        """Alive, present, no miss in a row, nothing pending or heard ahead: the state every
-        accepted step leaves it in (the numeric fast path may take over from here)."""
-        return (not self.dead and not self.gone and self._misses == 0 and self._timeouts == 0
-                and not self._pending and not self._heard and not self._rejected_now)
 
     def declare_dead(self, reason: str) -> str | None:
         """Declare dead now (e.g. its publisher disappeared). Returns an event text."""

@@ -14,8 +14,17 @@ import numpy as np
 _SHORT = 64
 
 
-def all_finite(a: np.ndarray) -> bool:
-    """True if no element of the float array ``a`` is NaN or +-Inf."""
+def all_finite(a: np.ndarray | list[float]) -> bool:
+    """True if no element of the float array (or list of floats) ``a`` is NaN or +-Inf."""
+    if type(a) is list:
+        return all(map(math.isfinite, a))
     if a.size <= _SHORT:
         return all(map(math.isfinite, a.ravel().tolist()))
     return bool(np.isfinite(a).all())
+
+
+def vector_min(a: np.ndarray | list[float]) -> float:
+    """The smallest element of a float array or list (NaN if there is one)."""
+    if type(a) is list:
+        return a[0] if len(a) == 1 else float(np.min(a))
+    return float(a.min())

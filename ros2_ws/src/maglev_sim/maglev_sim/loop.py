@@ -28,7 +28,8 @@ import numpy as np
 
 from .command_gate import STATUS_OK, CommandChannel
 from .faults import Fault, FaultInjector
-from .plant import Plant, PlantTruth
+from .finite import vector_min
+from .plant import Plant, PlantTruth, SensorSample
 from .sensors import SensorModel
 
 # RunEvent levels (= maglev_msgs/RunEvent constants)
@@ -41,19 +42,7 @@ TOUCHDOWN_MODES = ("stop", "continue")
 DIVERGED_GAPS = 10.0   # |y_p - y_i| beyond this many nominal air gaps: the loop has diverged
 
 
-@dataclass
-class SensorSample:
-    """What the sensors report at step ``step`` (time ``time`` [s]); arrays per magnet / car."""
-
-    step: int
-    time: float
-    air_gap: np.ndarray
-    magnet_acceleration: np.ndarray
-    body_acceleration: np.ndarray
-    guideway_deflection: np.ndarray
-
-
-@dataclass
+@dataclass(slots=True)
 class StepRecord:
     """One completed step k: what the loop applied and the state it led to (at t_{k+1})."""
 
@@ -63,8 +52,8 @@ class StepRecord:
     wall_time: float                   # [s] of this cycle (read -> write done)
     deadline_missed: bool
     truth: PlantTruth                  # after the step (t_{k+1})
-    f_p_command: np.ndarray
-    f_s_command: np.ndarray
+    f_p_command: np.ndarray | list[float]   # [N] the commands the gates took (before actuator faults)
+    f_s_command: np.ndarray | list[float]
     guideway: Any = None               # maglev_sim.guideway_coupling.BeamSnapshot after the step, or None
 
 
@@ -142,9 +131,16 @@ class ControlLoop:
         #: sends its last, partial state / loop-status batch there, so the counts include it)
         self.before_finish: Callable[[], None] | None = None
         self.faults = FaultInjector(settings.faults, plant.period)
+        self._has_faults = bool(self.faults)
+        self._plain_sensors = sensors.config.ideal and not self._has_faults
+        self._accelerometer = settings.accelerometer
+        self._pair = (self.channels["primary"], self.channels["secondary"])
         self._touchdown_steps = 0
         self.no_sample_steps = 0
         self._sent = False
+        #: set when the loop must stop (touchdown): the runner sends the last step's record,
+        #: then finishes with this exit code
+        self.stop_code: int | None = None
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -154,8 +150,8 @@ class ControlLoop:
 
     @property
     def done(self) -> bool:
-        """All planned steps completed (or the run was stopped)."""
-        return self.finished or self.plant.step_index >= self.settings.n_steps
+        """All planned steps completed (or the run was stopped, or asked to stop)."""
+        return self.finished or self.stop_code is not None or self.plant.step_index >= self.settings.n_steps
 
     def event(self, level: int, code: str, detail: str) -> Event:
         """Record an event at the current step (and hand it to ``on_event``)."""
@@ -177,18 +173,19 @@ class ControlLoop:
         Returns None when no sample goes out this step: a ``sensor_dropout`` fault with
         ``mode: no_sample``, or the run just stopped (touchdown).
         """
+        if self.stop_code is not None:
+            return None
         plant = self.plant
         k = plant.step_index
-        if self.faults:
+        if self._has_faults:
             for code, fault in self.faults.transitions(k):
                 self.event(WARN, code, f"{fault.label()} (steps {fault.start}..{fault.end})")
             for channel, step, forces in self.faults.released(k):
                 self._offer_now(channel, step, forces, self.clock())
         self._sent = False
-        true = plant.sense(self.settings.accelerometer)
-        measured = self.sensors.measure(true.as_dict())
+        true = plant.sense(self._accelerometer)
         self._t_read = self.clock()
-        gap = float(true.air_gap.min())
+        gap = vector_min(true.air_gap)
         if gap < self.min_gap:
             self.min_gap = gap
         if gap < self.settings.min_air_gap:
@@ -204,15 +201,19 @@ class ControlLoop:
                     self.event(ERROR, "touchdown", f"magnet {j} ({plant.consist.magnet_label(j)}) touched the "
                                                    f"guideway: air gap {gap * 1e3:.3f} mm")
                 if self.settings.touchdown == "stop":
-                    self.finish(EXIT_TOUCHDOWN)
+                    self.stop_code = EXIT_TOUCHDOWN   # the runner finishes once the last step's record is out
                     return None
-        if self.faults:
+        if self._plain_sensors:   # ideal sensors, no fault schedule: the true channels
+            self._sent = True
+            return true
+        measured = self.sensors.measure(true.as_dict())
+        if self._has_faults:
             measured = self.faults.sensors(k, measured)
             if measured is None:
                 self.no_sample_steps += 1
                 return None
         self._sent = True
-        return SensorSample(plant.step_index, plant.time, measured["air_gap"], measured["magnet_acceleration"],
+        return SensorSample(k, plant.time, measured["air_gap"], measured["magnet_acceleration"],
                             measured["body_acceleration"], measured["guideway_deflection"])
 
     # ------------------------------------------------------------------ update
@@ -221,8 +222,11 @@ class ControlLoop:
         if self.finished:
             return None
         arrival = self.clock() if arrival is None else arrival
-        if not self.faults:
-            return self._offer_now(channel, step, forces, arrival)
+        if not self._has_faults:
+            reason = self.channels[channel].offer(int(step), forces, self.plant.step_index, arrival)
+            if reason is not None:
+                self.event(WARN, "command_rejected", reason)
+            return reason
         reason = None
         delivered = self.faults.commands(self.plant.step_index, channel, int(step), forces)
         if int(step) == self.plant.step_index and not any(k == int(step) for k, _ in delivered):
@@ -276,27 +280,14 @@ class ControlLoop:
         """
         plant = self.plant
         k = plant.step_index
-        statuses, trips, forces = [], [], []
-        for name in CHANNELS:
-            channel = self.channels[name]
-            f, status, arrival, text = channel.take(k, hold_last=hold_last, asked=self._sent, timed_out=timed_out)
-            if text:
-                self.event(ERROR if channel.dead else INFO,
-                           "fallback_passive" if channel.dead else "controller_recovered", text)
-            elif status != STATUS_OK and timed_out:
-                self.event(WARN, "command_late", f"no valid {name} command for step {k} within "
-                                                 f"{timeout_text}: passive for this step")
-            trip = arrival - self._t_read if status == STATUS_OK else math.nan
-            if status == STATUS_OK and math.isfinite(trip):
-                self._round_trips[name].append(trip)
-            statuses.append(status)
-            trips.append(trip)
-            forces.append(f)
-        commanded = (forces[0], forces[1])
-        if self.faults:
-            forces[0], forces[1] = self.faults.actuators(k, forces[0], forces[1], (plant.f_p, plant.f_s))
+        ch_p, ch_s = self._pair
+        f_p, st_p, trip_p = self._take(ch_p, k, hold_last, timed_out, timeout_text)
+        f_s, st_s, trip_s = self._take(ch_s, k, hold_last, timed_out, timeout_text)
+        a_p, a_s = f_p, f_s
+        if self._has_faults:
+            a_p, a_s = self.faults.actuators(k, f_p, f_s, (plant.f_p, plant.f_s))
         try:
-            plant.advance(forces[0], forces[1])
+            plant.advance(a_p, a_s)
         except FloatingPointError as err:
             self.event(ERROR, "plant_diverged", str(err))
             self.finish(EXIT_DIVERGED)
@@ -304,18 +295,34 @@ class ControlLoop:
         if self._diverged():
             return None
         wall = self.clock() - self._t_read
-        if math.isfinite(wall):
+        if wall == wall:   # finite (the numeric loop's clock is NaN)
             self._step_wall.append(wall)
-        return StepRecord(k, (statuses[0], statuses[1]), (trips[0], trips[1]), wall, missed, plant.truth(),
-                          np.asarray(commanded[0], dtype=float), np.asarray(commanded[1], dtype=float),
+        return StepRecord(k, (st_p, st_s), (trip_p, trip_s), wall, missed, plant.truth(), f_p, f_s,
                           plant.guideway_snapshot())
+
+    def _take(self, channel: CommandChannel, k: int, hold_last: bool, timed_out: bool,
+              timeout_text: str) -> tuple[Any, int, float]:
+        """(force, status, round trip [s]) of one channel at step k, with its events."""
+        f, status, arrival, text = channel.take(k, hold_last=hold_last, asked=self._sent, timed_out=timed_out)
+        if text:
+            self.event(ERROR if channel.dead else INFO,
+                       "fallback_passive" if channel.dead else "controller_recovered", text)
+        elif status != STATUS_OK and timed_out:
+            self.event(WARN, "command_late", f"no valid {channel.name} command for step {k} within "
+                                             f"{timeout_text}: passive for this step")
+        if status != STATUS_OK:
+            return f, status, math.nan
+        trip = arrival - self._t_read
+        if trip == trip and trip not in (math.inf, -math.inf):
+            self._round_trips[channel.name].append(trip)
+        return f, status, trip
 
     def _diverged(self) -> bool:
         """Stop a loop that has left the linear range far behind (before it becomes NaN),
         naming what grew: the gap collapsing under a primary force, or the body running away."""
         p = self.plant
         limit = DIVERGED_GAPS * p.nominal_air_gap
-        if float(np.abs(p.x[:p.n_magnets + p.n_cars]).max()) <= limit:   # cheap: displacements only
+        if p.max_displacement() <= limit:   # cheap: displacements only
             return False
         stroke = np.abs(p.channel("y_p") - self._now_y_i())
         j = int(np.argmax(stroke))

@@ -34,22 +34,25 @@ from .vehicle import SINGLE, vehicle_matrices
 BLOCK_STEPS = 512  # steps of guideway input precomputed at once (ideal actuators)
 
 
-@dataclass
-class SensorTruth:
-    """True values of the sensor channels at one instant (arrays per magnet / per car)."""
+@dataclass(slots=True)
+class SensorSample:
+    """What the sensors report at step ``step`` (time ``time`` [s]); arrays per magnet / car
+    (one-element lists from the 2-DOF plant on floats, maglev_sim.plant_scalar)."""
 
-    air_gap: np.ndarray
-    magnet_acceleration: np.ndarray
-    body_acceleration: np.ndarray
-    guideway_deflection: np.ndarray
+    step: int
+    time: float
+    air_gap: np.ndarray                # [m]
+    magnet_acceleration: np.ndarray    # [m/s^2]
+    body_acceleration: np.ndarray      # [m/s^2]
+    guideway_deflection: np.ndarray    # [m]
 
     def as_dict(self) -> dict[str, np.ndarray]:
+        """The four channels by name (maglev_sim.sensors.CHANNELS)."""
         return {"air_gap": self.air_gap, "magnet_acceleration": self.magnet_acceleration,
-                "body_acceleration": self.body_acceleration,
-                "guideway_deflection": self.guideway_deflection}
+                "body_acceleration": self.body_acceleration, "guideway_deflection": self.guideway_deflection}
 
 
-@dataclass
+@dataclass(slots=True)
 class PlantTruth:
     """Ground truth at one instant [m, m/s, N]: per magnet y_i, dy_i, y_p, v_p, f_p, f_s
     (link forces); per car y_s, v_s."""
@@ -69,7 +72,7 @@ def affine4(phi: tuple, g: tuple, x: list, u: list, f_p: float, f_s: float) -> l
     """x+ = Phi x + u + G [f_p, f_s] for the 4-state 2-DOF vehicle, on plain floats.
 
     One fixed order of operations (row by row, left to right), so the graph's plant and
-    the numeric loop's fast path (maglev_bringup.fast_numeric) give bit-identical states;
+    the 2-DOF plant on floats (maglev_sim.plant_scalar) give bit-identical states;
     against ``phi @ x + u + g @ f`` it differs only by round-off (tests/test_plant_scalar.py).
     ``phi``: 4 rows of 4 floats; ``g``: 4 rows of 2 floats; ``x``, ``u``: 4 floats [m, m/s].
     """
@@ -207,30 +210,6 @@ class Plant:
         row = self._input_block(k)
         return k - row, self._block
 
-    def scalar_coefficients(self) -> tuple[tuple, tuple]:
-        """(Phi, G_f) of the 2-DOF update as rows of floats (``affine4``); only if ``scalar``."""
-        if not self.scalar:
-            raise ParameterError("scalar_coefficients: only the 1 x 1 rigid-guideway plant steps on floats")
-        return self._phi4, self._gf4
-
-    def previous_velocities(self) -> tuple[float, float]:
-        """(v_p, v_s) [m/s] one step earlier (what the mean accelerometer differences), 1 x 1 plant."""
-        return float(self._v_prev[0][0]), float(self._v_prev[1][0])
-
-    def resume(self, step: int, x: np.ndarray, v_prev: tuple[float, float], forces: tuple[float, float]) -> None:
-        """Continue at ``step`` from state ``x`` (a 1 x 1 ideal plant stepped elsewhere on the
-        same arithmetic, maglev_bringup.fast_numeric): ``v_prev`` = (v_p, v_s) one step
-        earlier [m/s], ``forces`` = (f_p, f_s) applied over the last period [N]."""
-        if not (self.scalar and self.ideal):
-            raise ParameterError("resume: only the 1 x 1 ideal rigid-guideway plant can be resumed")
-        self.step_index = int(step)
-        self.x = np.asarray(x, dtype=float).copy()
-        self._v_prev = (np.array([v_prev[0]]), np.array([v_prev[1]]))
-        self.f_p = self.f_p_cmd = np.array([forces[0]])
-        self.f_s = self.f_s_cmd = np.array([forces[1]])
-        self._f_last = np.array([forces[0], forces[1]])
-        self._cache_step = -1
-
     def _outputs(self, x: np.ndarray, y_i: np.ndarray, dy_i: np.ndarray, f_p: np.ndarray,
                  f_s: np.ndarray) -> np.ndarray:
         out = self._c @ x + self._d_y @ y_i + self._d_f @ np.concatenate([f_p, f_s])
@@ -271,6 +250,10 @@ class Plant:
             self._acc_done = True
         return out
 
+    def max_displacement(self) -> float:
+        """The largest |y_p|, |y_s| of the state [m] (the divergence watch)."""
+        return float(np.abs(self.x[:self.n_magnets + self.n_cars]).max())
+
     def guideway_snapshot(self):
         """The flexible guideway now (maglev_sim.guideway_coupling.BeamSnapshot), or None."""
         return None if self.beam is None else self.beam.snapshot(self.time)
@@ -289,8 +272,8 @@ class Plant:
                           v_s=out[r["v_s"]], f_p=self.f_p, f_s=self.f_s,
                           beam_deflection=self._w_under if self.beam is not None else None)
 
-    def sense(self, accelerometer: str = "mean") -> SensorTruth:
-        """True sensor channels at the current step.
+    def sense(self, accelerometer: str = "mean") -> SensorSample:
+        """True sensor channels at the current step (a sample of ideal sensors).
 
         accelerometer:
             "mean"           mean acceleration over the last control period, (v_k - v_{k-1})/T:
@@ -309,7 +292,8 @@ class Plant:
             a_p, a_s = out[r["a_p"]], out[r["a_s"]]
         else:
             raise ParameterError(f"accelerometer = {accelerometer!r}: expected 'mean' or 'instantaneous'")
-        return SensorTruth(air_gap=self.nominal_air_gap + out[r["y_p"]] - y_i, magnet_acceleration=a_p,
+        return SensorSample(self.step_index, self.time, air_gap=self.nominal_air_gap + out[r["y_p"]] - y_i,
+                            magnet_acceleration=a_p,
                            body_acceleration=a_s, guideway_deflection=y_i)
 
     # ------------------------------------------------------------------ stepping

@@ -25,9 +25,14 @@ from .faults import Fault, parse_faults
 from .loop import TOUCHDOWN_MODES, ControlLoop, Event, LoopSettings
 from .pacing import MODES
 from .parameters import ParameterError, RoughnessParameters, VehicleParameters, load_study_parameters
+from . import plant_scalar
 from .plant import Plant
+from .plant_scalar import ScalarPlant
 from .sensors import SensorConfig, SensorModel
-from .step_batch import DEFAULT_BATCH_STEPS, check_batch_steps
+from .loop_messages import LoopMessages
+from .loop_output import LoopOutput, Send
+from .step_batch import DEFAULT_BATCH_STEPS, StepBatcher, check_batch_steps
+from .topics import RUN_CONFIG_FORMAT
 
 ParamSpec = list[tuple[str, Any, str]]
 
@@ -53,6 +58,7 @@ def parameter_spec() -> ParamSpec:
         ("touchdown", "stop", "air gap < 0: stop (exit 6) | continue (no contact model; reported)"),
         ("clock_every", 10, "publish /clock on every this many steps (for tools; the loop keys on the step index)"),
         ("batch_steps", DEFAULT_BATCH_STEPS, "steps per /maglev/state_batch and /maglev/loop_status_batch message"),
+        ("run_config", "", "JSON of the orchestrator's run configuration, published on /maglev/run_config"),
         ("consist.n_cars", cs.n_cars, "cars M"),
         ("consist.magnets_per_car", cs.magnets_per_car, "magnets per car N"),
         ("consist.car_length", cs.car_length, "car front to next car front [m]"),
@@ -144,6 +150,22 @@ class PlantSetup:
             "faults": [f.as_dict() for f in self.faults], "touchdown": p["touchdown"],
         }
 
+    def run_config_document(self) -> dict[str, Any]:
+        """What /maglev/run_config carries: the orchestrator's part (parameter ``run_config``,
+        JSON) with the plant's resolved values (``run_config_fields``) over it."""
+        text = self.values.get("run_config") or ""
+        try:
+            cfg = json.loads(text) if text else {}
+        except json.JSONDecodeError as err:
+            raise ParameterError(f"parameter 'run_config': not valid JSON ({err.msg} at {err.pos})") from None
+        if not isinstance(cfg, dict):
+            raise ParameterError("parameter 'run_config': expected a JSON object")
+        cfg.setdefault("format", RUN_CONFIG_FORMAT)
+        cfg.update(self.run_config_fields())
+        cfg.setdefault("primary_control", None)
+        cfg.setdefault("secondary_control", None)
+        return cfg
+
 
 def make_setup(values: dict[str, Any]) -> PlantSetup:
     """Validate flat plant settings (``parameter_spec`` names). Raises ParameterError."""
@@ -197,6 +219,16 @@ def make_setup(values: dict[str, Any]) -> PlantSetup:
     return PlantSetup(p, consist, vehicle, scenario, primary, secondary, sensors, n_steps, guideway, faults)
 
 
+def build_output(setup: PlantSetup, send: Send, messages: LoopMessages, source: str,
+                 publish_state: bool = True) -> LoopOutput:
+    """The run's LoopOutput (batches of ``batch_steps``, /clock every ``clock_every``, the
+    guideway's state on a flexible guideway) sending through ``send``."""
+    p, c, g = setup.values, setup.consist, setup.guideway
+    batcher = StepBatcher(p["batch_steps"], p["control_period"], c.n_magnets, c.n_cars, g.flexible)
+    beam = (g.beam.span_length, g.beam.n_modes) if g.flexible else None
+    return LoopOutput(send, messages, batcher, p["clock_every"], source, beam=beam, publish_state=publish_state)
+
+
 def build_loop(setup: PlantSetup, on_event: Callable[[Event], None] | None = None,
                clock: Callable[[], float] | None = None) -> ControlLoop:
     """The plant, its sensors and the control loop of a run at step 0."""
@@ -205,8 +237,13 @@ def build_loop(setup: PlantSetup, on_event: Callable[[Event], None] | None = Non
                              dt=min(1.0e-4, p["control_period"] / 2))
     beam = (FlexibleGuideway(setup.guideway, setup.vehicle, setup.consist, setup.scenario.roughness.speed)
             if setup.guideway.flexible else None)
-    plant = Plant(setup.vehicle, guideway, p["control_period"], p["substeps"], setup.primary, setup.secondary,
-                  p["nominal_air_gap"], consist=setup.consist, beam=beam)
+    c = setup.consist
+    scalar = plant_scalar.applies(c.n_magnets, c.n_cars, beam is not None, setup.primary.model == "ideal"
+                                  and setup.secondary.model == "ideal", setup.sensors.ideal,
+                                  setup.sensors.accelerometer, bool(setup.faults))
+    plant = (ScalarPlant if scalar else Plant)(setup.vehicle, guideway, p["control_period"], p["substeps"],
+                                               setup.primary, setup.secondary, p["nominal_air_gap"],
+                                               consist=setup.consist, beam=beam)
     settings = LoopSettings(n_steps=setup.n_steps, mode=p["mode"], design=p["design"],
                             min_air_gap=p["min_air_gap"], dead_after=p["dead_after"],
                             accelerometer=setup.sensors.accelerometer, faults=setup.faults,

@@ -11,7 +11,6 @@ and exits: the orchestrator knows the bag is complete when this process has ende
 """
 from __future__ import annotations
 
-import importlib
 import json
 import math
 import struct
@@ -28,15 +27,9 @@ from maglev_msgs.msg import RunEvent
 from . import topics
 from .msg_types import maglev_typestore
 from .recording import SafeBagWriter
-from .ros_common import declare, qos_for, run_node
+from .ros_common import declare, message_class, qos_for, run_node
 
 STAMPED_TYPES = {t for t in topics.TOPIC_TYPES.values() if t.startswith(("maglev_msgs/", "rosgraph_msgs/"))}
-
-
-def message_class(typename: str):
-    """``pkg/msg/Name`` -> the generated Python class."""
-    pkg, _, name = typename.split("/")
-    return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
 def stamp_ns(data: bytes) -> int:

@@ -26,6 +26,14 @@ from .parameters import ParameterError
 DATA_DEPTH = 1000
 
 
+def message_class(typename: str):
+    """``pkg/msg/Name`` -> the generated Python class."""
+    import importlib
+
+    pkg, _, name = typename.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
 def ensure_localhost_discovery() -> None:
     """Keep DDS discovery on this host unless the user chose a range explicitly."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")

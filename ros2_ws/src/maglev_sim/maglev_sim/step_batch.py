@@ -45,6 +45,11 @@ TYPECODES: dict[str, str] = {"step": "Q", "stamp_sec": "i", "stamp_nanosec": "I"
                              "loaded_spans": "I", **{n: c for n, c in STATUS_FIELDS}}
 
 
+def _vals(v: Any) -> list:
+    """The values of a vector (a float array, or a list of floats from a law on floats) as a list."""
+    return v if type(v) is list else v.tolist()
+
+
 def stamp_parts(t: float) -> tuple[int, int]:
     """(sec, nanosec) of builtin_interfaces/Time for t [s]: the stamp of every project message."""
     sec = math.floor(t)
@@ -108,22 +113,22 @@ class StepBatcher:
         sec, ns = stamp_parts((rec.step + 1) * self.period)
         s["stamp_sec"].append(sec)
         s["stamp_nanosec"].append(ns)
-        s["guideway_displacement"].extend(tr.y_i.tolist())
-        s["guideway_velocity"].extend(tr.dy_i.tolist())
-        s["primary_displacement"].extend(tr.y_p.tolist())
-        s["primary_velocity"].extend(tr.v_p.tolist())
-        s["secondary_displacement"].extend(tr.y_s.tolist())
-        s["secondary_velocity"].extend(tr.v_s.tolist())
-        s["primary_force_command"].extend(rec.f_p_command.tolist())
-        s["primary_force"].extend(tr.f_p.tolist())
-        s["secondary_force_command"].extend(rec.f_s_command.tolist())
-        s["secondary_force"].extend(tr.f_s.tolist())
+        s["guideway_displacement"].extend(_vals(tr.y_i))
+        s["guideway_velocity"].extend(_vals(tr.dy_i))
+        s["primary_displacement"].extend(_vals(tr.y_p))
+        s["primary_velocity"].extend(_vals(tr.v_p))
+        s["secondary_displacement"].extend(_vals(tr.y_s))
+        s["secondary_velocity"].extend(_vals(tr.v_s))
+        s["primary_force_command"].extend(_vals(rec.f_p_command))
+        s["primary_force"].extend(_vals(tr.f_p))
+        s["secondary_force_command"].extend(_vals(rec.f_s_command))
+        s["secondary_force"].extend(_vals(tr.f_s))
         if self.flexible:
             g = rec.guideway
-            s["beam_deflection"].extend(tr.beam_deflection.tolist())
+            s["beam_deflection"].extend(_vals(tr.beam_deflection))
             s["loaded_span_count"].append(int(g.spans.size))
-            s["loaded_spans"].extend(g.spans.tolist())
-            s["midspan_deflection"].extend(g.midspan[g.spans].tolist())
+            s["loaded_spans"].extend(_vals(g.spans))
+            s["midspan_deflection"].extend(_vals(g.midspan[g.spans]))
         self.rows += 1
         return self.rows >= self.batch_steps
 

@@ -21,6 +21,9 @@ RUN_CONFIG = "/maglev/run_config"
 CLOCK = "/clock"
 GUIDEWAY = "/maglev/guideway"
 
+#: the command topic of each actuator channel (maglev_sim.loop.CHANNELS)
+COMMAND_TOPICS: dict[str, str] = {"primary": PRIMARY_COMMAND, "secondary": SECONDARY_COMMAND}
+
 RUN_CONFIG_FORMAT = "maglev_run_config/1"
 
 TOPIC_TYPES: dict[str, str] = {

@@ -1,0 +1,98 @@
+"""The numeric path's LoopPort: the controller classes called in process (no DDS).
+
+``send_sample`` hands the sample to both controllers at once and gives their answers to
+the runner before it returns (a synchronous port: a step without both answers is completed
+in counted fallback at once, as a timed-out graph step). A controller that cannot use the
+sample raises SensorSampleError: the port records a ``sensor_sample_rejected`` event, as
+the controller node publishes one, and the runner does not wait for it. A
+``controller_restart`` fault's start builds a fresh controller (its state is lost, as a
+restarted process's); ``recorder_restart`` changes nothing here (the bag records on).
+Every sample, command, record and event goes to the in-memory arrays and, with a bag, to
+the run's LoopOutput.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+from maglev_control.controllers import SensorSampleError
+from maglev_sim import topics
+from maglev_sim.loop import CHANNELS, ERROR, Event, SensorSample, StepRecord
+from maglev_sim.loop_output import LoopOutput
+from maglev_sim.runner import RESTART_START, LoopRunner
+
+from .run_arrays import SensorArrays, StateArrays
+
+
+class InProcessPort:
+    """Controllers in this process; arrays in memory; optionally a bag.
+
+    Args:
+        make_controller: builds a fresh controller of a channel (``answer(sample)`` -> forces).
+        state, sensors: the run's arrays.
+        output: the bag's LoopOutput, or None.
+        command_frames: the frame_id of each channel's commands (the controller node's name).
+    """
+
+    synchronous = True
+
+    def __init__(self, make_controller: Callable[[str], Any], state: StateArrays, sensors: SensorArrays,
+                 output: LoopOutput | None, command_frames: dict[str, str]) -> None:
+        self.make_controller = make_controller
+        self.controllers = {name: make_controller(name) for name in CHANNELS}
+        self.state = state
+        self.sensors = sensors
+        self.output = output
+        self.command_frames = command_frames
+        self.runner: LoopRunner | None = None
+        self.exit_code: int | None = None
+        self.summary: dict[str, Any] = {}
+
+    def attach(self, runner: LoopRunner) -> None:
+        self.runner = runner
+
+    def send_sample(self, sample: SensorSample) -> None:
+        # the runner holds its lock and pumps when this returns: the answers go straight to the loop
+        loop = self.runner.loop
+        self.sensors.add(sample)
+        out = self.output
+        if out is not None:
+            out.sample(sample)
+        for name in CHANNELS:
+            try:
+                force = self.controllers[name].answer(sample)
+            except SensorSampleError as err:
+                loop.event(ERROR, "sensor_sample_rejected", f"{name}: sensor sample of step {sample.step} "
+                                                            f"unusable: {err}")
+                loop.hear(name, sample.step)
+                continue
+            loop.offer(name, sample.step, force, math.nan)
+            if out is not None:
+                out.command(sample.step, sample.time, force, self.command_frames[name], topics.COMMAND_TOPICS[name])
+
+    def send_record(self, record: StepRecord) -> None:
+        self.state.add(record)
+        if self.output is not None:
+            self.output.record(record)
+
+    def send_event(self, event: Event) -> None:
+        if self.output is not None:
+            self.output.event(event)
+
+    def flush_records(self) -> None:
+        if self.output is not None:
+            self.output.flush()
+
+    def restart(self, action: str, name: str) -> bool:
+        if action == RESTART_START and name in self.controllers:   # a fresh controller, state lost
+            self.controllers[name] = self.make_controller(name)
+        return True
+
+    def restart_matched(self) -> bool:
+        return True
+
+    def command_publishers(self) -> dict[str, int] | None:
+        return None
+
+    def finished(self, exit_code: int, summary: dict[str, Any]) -> None:
+        self.exit_code, self.summary = exit_code, summary

@@ -1,0 +1,151 @@
+"""The numeric path: the graph's loop with the controller classes called in process.
+
+``simulate(cfg)`` resolves the run exactly as the graph does (``node_parameters``: the
+plant's and each controller's parameters), builds the plant and loop with
+maglev_sim.plant_setup and the controllers with maglev_control.controller_setup, and drives
+them with the graph's runner (maglev_sim.runner.LoopRunner, lockstep) through an in-process
+port (maglev_numeric.in_process). It returns the arrays in memory (the /maglev/state
+fields, the sensor channels, the loop status) and the loop summary; with ``bag`` it also
+writes a rosbag2/MCAP bag with the graph's topics and layout (maglev_sim.loop_output), so
+every tool that reads a graph run reads a simulated one. ``simulate_run(cfg, run_dir)``
+writes a whole run directory (``bag/``, ``params.yaml``, ``summary.json``) like
+``run_graph``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from maglev_bringup.graph_config import NODE_NAMES, RunConfig, node_parameters, write_parameter_file
+from maglev_control.controller_setup import make_primary, make_secondary
+from maglev_sim import topics
+from maglev_sim.loop import write_summary
+from maglev_sim.loop_messages import LoopMessages
+from maglev_sim.pacing import Lockstep
+from maglev_sim.plant_setup import build_loop, build_output, flatten, make_setup, parameter_spec
+from maglev_sim.recording import RecordingError, SafeBagWriter
+from maglev_sim.runner import LoopRunner
+
+from .in_process import InProcessPort
+from .run_arrays import SensorArrays, StateArrays
+
+
+@dataclass
+class SimulationResult:
+    """A numeric run: arrays per completed step, the loop summary, the resolved parameters."""
+
+    state: dict[str, np.ndarray]        # /maglev/state fields + 'step', 'time' (after each step)
+    sensors: dict[str, np.ndarray]      # sensor channels + 'step', 'time' (each step's sample)
+    summary: dict[str, Any]
+    parameters: dict[str, dict[str, Any]]
+    bag_path: Path | None = None
+    exit_code: int = 0
+
+
+def plant_values(params: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """The plant's parameter values as the node declares them: spec defaults + the file."""
+    values = {name: default for name, default, _ in parameter_spec()}
+    values.update({k: v for k, v in flatten(params[NODE_NAMES["plant"]]["ros__parameters"]).items() if k in values})
+    return values
+
+
+def simulate(cfg: RunConfig, bag: Path | None = None, progress: Callable[[int, int], None] | None = None,
+             parameters: dict[str, dict[str, Any]] | None = None) -> SimulationResult:
+    """Run ``cfg`` through the numeric loop (lockstep, no DDS).
+
+    Args:
+        cfg: the run (``cfg.mode`` is recorded; the numeric loop is always lockstep).
+        bag: write a rosbag2/MCAP bag to this directory (must not exist).
+        progress: called as progress(step, n_steps) every ~1 % of the run.
+        parameters: resolved node parameters (default: ``node_parameters(cfg)``).
+    Raises:
+        ParameterError: bad settings. RecordingError: the bag cannot be written.
+    """
+    from threadpoolctl import threadpool_limits
+
+    # the loop's linear algebra is on tiny matrices: BLAS threads only add synchronisation
+    # (measured: 1.2x slower on an idle 2-core machine, up to 20x under load)
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _simulate(cfg, bag, progress, parameters)
+
+
+def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], None] | None,
+              parameters: dict[str, dict[str, Any]] | None) -> SimulationResult:
+    params = parameters or node_parameters(cfg, expect_recorder=False)
+    setup = make_setup(plant_values(params))
+    loop = build_loop(setup, on_event=None, clock=_nan_clock)
+    plant = loop.plant
+    n = setup.n_steps
+    writer = output = None
+    if bag is not None:
+        messages = LoopMessages()
+        writer = SafeBagWriter(bag, topics.TOPIC_TYPES, messages.typestore)
+        output = build_output(setup, writer.write, messages, NODE_NAMES["plant"])
+        output.run_config(setup.run_config_document())
+        loop.published = output.published   # run_finished names what the bag holds
+    makers = {"primary": make_primary, "secondary": make_secondary}
+
+    def make_controller(name: str):
+        return makers[name](params[NODE_NAMES[name]]["ros__parameters"])
+    state = StateArrays(plant.n_magnets, plant.n_cars, n, n_spans=plant.beam.n_spans if plant.beam is not None else 0,
+                        period=plant.period)
+    sensors = SensorArrays(n, plant.n_magnets, plant.n_cars)
+    port = InProcessPort(make_controller, state, sensors, output,
+                         {name: NODE_NAMES[name] for name in ("primary", "secondary")})
+    runner = LoopRunner(loop, port, Lockstep(setup.values["command_timeout"], synchronous=True),
+                        progress=progress, progress_every=max(1, n // 100))
+    port.attach(runner)
+    wall0 = time.monotonic()
+    try:
+        runner.begin()   # in process, lockstep: the whole run
+    finally:
+        if writer is not None:
+            writer.close()
+    summary = loop.summary()
+    summary["wall_time"] = time.monotonic() - wall0
+    summary["steps_per_second"] = summary["steps"] / summary["wall_time"] if summary["wall_time"] > 0 else None
+    summary["runner"] = "simulate"
+    return SimulationResult(state.trimmed(), sensors.trimmed(), summary, params,
+                            bag_path=bag, exit_code=int(loop.exit_code or 0))
+
+
+def _nan_clock() -> float:
+    """The numeric loop has no wall-clock round trips: every cycle time is NaN."""
+    return math.nan
+
+
+def simulate_run(cfg: RunConfig, run_dir: Path, progress: Callable[[int, int], None] | None = None
+                 ) -> SimulationResult:
+    """A whole run directory like run_graph's: params.yaml, run_config.json, bag/, summary.json."""
+    run_dir = Path(run_dir)
+    if run_dir.exists() and any(run_dir.iterdir()):
+        raise RecordingError(f"{run_dir} holds an earlier run already: not overwriting (expected a new or "
+                             "empty run directory)")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    bag = run_dir / "bag" if cfg.record else None
+    summary_path = run_dir / "summary.json"
+    params = node_parameters(cfg, bag_path=str(bag) if bag else "", summary_path=str(summary_path),
+                             expect_recorder=False)
+    write_parameter_file(run_dir / "params.yaml", params)
+    (run_dir / "run_config.json").write_text(json.dumps(cfg.as_dict(), indent=2), encoding="utf-8")
+    result = simulate(cfg, bag=bag, progress=progress, parameters=params)
+    write_summary(summary_path, result.summary)
+    return result
+
+
+def run_one(cfg: RunConfig, run_dir: Path, args: Any = None) -> tuple[Path, Path | None]:
+    """One numeric run for simulate.py (maglev_bringup.cli.run_and_report): progress every
+    10 % on stderr; (summary path, bag path or None)."""
+    import sys
+
+    def progress(k: int, n: int) -> None:
+        if k % max(1, n // 10) == 0:
+            print(f"[simulate] progress {100 * k // n:3d} % (step {k} of {n})", file=sys.stderr)
+    result = simulate_run(cfg, run_dir, progress=progress)
+    return run_dir / "summary.json", result.bag_path

@@ -1,0 +1,127 @@
+"""Every message a run writes, as CDR bytes, from the loop's objects (no rclpy).
+
+One function per message type maps a loop object (a sensor sample, a command, an event,
+a batch of step rows, a guideway snapshot) to the message's fields; the bytes come from
+maglev_sim.cdr_encode, laid out from the .msg definitions. The plant node publishes these
+bytes, the controller nodes publish their commands with them, the numeric path writes
+them into its bag, and the tests' synthetic bags are made of them: one serializer.
+
+Stamps: every message carries the simulated time of what it describes
+(``step_batch.stamp_parts``): a sample and the commands answering it at t_k = k T, a
+step's loop status at t_k, the state after step k at t_{k+1}; a batch's header carries
+its last row's stamp.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .cdr_encode import MessageEncoder
+from .step_batch import stamp_parts
+from .topics import READABLE_TOPIC_TYPES
+
+SENSORS_TYPE = "maglev_msgs/msg/SuspensionSensors"
+COMMAND_TYPE = "maglev_msgs/msg/ActuatorCommand"
+STATE_TYPE = "maglev_msgs/msg/PlantState"
+STATUS_TYPE = "maglev_msgs/msg/LoopStatus"
+STATE_BATCH_TYPE = "maglev_msgs/msg/PlantStateBatch"
+STATUS_BATCH_TYPE = "maglev_msgs/msg/LoopStatusBatch"
+EVENT_TYPE = "maglev_msgs/msg/RunEvent"
+GUIDEWAY_TYPE = "maglev_msgs/msg/GuidewayState"
+CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+STRING_TYPE = "std_msgs/msg/String"
+_EMPTY_F = np.zeros(0)
+_EMPTY_U = np.zeros(0, dtype=np.uint32)
+
+
+def header(t: float, frame_id: str = "") -> dict[str, Any]:
+    """The std_msgs/Header fields of a message stamped t [s]."""
+    sec, nanosec = stamp_parts(t)
+    return {"header.stamp.sec": sec, "header.stamp.nanosec": nanosec, "header.frame_id": frame_id}
+
+
+def header_of_stamp(sec: int, nanosec: int, frame_id: str = "") -> dict[str, Any]:
+    return {"header.stamp.sec": int(sec), "header.stamp.nanosec": int(nanosec), "header.frame_id": frame_id}
+
+
+class LoopMessages:
+    """Encoders of the project's message types (``typestore``: maglev_sim.msg_types; built once)."""
+
+    def __init__(self, typestore: Any = None) -> None:
+        if typestore is None:
+            from .msg_types import maglev_typestore
+            typestore = maglev_typestore()
+        self.typestore = typestore
+        self._encoders = {t: MessageEncoder(typestore, t) for t in sorted(set(READABLE_TOPIC_TYPES.values()))}
+
+    def encode(self, typename: str, values: Mapping[str, Any]) -> bytes:
+        """Any message type of the project from its leaf fields (maglev_sim.cdr_encode)."""
+        return self._encoders[typename].encode(values)
+
+    def fields(self, typename: str) -> tuple[str, ...]:
+        """The leaf field paths of a message type, in wire order (from its definition)."""
+        return self._encoders[typename].paths
+
+    # ------------------------------------------------------------------ the loop's messages
+    def sensors(self, step: int, t: float, air_gap: Sequence[float], magnet_acceleration: Sequence[float],
+                body_acceleration: Sequence[float], guideway_deflection: Sequence[float]) -> bytes:
+        """SuspensionSensors of step ``step`` at t [s]."""
+        return self._encoders[SENSORS_TYPE].encode({
+            **header(t), "step": step, "air_gap": air_gap, "magnet_acceleration": magnet_acceleration,
+            "body_acceleration": body_acceleration, "guideway_deflection": guideway_deflection})
+
+    def sample(self, sample: Any) -> bytes:
+        """SuspensionSensors of a maglev_sim.loop.SensorSample."""
+        return self.sensors(sample.step, sample.time, sample.air_gap, sample.magnet_acceleration,
+                            sample.body_acceleration, sample.guideway_deflection)
+
+    def command(self, step: int, sec: int, nanosec: int, force: Sequence[float], frame_id: str) -> bytes:
+        """ActuatorCommand answering step ``step`` (the stamp of its sample); ``frame_id``: the controller."""
+        return self._encoders[COMMAND_TYPE].encode({**header_of_stamp(sec, nanosec, frame_id), "step": step,
+                                                    "force": force})
+
+    def event(self, step: int, t: float, level: int, source: str, code: str, detail: str,
+              stamp: tuple[int, int] | None = None) -> bytes:
+        """RunEvent at step ``step`` (t [s], or the header ``stamp`` (sec, nanosec)) from node ``source``."""
+        head = header(t) if stamp is None else header_of_stamp(*stamp)
+        return self._encoders[EVENT_TYPE].encode({**head, "step": step, "level": level, "source": source,
+                                                  "code": code, "detail": detail})
+
+    def clock(self, t: float) -> bytes:
+        sec, nanosec = stamp_parts(t)
+        return self._encoders[CLOCK_TYPE].encode({"clock.sec": sec, "clock.nanosec": nanosec})
+
+    def string(self, text: str) -> bytes:
+        return self._encoders[STRING_TYPE].encode({"data": text})
+
+    def state_batch(self, fields: Mapping[str, Any], widths: Mapping[str, int]) -> bytes:
+        """PlantStateBatch of the rows in ``fields`` (maglev_sim.step_batch.StepBatcher.take)."""
+        values = {"beam_deflection": _EMPTY_F, "loaded_span_count": _EMPTY_U, "loaded_spans": _EMPTY_U,
+                  "midspan_deflection": _EMPTY_F, **fields, **widths,
+                  **header_of_stamp(fields["stamp_sec"][-1], fields["stamp_nanosec"][-1])}
+        return self._encoders[STATE_BATCH_TYPE].encode(values)
+
+    def status_batch(self, fields: Mapping[str, Any]) -> bytes:
+        """LoopStatusBatch of the rows in ``fields``."""
+        return self._encoders[STATUS_BATCH_TYPE].encode(
+            {**fields, **header_of_stamp(fields["stamp_sec"][-1], fields["stamp_nanosec"][-1])})
+
+    def guideway(self, step: int, t: float, snapshot: Any, span_length: float, n_modes: int) -> bytes:
+        """GuidewayState after a step (``snapshot``: maglev_sim.guideway_coupling.BeamSnapshot)."""
+        g = snapshot
+        return self._encoders[GUIDEWAY_TYPE].encode({
+            **header(t), "step": step, "n_spans": int(g.midspan.size), "n_modes": int(n_modes),
+            "span_length": float(span_length), "front_position": float(g.front_position),
+            "loaded_spans": g.spans, "midspan_deflection": g.midspan, "modal_beams": g.beams,
+            "modal_amplitude": g.modal.ravel()})
+
+    def plant_state(self, step: int, t: float, values: Mapping[str, Any], frame_id: str = "") -> bytes:
+        """A per-step PlantState (bags of the format before batching; synthetic bags)."""
+        return self._encoders[STATE_TYPE].encode({"beam_deflection": _EMPTY_F, "loaded_spans": _EMPTY_U,
+                                                  "midspan_deflection": _EMPTY_F, **values,
+                                                  **header(t, frame_id), "step": step})
+
+    def loop_status(self, step: int, t: float, values: Mapping[str, Any], frame_id: str = "") -> bytes:
+        """A per-step LoopStatus (bags of the format before batching; synthetic bags)."""
+        return self._encoders[STATUS_TYPE].encode({**values, **header(t, frame_id), "step": step})

@@ -1,0 +1,130 @@
+"""The 2-DOF plant (one car, one magnet) on plain Python floats: ``Plant``'s interface, 10x less overhead.
+
+With one magnet and one car every array of ``maglev_sim.plant.Plant`` has one element, and
+a numpy call on it costs more in overhead than in arithmetic. :class:`ScalarPlant` is the
+same plant (the same matrices, the same guideway-input blocks, the same update
+``affine4``) stepping its four states as floats and handing out its channels as
+one-element lists. Every value is the element-wise operation the array code performs, in
+the same order, so the results are bit-identical to ``Plant`` (tests/test_plant_scalar.py).
+
+``maglev_sim.plant_setup.build_loop`` chooses it when it applies (``applies``): one car
+with one magnet on a rigid guideway, ideal actuators, ideal sensors, the mean
+accelerometer and no fault schedule (sensor and actuator models and faults work on
+arrays); every other run gets ``Plant``.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .finite import all_finite
+from .plant import BLOCK_STEPS, Plant, PlantTruth, SensorSample, affine4
+from .parameters import ParameterError
+
+
+def applies(n_magnets: int, n_cars: int, flexible: bool, ideal_actuators: bool, ideal_sensors: bool,
+            accelerometer: str, faults: bool) -> bool:
+    """True if a run with these settings may use ScalarPlant."""
+    return (n_magnets == 1 and n_cars == 1 and not flexible and ideal_actuators and ideal_sensors
+            and accelerometer == "mean" and not faults)
+
+
+class ScalarPlant(Plant):
+    """Plant of one car on one magnet, rigid guideway, ideal actuators (see the module docstring)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        if not (self.scalar and self.ideal):
+            raise ParameterError("ScalarPlant: expected one car, one magnet, a rigid guideway and ideal actuators")
+        self._xs = [0.0, 0.0, 0.0, 0.0]               # y_p, y_s, v_p, v_s about equilibrium [m, m/s]
+        self._vp_prev = self._vs_prev = 0.0           # velocities one step earlier (rest before t = 0)
+        self._fp = self._fs = 0.0
+        self._start = -2 * BLOCK_STEPS
+        self._yi: list[float] = []
+        self._dyi: list[float] = []
+        self._out: list[list[float]] = []
+        self._xu: list[list[float]] = []
+        self._now_step = -1
+        self._o: tuple[float, float, float, float, float, float] = (0.0,) * 6
+
+    # the state as an array, for what reads it so (Plant.channel, tests)
+    @property
+    def x(self) -> np.ndarray:
+        return np.array(self._xs)
+
+    @x.setter
+    def x(self, value: np.ndarray) -> None:
+        self._xs = [float(v) for v in np.asarray(value, dtype=float).ravel()]
+        self._cache_step = -1
+        self._now_step = -1
+
+    def _block_of(self, k: int) -> int:
+        if not (self._start <= k < self._start + BLOCK_STEPS):
+            start, b = self.input_block(k)
+            self._start = start
+            self._yi = b["y_i"][:, 0].tolist()
+            self._dyi = b["dy_i"][:, 0].tolist()
+            self._out = b["out_u"][:, :4].tolist()
+            self._xu = b["x_u"].tolist()
+        return k - self._start
+
+    def _values(self) -> tuple[float, float, float, float, float, float]:
+        """(y_i, dy_i, y_p, y_s, v_p, v_s) at the current step (computed once per step)."""
+        k = self.step_index
+        if self._now_step != k:
+            r = self._block_of(k)
+            o, x = self._out[r], self._xs
+            self._o = (self._yi[r], self._dyi[r], x[0] + o[0], x[1] + o[1], x[2] + o[2], x[3] + o[3])
+            self._now_step = k
+        return self._o
+
+    def sense(self, accelerometer: str = "mean") -> SensorSample:
+        if accelerometer != "mean":
+            return super().sense(accelerometer)
+        y_i, _, y_p, _, v_p, v_s = self._values()
+        T = self.period
+        k = self.step_index
+        return SensorSample(k, k * T, [self.nominal_air_gap + y_p - y_i], [(v_p - self._vp_prev) / T],
+                            [(v_s - self._vs_prev) / T], [y_i])
+
+    def truth(self) -> PlantTruth:
+        y_i, dy_i, y_p, y_s, v_p, v_s = self._values()
+        return PlantTruth(y_i=[y_i], dy_i=[dy_i], y_p=[y_p], v_p=[v_p], y_s=[y_s], v_s=[v_s],
+                          f_p=self.f_p, f_s=self.f_s)
+
+    def max_displacement(self) -> float:
+        x = self._xs
+        return max(abs(x[0]), abs(x[1]))
+
+    def advance(self, f_p_command: Any, f_s_command: Any) -> None:
+        if len(f_p_command) != 1 or len(f_s_command) != 1:
+            super()._check_command("primary", f_p_command)
+            super()._check_command("secondary", f_s_command)
+        fp, fs = float(f_p_command[0]), float(f_s_command[0])
+        if not (math.isfinite(fp) and math.isfinite(fs)):
+            raise FloatingPointError(
+                f"non-finite force command while advancing to step {self.step_index + 1} "
+                f"(t = {self.time:.6f} s): f_p = {[fp]}, f_s = {[fs]}")
+        _, _, _, _, v_p, v_s = self._values()
+        self._vp_prev, self._vs_prev = v_p, v_s
+        r = self._block_of(self.step_index)
+        x = affine4(self._phi4, self._gf4, self._xs, self._xu[r], fp, fs)
+        self.f_p = self.f_p_cmd = [fp]
+        self.f_s = self.f_s_cmd = [fs]
+        if not (math.isfinite(x[0]) and math.isfinite(x[1]) and math.isfinite(x[2]) and math.isfinite(x[3])):
+            raise FloatingPointError(
+                f"plant state is not finite at step {self.step_index + 1} (t = {self.time + self.period:.6f} s): "
+                f"x = {x}, last forces f_p = {[fp]}, f_s = {[fs]}")
+        self._xs = x
+        self.step_index += 1
+
+    # Plant's array path reads these: keep them true for channel('a_p') and friends
+    def _now(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        self._f_last = np.array([float(self.f_p[0]), float(self.f_s[0])])
+        self._v_prev = (np.array([self._vp_prev]), np.array([self._vs_prev]))
+        return super()._now()
+
+
+assert all_finite  # (kept importable for callers that check vectors of this plant)

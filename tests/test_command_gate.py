@@ -26,7 +26,7 @@ def test_rejections_name_the_reason_and_are_counted() -> None:
     assert "answers step 4, but step 3" in ch.offer(4, [0.0], 3, 0.0)
     assert ch.counters.rejected == 3 and not ch.ready(3)
     force, status, _, _ = ch.take(3)
-    assert status == STATUS_REJECTED and force.tolist() == [0.0]     # passive for this step
+    assert status == STATUS_REJECTED and list(force) == [0.0]     # passive for this step
 
 
 def test_stale_commands_are_counted_not_applied() -> None:
@@ -42,7 +42,7 @@ def test_late_then_dead_then_recovered() -> None:
     statuses = [ch.take(k, timed_out=True)[1] for k in (1, 2)]     # the plant waited in vain
     assert statuses == [STATUS_LATE, STATUS_LATE] and ch.counters.late == 2 and not ch.dead
     force, status, _, event = ch.take(3, timed_out=True)
-    assert ch.dead and status == STATUS_FALLBACK and force.tolist() == [0.0]
+    assert ch.dead and status == STATUS_FALLBACK and list(force) == [0.0]
     assert "declared dead" in event and ch.counters.deaths == 1
     assert ch.ready(4)                         # the plant no longer waits for a hung controller
     ch.offer(4, [1.5], 4, 0.0)
@@ -55,7 +55,7 @@ def test_hold_last_keeps_the_previous_force_in_real_time() -> None:
     ch.offer(0, [4.0], 0, 0.0)
     ch.take(0)
     force, status, _, _ = ch.take(1, hold_last=True)
-    assert status == STATUS_LATE and force.tolist() == [4.0]
+    assert status == STATUS_LATE and list(force) == [4.0]
     assert ch.counters.fallback_steps == 0
 
 

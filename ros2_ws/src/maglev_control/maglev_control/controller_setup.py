@@ -2,16 +2,16 @@
 the numeric loop (maglev_bringup.simulate), so both run the identical law.
 
 ``*_parameter_spec()`` are the (name, default, description) of each controller's ROS
-parameters (defaults from the study file); ``make_*(values)`` builds the controller; a
-controller's ``answer(sample)`` takes anything with the SuspensionSensors fields (the
-message itself, or maglev_sim.loop.SensorSample) and returns the force array, or raises
-SensorSampleError for a sample it cannot use.
+parameters (defaults from the study file); ``make_*(values)`` builds the controller (on
+floats for one magnet / one car, maglev_control.controllers.Scalar*); a controller's
+``answer(sample)`` takes anything with the SuspensionSensors fields (the message itself,
+maglev_sim.plant.SensorSample, maglev_sim.cdr_wire.WireSensors) and returns the forces,
+or raises SensorSampleError for a sample it cannot use.
 """
 from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 
 from maglev_sim.constants import NOMINAL_AIR_GAP
 from maglev_sim.parameters import PrimaryControlParameters, SecondaryControlParameters, load_study_parameters
@@ -58,35 +58,7 @@ def with_defaults(spec: ParamSpec, values: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-class PrimaryAnswer(PrimaryController):
-    """The primary controller answering whole sensor samples."""
-
-    def answer(self, sample: Any) -> np.ndarray:
-        return self.update(sample.air_gap, sample.magnet_acceleration, sample.guideway_deflection)
-
-
-class ScalarPrimaryAnswer(ScalarPrimaryController):
-    """The one-magnet primary controller on floats answering whole sensor samples."""
-
-    def answer(self, sample: Any) -> list[float]:
-        return self.update(sample.air_gap, sample.magnet_acceleration, sample.guideway_deflection)
-
-
-class SecondaryAnswer(SecondaryController):
-    """The secondary controller answering whole sensor samples."""
-
-    def answer(self, sample: Any) -> np.ndarray:
-        return self.update(sample.body_acceleration, sample.air_gap, sample.guideway_deflection)
-
-
-class ScalarSecondaryAnswer(ScalarSecondaryController):
-    """The one-car, one-link secondary controller on floats answering whole sensor samples."""
-
-    def answer(self, sample: Any) -> list[float]:
-        return self.update(sample.body_acceleration, sample.air_gap, sample.guideway_deflection)
-
-
-def make_primary(values: dict[str, Any]) -> PrimaryAnswer | ScalarPrimaryAnswer:
+def make_primary(values: dict[str, Any]) -> PrimaryController:
     """The primary controller of these parameters (one magnet, gap/guideway estimator: on floats)."""
     p = with_defaults(primary_parameter_spec(), values)
     law = PrimaryControlParameters(gain=p["gain"], zero=p["zero"], pole=p["pole"])
@@ -95,10 +67,10 @@ def make_primary(values: dict[str, Any]) -> PrimaryAnswer | ScalarPrimaryAnswer:
         estimator=p["estimator"], estimator_crossover_hz=p["estimator_crossover_hz"],
         discretisation=p["discretisation"], n_magnets=p["n_magnets"])
     scalar = config.n_magnets == 1 and config.estimator == "gap_guideway"
-    return (ScalarPrimaryAnswer if scalar else PrimaryAnswer)(config)
+    return (ScalarPrimaryController if scalar else PrimaryController)(config)
 
 
-def make_secondary(values: dict[str, Any]) -> SecondaryAnswer | ScalarSecondaryAnswer:
+def make_secondary(values: dict[str, Any]) -> SecondaryController:
     """The secondary controller of these parameters (one car on one link, rectangular: on floats)."""
     p = with_defaults(secondary_parameter_spec(), values)
     config = SecondaryControllerConfig(
@@ -107,4 +79,4 @@ def make_secondary(values: dict[str, Any]) -> SecondaryAnswer | ScalarSecondaryA
         semi_active=p["semi_active"], velocity_washout_hz=p["velocity_washout_hz"],
         integrator=p["integrator"], n_cars=p["n_cars"], n_magnets=p["n_magnets"])
     scalar = config.n_cars == 1 and config.n_magnets == 1 and config.integrator == "rectangular"
-    return (ScalarSecondaryAnswer if scalar else SecondaryAnswer)(config)
+    return (ScalarSecondaryController if scalar else SecondaryController)(config)

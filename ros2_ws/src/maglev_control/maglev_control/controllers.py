@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from math import isfinite
 from dataclasses import asdict, dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -80,6 +81,20 @@ class PrimaryController:
         guide = check_channel("guideway_deflection", guideway_deflection, n)
         return self.filter.update(self.estimator.update(gap, guide, acc))
 
+    def answer(self, sample: Any) -> np.ndarray:
+        """Force per magnet [N] for a whole sensor sample (anything with the SuspensionSensors
+        fields: the message, maglev_sim.plant.SensorSample, maglev_sim.cdr_wire.WireSensors)."""
+        return self.update(sample.air_gap, sample.magnet_acceleration, sample.guideway_deflection)
+
+
+class _Channels(NamedTuple):
+    """A sensor sample's channels without its step and stamp (what ``update`` is given)."""
+
+    air_gap: Any
+    magnet_acceleration: Any
+    guideway_deflection: Any
+    body_acceleration: Any
+
 
 def scalar_channel(name: str, values) -> float:
     """The one value of a one-element channel after checking its length and finiteness
@@ -98,19 +113,28 @@ class ScalarPrimaryController(PrimaryController):
         if config.n_magnets != 1 or config.estimator != "gap_guideway":
             raise ParameterError("ScalarPrimaryController: expected one magnet and the gap_guideway estimator")
         super().__init__(config)
-        self.filter = LagLeadFilter(config.law, config.control_period, config.discretisation)   # floats
+        self.filter = LagLeadFilter(config.law, config.control_period, config.discretisation)
+        self._b0, self._b1, self._a1 = self.filter.coefficients
+        self._y_prev = self._u_prev = 0.0   # the filter's state (LagLeadFilter.update's, on floats)
         self._g0 = config.nominal_air_gap
 
     def update(self, air_gap, magnet_acceleration, guideway_deflection) -> list[float]:
+        return self.answer(_Channels(air_gap, magnet_acceleration, guideway_deflection, None))
+
+    def answer(self, sample: Any) -> list[float]:
+        air_gap, acc_p, guideway = sample.air_gap, sample.magnet_acceleration, sample.guideway_deflection
         try:
-            (gap,), (acc,), (guide,) = air_gap, magnet_acceleration, guideway_deflection
+            (gap,), (acc,), (guide,) = air_gap, acc_p, guideway
         except (TypeError, ValueError):
             gap = acc = guide = math.nan   # not one value each: the checks below name the channel
         if not (isfinite(gap) and isfinite(acc) and isfinite(guide)):   # NaN/Inf (or the above): say which
             gap = scalar_channel("air_gap", air_gap)
-            scalar_channel("magnet_acceleration", magnet_acceleration)
-            guide = scalar_channel("guideway_deflection", guideway_deflection)
-        return [self.filter.update(gap - self._g0 + guide)]
+            scalar_channel("magnet_acceleration", acc_p)
+            guide = scalar_channel("guideway_deflection", guideway)
+        y = gap - self._g0 + guide   # the gap/guideway estimate of y_p (PositionEstimator's)
+        u = self._b0 * y + self._b1 * self._y_prev - self._a1 * self._u_prev   # LagLeadFilter.update
+        self._y_prev, self._u_prev = y, u
+        return [-u]
 
 
 @dataclass(frozen=True)
@@ -173,6 +197,10 @@ class SecondaryController:
             force = clip_semi_active(force, v_s[self._car] - v_p)
         return force
 
+    def answer(self, sample: Any) -> np.ndarray:
+        """Force per secondary link [N] for a whole sensor sample (see PrimaryController.answer)."""
+        return self.update(sample.body_acceleration, sample.air_gap, sample.guideway_deflection)
+
 
 class ScalarSecondaryController(SecondaryController):
     """The skyhook of one car on one link with the rectangular integrator, on floats: the
@@ -193,7 +221,11 @@ class ScalarSecondaryController(SecondaryController):
         return self._yp_prev is None and self._v == 0.0
 
     def update(self, body_acceleration, air_gap=None, guideway_deflection=None) -> list[float]:
+        return self.answer(_Channels(air_gap, None, guideway_deflection, body_acceleration))
+
+    def answer(self, sample: Any) -> list[float]:
         c = self.config
+        body_acceleration = sample.body_acceleration
         try:
             (acc,) = body_acceleration
         except (TypeError, ValueError):
@@ -203,8 +235,8 @@ class ScalarSecondaryController(SecondaryController):
         v = self._v = self._leak * self._v + self._dt * acc
         force = -self._c * v
         if c.semi_active:
-            gap = scalar_channel("air_gap", air_gap)
-            guide = scalar_channel("guideway_deflection", guideway_deflection)
+            gap = scalar_channel("air_gap", sample.air_gap)
+            guide = scalar_channel("guideway_deflection", sample.guideway_deflection)
             y_p = gap - c.nominal_air_gap + guide
             v_p = 0.0 if self._yp_prev is None else (y_p - self._yp_prev) / c.control_period
             self._yp_prev = y_p

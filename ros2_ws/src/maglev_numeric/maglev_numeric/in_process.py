@@ -40,6 +40,7 @@ class InProcessPort:
                  output: LoopOutput | None, command_frames: dict[str, str]) -> None:
         self.make_controller = make_controller
         self.controllers = {name: make_controller(name) for name in CHANNELS}
+        self._answers = [(name, c.answer) for name, c in self.controllers.items()]
         self.state = state
         self.sensors = sensors
         self.output = output
@@ -58,9 +59,9 @@ class InProcessPort:
         out = self.output
         if out is not None:
             out.sample(sample)
-        for name in CHANNELS:
+        for name, answer in self._answers:
             try:
-                force = self.controllers[name].answer(sample)
+                force = answer(sample)
             except SensorSampleError as err:
                 loop.event(ERROR, "sensor_sample_rejected", f"{name}: sensor sample of step {sample.step} "
                                                             f"unusable: {err}")
@@ -86,6 +87,7 @@ class InProcessPort:
     def restart(self, action: str, name: str) -> bool:
         if action == RESTART_START and name in self.controllers:   # a fresh controller, state lost
             self.controllers[name] = self.make_controller(name)
+            self._answers = [(n, c.answer) for n, c in self.controllers.items()]
         return True
 
     def restart_matched(self) -> bool:

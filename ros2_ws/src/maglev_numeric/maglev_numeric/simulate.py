@@ -13,12 +13,13 @@ writes a whole run directory (``bag/``, ``params.yaml``, ``summary.json``) like
 """
 from __future__ import annotations
 
+import gc
 import json
-import math
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -34,6 +35,9 @@ from maglev_sim.runner import LoopRunner
 
 from .in_process import InProcessPort
 from .run_arrays import SensorArrays, StateArrays
+
+
+GC_THRESHOLD = 100_000   # allocations between first-generation collections during a run (see fewer_collections)
 
 
 @dataclass
@@ -71,15 +75,30 @@ def simulate(cfg: RunConfig, bag: Path | None = None, progress: Callable[[int, i
 
     # the loop's linear algebra is on tiny matrices: BLAS threads only add synchronisation
     # (measured: 1.2x slower on an idle 2-core machine, up to 20x under load)
-    with threadpool_limits(limits=1, user_api="blas"):
+    with threadpool_limits(limits=1, user_api="blas"), fewer_collections():
         return _simulate(cfg, bag, progress, parameters)
+
+
+@contextmanager
+def fewer_collections(threshold: int = GC_THRESHOLD) -> Iterator[None]:
+    """Run with the garbage collector's first generation collected every ``threshold``
+    allocations instead of 700, then restore it. A step allocates a few acyclic objects
+    (reference counting frees them) while about a thousand steps' records wait for their
+    chunk (maglev_numeric.run_arrays): each default collection scans them for nothing
+    (measured on the 2-DOF in memory: 1.38x the steps/s, docs/benchmarks.md)."""
+    before = gc.get_threshold()
+    gc.set_threshold(threshold, *before[1:])
+    try:
+        yield
+    finally:
+        gc.set_threshold(*before)
 
 
 def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], None] | None,
               parameters: dict[str, dict[str, Any]] | None) -> SimulationResult:
     params = parameters or node_parameters(cfg, expect_recorder=False)
     setup = make_setup(plant_values(params))
-    loop = build_loop(setup, on_event=None, clock=_nan_clock)
+    loop = build_loop(setup, on_event=None, clock=None)   # no wall clock: round trips and cycle times NaN
     plant = loop.plant
     n = setup.n_steps
     writer = output = None
@@ -113,11 +132,6 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
     summary["runner"] = "simulate"
     return SimulationResult(state.trimmed(), sensors.trimmed(), summary, params,
                             bag_path=bag, exit_code=int(loop.exit_code or 0))
-
-
-def _nan_clock() -> float:
-    """The numeric loop has no wall-clock round trips: every cycle time is NaN."""
-    return math.nan
 
 
 def simulate_run(cfg: RunConfig, run_dir: Path, progress: Callable[[int, int], None] | None = None

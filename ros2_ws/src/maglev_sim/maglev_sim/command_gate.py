@@ -20,6 +20,7 @@ sample sent) neither wait nor count as its misses.
 from __future__ import annotations
 
 import math
+from math import isfinite
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -78,9 +79,13 @@ class CommandChannel:
             self.counters.rejected += 1
             self._rejected_now = True
             return f"{self.name} command answers step {step}, but step {expected_step} is current"
-        if type(forces) is list and (len(forces) == 1 and type(forces[0]) is float
-                                     or all(type(v) is float for v in forces)):
+        if type(forces) is list and len(forces) == 1 and type(forces[0]) is float:
             f = forces            # a law on floats (maglev_control.controllers.Scalar*): used as it is
+            if self.n == 1 and isfinite(f[0]) and step not in self._pending:   # the common answer
+                self._pending[step] = (f, arrival)
+                return None
+        elif type(forces) is list and all(type(v) is float for v in forces):
+            f = forces
         else:
             try:
                 f = np.asarray(forces, dtype=float)
@@ -98,6 +103,9 @@ class CommandChannel:
             self.counters.rejected += 1
             self._rejected_now = True
             return f"{self.name} command contains NaN/Inf: {list(map(float, f))}"
+        return self._store(step, f, arrival)
+
+    def _store(self, step: int, f, arrival: float) -> None:
         if step in self._pending:   # the first answer stands; a second one is counted, not applied
             self.counters.duplicates += 1
             return None

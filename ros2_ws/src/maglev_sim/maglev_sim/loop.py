@@ -22,7 +22,7 @@ import json
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
@@ -31,6 +31,8 @@ from .faults import Fault, FaultInjector
 from .finite import vector_min
 from .plant import Plant, PlantTruth, SensorSample
 from .sensors import SensorModel
+
+_new = tuple.__new__
 
 # RunEvent levels (= maglev_msgs/RunEvent constants)
 INFO, WARN, ERROR = 0, 1, 2
@@ -42,8 +44,7 @@ TOUCHDOWN_MODES = ("stop", "continue")
 DIVERGED_GAPS = 10.0   # |y_p - y_i| beyond this many nominal air gaps: the loop has diverged
 
 
-@dataclass(slots=True)
-class StepRecord:
+class StepRecord(NamedTuple):
     """One completed step k: what the loop applied and the state it led to (at t_{k+1})."""
 
     step: int
@@ -68,6 +69,11 @@ class Event:
     def as_dict(self) -> dict[str, Any]:
         return {"step": self.step, "time": self.time, "level": self.level, "code": self.code,
                 "detail": self.detail}
+
+
+def _no_clock() -> float:
+    """The clock of a loop without one (``clock=None``): every time is NaN."""
+    return math.nan
 
 
 def _stats(values: list[float]) -> dict[str, float | int]:
@@ -101,17 +107,19 @@ class ControlLoop:
         sensors: the sensor model (noise, bias, delay).
         settings: loop settings.
         on_event: called with every Event as it happens (the node publishes it).
-        clock: monotonic clock [s] for round trips and cycle times.
+        clock: monotonic clock [s] for round trips and cycle times; None: no wall clock (the
+            numeric path: every round trip and cycle time is NaN).
     """
 
     def __init__(self, plant: Plant, sensors: SensorModel, settings: LoopSettings,
                  on_event: Callable[[Event], None] | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] | None = time.monotonic) -> None:
         self.plant = plant
         self.sensors = sensors
         self.settings = settings
         self.on_event = on_event
-        self.clock = clock
+        self._timed = clock is not None
+        self.clock: Callable[[], float] = clock if clock is not None else _no_clock
         self.channels = {"primary": CommandChannel("primary", plant.n_magnets, settings.dead_after),
                          "secondary": CommandChannel("secondary", plant.n_magnets, settings.dead_after)}
         self.events: list[Event] = []
@@ -131,10 +139,13 @@ class ControlLoop:
         #: sends its last, partial state / loop-status batch there, so the counts include it)
         self.before_finish: Callable[[], None] | None = None
         self.faults = FaultInjector(settings.faults, plant.period)
-        self._has_faults = bool(self.faults)
-        self._plain_sensors = sensors.config.ideal and not self._has_faults
+        self.has_faults = bool(self.faults)
+        self._plain_sensors = sensors.config.ideal and not self.has_faults
         self._accelerometer = settings.accelerometer
         self._pair = (self.channels["primary"], self.channels["secondary"])
+        self._flexible = plant.beam is not None
+        self._gap_limit = settings.min_air_gap
+        self._diverged_at = DIVERGED_GAPS * plant.nominal_air_gap   # [m] |y_p| or |y_s| beyond: diverged
         self._touchdown_steps = 0
         self.no_sample_steps = 0
         self._sent = False
@@ -177,18 +188,20 @@ class ControlLoop:
             return None
         plant = self.plant
         k = plant.step_index
-        if self._has_faults:
+        if self.has_faults:
             for code, fault in self.faults.transitions(k):
                 self.event(WARN, code, f"{fault.label()} (steps {fault.start}..{fault.end})")
             for channel, step, forces in self.faults.released(k):
                 self._offer_now(channel, step, forces, self.clock())
         self._sent = False
         true = plant.sense(self._accelerometer)
-        self._t_read = self.clock()
-        gap = vector_min(true.air_gap)
+        if self._timed:
+            self._t_read = self.clock()
+        air = true.air_gap
+        gap = air[0] if type(air) is list and len(air) == 1 else vector_min(air)
         if gap < self.min_gap:
             self.min_gap = gap
-        if gap < self.settings.min_air_gap:
+        if gap < self._gap_limit:
             self.gap_violations += 1
             j = int(np.argmin(true.air_gap))
             if self.gap_violations == 1:
@@ -207,7 +220,7 @@ class ControlLoop:
             self._sent = True
             return true
         measured = self.sensors.measure(true.as_dict())
-        if self._has_faults:
+        if self.has_faults:
             measured = self.faults.sensors(k, measured)
             if measured is None:
                 self.no_sample_steps += 1
@@ -222,7 +235,7 @@ class ControlLoop:
         if self.finished:
             return None
         arrival = self.clock() if arrival is None else arrival
-        if not self._has_faults:
+        if not self.has_faults:
             reason = self.channels[channel].offer(int(step), forces, self.plant.step_index, arrival)
             if reason is not None:
                 self.event(WARN, "command_rejected", reason)
@@ -284,7 +297,7 @@ class ControlLoop:
         f_p, st_p, trip_p = self._take(ch_p, k, hold_last, timed_out, timeout_text)
         f_s, st_s, trip_s = self._take(ch_s, k, hold_last, timed_out, timeout_text)
         a_p, a_s = f_p, f_s
-        if self._has_faults:
+        if self.has_faults:
             a_p, a_s = self.faults.actuators(k, f_p, f_s, (plant.f_p, plant.f_s))
         try:
             plant.advance(a_p, a_s)
@@ -292,18 +305,21 @@ class ControlLoop:
             self.event(ERROR, "plant_diverged", str(err))
             self.finish(EXIT_DIVERGED)
             return None
-        if self._diverged():
+        if plant.max_displacement() > self._diverged_at and self._diverged():   # cheap: displacements only
             return None
-        wall = self.clock() - self._t_read
-        if wall == wall:   # finite (the numeric loop's clock is NaN)
-            self._step_wall.append(wall)
-        return StepRecord(k, (st_p, st_s), (trip_p, trip_s), wall, missed, plant.truth(), f_p, f_s,
-                          plant.guideway_snapshot())
+        wall = math.nan
+        if self._timed:
+            wall = self.clock() - self._t_read
+            if wall == wall:
+                self._step_wall.append(wall)
+        # tuple.__new__: the named tuple without its Python-level constructor (the hot path)
+        return _new(StepRecord, (k, (st_p, st_s), (trip_p, trip_s), wall, missed, plant.truth(), f_p, f_s,
+                                 plant.guideway_snapshot() if self._flexible else None))
 
     def _take(self, channel: CommandChannel, k: int, hold_last: bool, timed_out: bool,
               timeout_text: str) -> tuple[Any, int, float]:
         """(force, status, round trip [s]) of one channel at step k, with its events."""
-        f, status, arrival, text = channel.take(k, hold_last=hold_last, asked=self._sent, timed_out=timed_out)
+        f, status, arrival, text = channel.take(k, hold_last, self._sent, timed_out)
         if text:
             self.event(ERROR if channel.dead else INFO,
                        "fallback_passive" if channel.dead else "controller_recovered", text)
@@ -321,8 +337,7 @@ class ControlLoop:
         """Stop a loop that has left the linear range far behind (before it becomes NaN),
         naming what grew: the gap collapsing under a primary force, or the body running away."""
         p = self.plant
-        limit = DIVERGED_GAPS * p.nominal_air_gap
-        if p.max_displacement() <= limit:   # cheap: displacements only
+        if p.max_displacement() <= self._diverged_at:
             return False
         stroke = np.abs(p.channel("y_p") - self._now_y_i())
         j = int(np.argmax(stroke))

@@ -17,7 +17,7 @@ Arrays: per magnet (M*N: air gap, y_p, f_p, the secondary link forces f_s), per 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg import expm
@@ -34,8 +34,7 @@ from .vehicle import SINGLE, vehicle_matrices
 BLOCK_STEPS = 512  # steps of guideway input precomputed at once (ideal actuators)
 
 
-@dataclass(slots=True)
-class SensorSample:
+class SensorSample(NamedTuple):
     """What the sensors report at step ``step`` (time ``time`` [s]); arrays per magnet / car
     (one-element lists from the 2-DOF plant on floats, maglev_sim.plant_scalar)."""
 
@@ -52,8 +51,7 @@ class SensorSample:
                 "body_acceleration": self.body_acceleration, "guideway_deflection": self.guideway_deflection}
 
 
-@dataclass(slots=True)
-class PlantTruth:
+class PlantTruth(NamedTuple):
     """Ground truth at one instant [m, m/s, N]: per magnet y_i, dy_i, y_p, v_p, f_p, f_s
     (link forces); per car y_s, v_s."""
 

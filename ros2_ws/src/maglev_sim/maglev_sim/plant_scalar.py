@@ -14,7 +14,7 @@ arrays); every other run gets ``Plant``.
 """
 from __future__ import annotations
 
-import math
+from math import isfinite
 from typing import Any
 
 import numpy as np
@@ -22,6 +22,8 @@ import numpy as np
 from .finite import all_finite
 from .plant import BLOCK_STEPS, Plant, PlantTruth, SensorSample, affine4
 from .parameters import ParameterError
+
+_new = tuple.__new__
 
 
 def applies(n_magnets: int, n_cars: int, flexible: bool, ideal_actuators: bool, ideal_sensors: bool,
@@ -40,14 +42,14 @@ class ScalarPlant(Plant):
             raise ParameterError("ScalarPlant: expected one car, one magnet, a rigid guideway and ideal actuators")
         self._xs = [0.0, 0.0, 0.0, 0.0]               # y_p, y_s, v_p, v_s about equilibrium [m, m/s]
         self._vp_prev = self._vs_prev = 0.0           # velocities one step earlier (rest before t = 0)
-        self._fp = self._fs = 0.0
         self._start = -2 * BLOCK_STEPS
         self._yi: list[float] = []
         self._dyi: list[float] = []
         self._out: list[list[float]] = []
         self._xu: list[list[float]] = []
-        self._now_step = -1
+        self._r = 0
         self._o: tuple[float, float, float, float, float, float] = (0.0,) * 6
+        self._refresh()
 
     # the state as an array, for what reads it so (Plant.channel, tests)
     @property
@@ -58,9 +60,12 @@ class ScalarPlant(Plant):
     def x(self, value: np.ndarray) -> None:
         self._xs = [float(v) for v in np.asarray(value, dtype=float).ravel()]
         self._cache_step = -1
-        self._now_step = -1
+        if hasattr(self, "_o"):
+            self._refresh()
 
-    def _block_of(self, k: int) -> int:
+    def _refresh(self) -> None:
+        """The current step's row of the input block and (y_i, dy_i, y_p, y_s, v_p, v_s) from the state."""
+        k = self.step_index
         if not (self._start <= k < self._start + BLOCK_STEPS):
             start, b = self.input_block(k)
             self._start = start
@@ -68,31 +73,23 @@ class ScalarPlant(Plant):
             self._dyi = b["dy_i"][:, 0].tolist()
             self._out = b["out_u"][:, :4].tolist()
             self._xu = b["x_u"].tolist()
-        return k - self._start
-
-    def _values(self) -> tuple[float, float, float, float, float, float]:
-        """(y_i, dy_i, y_p, y_s, v_p, v_s) at the current step (computed once per step)."""
-        k = self.step_index
-        if self._now_step != k:
-            r = self._block_of(k)
-            o, x = self._out[r], self._xs
-            self._o = (self._yi[r], self._dyi[r], x[0] + o[0], x[1] + o[1], x[2] + o[2], x[3] + o[3])
-            self._now_step = k
-        return self._o
+        r = self._r = k - self._start
+        o, x = self._out[r], self._xs
+        self._o = (self._yi[r], self._dyi[r], x[0] + o[0], x[1] + o[1], x[2] + o[2], x[3] + o[3])
 
     def sense(self, accelerometer: str = "mean") -> SensorSample:
         if accelerometer != "mean":
             return super().sense(accelerometer)
-        y_i, _, y_p, _, v_p, v_s = self._values()
+        y_i, _, y_p, _, v_p, v_s = self._o
         T = self.period
         k = self.step_index
-        return SensorSample(k, k * T, [self.nominal_air_gap + y_p - y_i], [(v_p - self._vp_prev) / T],
-                            [(v_s - self._vs_prev) / T], [y_i])
+        # tuple.__new__: the named tuple without its Python-level constructor (the hot path)
+        return _new(SensorSample, (k, k * T, [self.nominal_air_gap + y_p - y_i], [(v_p - self._vp_prev) / T],
+                                   [(v_s - self._vs_prev) / T], [y_i]))
 
     def truth(self) -> PlantTruth:
-        y_i, dy_i, y_p, y_s, v_p, v_s = self._values()
-        return PlantTruth(y_i=[y_i], dy_i=[dy_i], y_p=[y_p], v_p=[v_p], y_s=[y_s], v_s=[v_s],
-                          f_p=self.f_p, f_s=self.f_s)
+        y_i, dy_i, y_p, y_s, v_p, v_s = self._o
+        return _new(PlantTruth, ([y_i], [dy_i], [y_p], [v_p], [y_s], [v_s], self.f_p, self.f_s, None))
 
     def max_displacement(self) -> float:
         x = self._xs
@@ -103,22 +100,28 @@ class ScalarPlant(Plant):
             super()._check_command("primary", f_p_command)
             super()._check_command("secondary", f_s_command)
         fp, fs = float(f_p_command[0]), float(f_s_command[0])
-        if not (math.isfinite(fp) and math.isfinite(fs)):
+        if not isfinite(fp + fs) and not (isfinite(fp) and isfinite(fs)):   # (the sum: one test when finite)
             raise FloatingPointError(
                 f"non-finite force command while advancing to step {self.step_index + 1} "
                 f"(t = {self.time:.6f} s): f_p = {[fp]}, f_s = {[fs]}")
-        _, _, _, _, v_p, v_s = self._values()
-        self._vp_prev, self._vs_prev = v_p, v_s
-        r = self._block_of(self.step_index)
-        x = affine4(self._phi4, self._gf4, self._xs, self._xu[r], fp, fs)
+        o = self._o
+        self._vp_prev, self._vs_prev = o[4], o[5]
+        x = affine4(self._phi4, self._gf4, self._xs, self._xu[self._r], fp, fs)
         self.f_p = self.f_p_cmd = [fp]
         self.f_s = self.f_s_cmd = [fs]
-        if not (math.isfinite(x[0]) and math.isfinite(x[1]) and math.isfinite(x[2]) and math.isfinite(x[3])):
+        if not isfinite(x[0] + x[1] + x[2] + x[3]) and not all(map(isfinite, x)):
             raise FloatingPointError(
                 f"plant state is not finite at step {self.step_index + 1} (t = {self.time + self.period:.6f} s): "
                 f"x = {x}, last forces f_p = {[fp]}, f_s = {[fs]}")
         self._xs = x
-        self.step_index += 1
+        k = self.step_index = self.step_index + 1
+        r = k - self._start
+        if r >= BLOCK_STEPS:   # the next input block (_refresh does the rest)
+            self._refresh()
+            return
+        self._r = r
+        o = self._out[r]
+        self._o = (self._yi[r], self._dyi[r], x[0] + o[0], x[1] + o[1], x[2] + o[2], x[3] + o[3])
 
     # Plant's array path reads these: keep them true for channel('a_p') and friends
     def _now(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

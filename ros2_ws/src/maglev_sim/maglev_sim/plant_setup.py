@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -230,8 +231,9 @@ def build_output(setup: PlantSetup, send: Send, messages: LoopMessages, source: 
 
 
 def build_loop(setup: PlantSetup, on_event: Callable[[Event], None] | None = None,
-               clock: Callable[[], float] | None = None) -> ControlLoop:
-    """The plant, its sensors and the control loop of a run at step 0."""
+               clock: Callable[[], float] | None = time.monotonic) -> ControlLoop:
+    """The plant, its sensors and the control loop of a run at step 0 (``clock=None``: no
+    wall clock, the numeric path)."""
     p = setup.values
     guideway = GuidewayInput(setup.scenario, p["duration"] + p["control_period"], setup.consist.magnet_offsets,
                              dt=min(1.0e-4, p["control_period"] / 2))
@@ -248,6 +250,5 @@ def build_loop(setup: PlantSetup, on_event: Callable[[Event], None] | None = Non
                             min_air_gap=p["min_air_gap"], dead_after=p["dead_after"],
                             accelerometer=setup.sensors.accelerometer, faults=setup.faults,
                             touchdown=p["touchdown"])
-    kwargs = {} if clock is None else {"clock": clock}
-    return ControlLoop(plant, SensorModel(setup.sensors), settings, on_event=on_event, **kwargs)
+    return ControlLoop(plant, SensorModel(setup.sensors), settings, on_event=on_event, clock=clock)
 

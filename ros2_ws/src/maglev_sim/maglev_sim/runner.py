@@ -94,18 +94,19 @@ class LoopRunner:
         self.lock = threading.RLock()
         self.started = False
         self.exit_code: int | None = None
-        self._busy = False          # inside pump(): an in-process answer only offers
+        self._busy = False          # inside pump(): an answer given synchronously only offers
         self._unsent = False        # the current step's sample never went out
         self._restarting: set[str] = set()
         self._held: SensorSample | None = None
         self._holding = False
         self._held_since = 0.0
+        self._lockstep = pacing.mode == "lockstep"
         loop.on_event = port.send_event
         loop.before_finish = port.flush_records
 
     @property
     def lockstep(self) -> bool:
-        return self.pacing.mode == "lockstep"
+        return self._lockstep
 
     @property
     def holding(self) -> bool:
@@ -205,7 +206,7 @@ class LoopRunner:
         or none goes out: then the step is marked unsent)."""
         loop = self.loop
         restart_due = False
-        if self.lockstep and loop.faults:
+        if self._lockstep and loop.has_faults:
             for action, name in loop.faults.restarts(loop.step):
                 if action == RESTART_KILL:
                     self._restarting.add(name)
@@ -225,11 +226,7 @@ class LoopRunner:
 
     def _send(self, sample: SensorSample) -> None:
         self.pacing.sample_sent()
-        busy, self._busy = self._busy, True
-        try:
-            self.port.send_sample(sample)
-        finally:
-            self._busy = busy
+        self.port.send_sample(sample)
 
     def pump(self) -> None:
         """Lockstep: advance as long as the current step can be completed."""
@@ -260,21 +257,20 @@ class LoopRunner:
         (lockstep) and the step's record."""
         loop = self.loop
         self._unsent = False
-        record = loop.write(hold_last=hold_last, timed_out=timed_out, missed=missed, timeout_text=why)
+        record = loop.write(hold_last, timed_out, missed, why)
         if record is None:   # the plant diverged: the loop finished with its exit code
             self.finish(loop.exit_code or EXIT_OK)
             return
         last = loop.done
-        if self.lockstep and not last:
+        if self._lockstep and not last:
             self.send_step()   # the critical path first: the controllers work on k+1 ...
         self.port.send_record(record)   # ... while the step's record goes out
-        k = loop.step
-        if self.progress is not None and k % self.progress_every == 0:
-            self.progress(k, loop.settings.n_steps)
+        if self.progress is not None and record.step % self.progress_every == self.progress_every - 1:
+            self.progress(record.step + 1, loop.settings.n_steps)
         if last:
             self.finish(loop.exit_code or EXIT_OK)
-        else:
-            self.stop_if_asked()
+        elif loop.stop_code is not None:
+            self.finish(loop.stop_code)
 
     # ------------------------------------------------------------------ restart hold
     def _tick_held(self) -> None:

@@ -14,6 +14,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .bag_reader import RUN_CONFIG_FORMAT, RUN_CONFIG_TOPIC, TOPIC_TYPES
+from maglev_sim import topics as names
+from maglev_sim.loop_messages import (SENSORS_TYPE, STATE_BATCH_TYPE, STATUS_BATCH_TYPE, LoopMessages,
+                                      header_of_stamp)
 from maglev_sim.step_batch import DEFAULT_BATCH_STEPS, stamp_parts
 from maglev_sim.topics import BATCHED, TOPIC_TYPES as RECORDED_TOPICS
 from maglev_sim.recording import rename_to_rosbag2_layout
@@ -84,11 +87,6 @@ def default_run_config(**overrides: Any) -> dict[str, Any]:
     return config
 
 
-def _stamp(store, t: float):
-    sec, nanosec = stamp_parts(t)
-    return store.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
-
-
 def write_synthetic_run(path: str | Path, config: Mapping[str, Any], t: np.ndarray,
                         signals: Mapping[str, np.ndarray],
                         round_trip: np.ndarray | None = None,
@@ -136,79 +134,71 @@ def write_synthetic_run(path: str | Path, config: Mapping[str, Any], t: np.ndarr
             wanted -= {per_step, batch}
             wanted.add(per_step if batch_steps == 0 else batch)
     with RunBagWriter(path, compress=compress, topics=[t for t in TOPIC_TYPES if t in wanted]) as w:
-        T = w.store.types
-        _write = w.write
+        m = LoopMessages(w.store)
 
-        def put(topic: str, msg: Any, ns: int) -> None:
+        def put(topic: str, data: bytes, ns: int) -> None:
             if topic in wanted:
-                _write(topic, msg, ns)
-        Header = T["std_msgs/msg/Header"]
+                w.write_raw(topic, data, ns)
         t0 = int(round(float(t[0]) * 1e9)) if n else 0
-        w.write(RUN_CONFIG_TOPIC, T["std_msgs/msg/String"](data=json.dumps(dict(config))), t0)
+        w.write_raw(names.RUN_CONFIG, m.string(json.dumps(dict(config))), t0)
         ev = sorted(events)
-        no_f, no_u = np.zeros(0, dtype=np.float64), np.zeros(0, dtype=np.uint32)
         j = 0
         for k in range(n):
             tk = float(t[k])
             ns = int(round(tk * 1e9))
+            sec, nsec = stamp_parts(tk)
             while j < len(ev) and ev[j][0] <= tk:
                 et, level, code, detail = ev[j]
-                put("/maglev/events", T["maglev_msgs/msg/RunEvent"](
-                    header=Header(stamp=_stamp(w.store, et), frame_id=frame_id), step=k,
-                    level=level, source="synthetic", code=code, detail=detail), int(round(et * 1e9)))
+                put(names.EVENTS, m.event(k, et, level, "synthetic", code, detail, frame_id=frame_id), int(round(et * 1e9)))
                 j += 1
-            hdr = Header(stamp=_stamp(w.store, tk), frame_id=frame_id)
-            put("/clock", T["rosgraph_msgs/msg/Clock"](clock=_stamp(w.store, tk)), ns)
-            a = lambda x: np.ascontiguousarray(x[k], dtype=np.float64)  # noqa: E731
-            put("/maglev/sensors", T["maglev_msgs/msg/SuspensionSensors"](
-                header=hdr, step=k, air_gap=gap0 + s["y_p"][k] - s["y_i"][k],
-                magnet_acceleration=a(s["a_p"]), body_acceleration=a(s["a_s"]),
-                guideway_deflection=a(s["y_i"])), ns)
-            put("/maglev/primary/command", T["maglev_msgs/msg/ActuatorCommand"](
-                header=hdr, step=k, force=a(s["f_p"])), ns)
-            put("/maglev/secondary/command", T["maglev_msgs/msg/ActuatorCommand"](
-                header=hdr, step=k, force=a(s["f_s"])), ns)
+            row = {name: np.ascontiguousarray(s[key][k], dtype=np.float64) for name, key in _STATE_SIGNALS.items()}
+            put(names.CLOCK, m.clock(tk), ns)
+            put(names.SENSORS, m.encode(SENSORS_TYPE, {
+                **header_of_stamp(sec, nsec, frame_id), "step": k, "air_gap": gap0 + s["y_p"][k] - s["y_i"][k],
+                "magnet_acceleration": np.ascontiguousarray(s["a_p"][k], np.float64),
+                "body_acceleration": np.ascontiguousarray(s["a_s"][k], np.float64),
+                "guideway_deflection": row["guideway_displacement"]}), ns)
+            for channel, key in (("primary", "f_p"), ("secondary", "f_s")):
+                put(names.COMMAND_TOPICS[channel], m.command(k, sec, nsec, np.ascontiguousarray(s[key][k], np.float64),
+                                                              frame_id), ns)
             if batch_steps:
                 if (k + 1) % batch_steps == 0 or k == n - 1:
-                    _put_batches(put, T, s, st_p, st_s, rt, t, k - k % batch_steps, k + 1, frame_id)
+                    _put_batches(put, m, s, st_p, st_s, rt, t, k - k % batch_steps, k + 1, frame_id)
                 continue
-            put("/maglev/state", T["maglev_msgs/msg/PlantState"](
-                header=hdr, step=k, guideway_displacement=a(s["y_i"]), guideway_velocity=a(s["v_i"]),
-                primary_displacement=a(s["y_p"]), primary_velocity=a(s["v_p"]),
-                secondary_displacement=a(s["y_s"]), secondary_velocity=a(s["v_s"]),
-                primary_force_command=a(s["f_p"]), primary_force=a(s["f_p"]),
-                secondary_force_command=a(s["f_s"]), secondary_force=a(s["f_s"]),
-                beam_deflection=no_f, loaded_spans=no_u, midspan_deflection=no_f), ns)  # rigid guideway
-            put("/maglev/loop_status", T["maglev_msgs/msg/LoopStatus"](
-                header=hdr, step=k, primary_status=int(st_p[k]), secondary_status=int(st_s[k]),
-                primary_round_trip=float(rt[k]), secondary_round_trip=float(rt[k]),
-                step_wall_time=1e-5, deadline_missed=False), ns)
+            put(names.STATE, m.plant_state(k, sec, nsec, row, frame_id), ns)   # rigid guideway
+            put(names.LOOP_STATUS, m.loop_status(k, sec, nsec, {
+                "primary_status": int(st_p[k]), "secondary_status": int(st_s[k]),
+                "primary_round_trip": float(rt[k]), "secondary_round_trip": float(rt[k]),
+                "step_wall_time": 1e-5, "deadline_missed": False}, frame_id), ns)
     return path
 
 
-def _put_batches(put: Any, T: Any, s: dict[str, np.ndarray], st_p: np.ndarray, st_s: np.ndarray,
+#: PlantState array -> the synthetic signal it holds (the commands and the realised forces alike)
+_STATE_SIGNALS = {"guideway_displacement": "y_i", "guideway_velocity": "v_i", "primary_displacement": "y_p",
+                  "primary_velocity": "v_p", "secondary_displacement": "y_s", "secondary_velocity": "v_s",
+                  "primary_force_command": "f_p", "primary_force": "f_p", "secondary_force_command": "f_s",
+                  "secondary_force": "f_s"}
+
+
+def _put_batches(put: Any, m: LoopMessages, s: dict[str, np.ndarray], st_p: np.ndarray, st_s: np.ndarray,
                  rt: np.ndarray, t: np.ndarray, k0: int, k1: int, frame_id: str) -> None:
     """Steps k0..k1-1 as one PlantStateBatch and one LoopStatusBatch (the plant's layout)."""
     rows = np.arange(k0, k1, dtype=np.uint64)
     stamps = [stamp_parts(float(x)) for x in t[k0:k1]]
     sec = np.array([a for a, _ in stamps], dtype=np.int32)
     nsec = np.array([b for _, b in stamps], dtype=np.uint32)
-    hdr = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=int(sec[-1]), nanosec=int(nsec[-1])),
-                                   frame_id=frame_id)
     ns = int(sec[-1]) * 1_000_000_000 + int(nsec[-1])
+    head = header_of_stamp(int(sec[-1]), int(nsec[-1]), frame_id)
     f = lambda x: np.ascontiguousarray(x[k0:k1], dtype=np.float64).ravel()  # noqa: E731
-    no_f, no_u = np.zeros(0, dtype=np.float64), np.zeros(0, dtype=np.uint32)
-    put("/maglev/state_batch", T["maglev_msgs/msg/PlantStateBatch"](
-        header=hdr, n_magnets=s["y_p"].shape[1], n_cars=s["y_s"].shape[1], n_links=s["f_s"].shape[1], step=rows,
-        stamp_sec=sec, stamp_nanosec=nsec, guideway_displacement=f(s["y_i"]), guideway_velocity=f(s["v_i"]),
-        primary_displacement=f(s["y_p"]), primary_velocity=f(s["v_p"]),
-        secondary_displacement=f(s["y_s"]), secondary_velocity=f(s["v_s"]),
-        primary_force_command=f(s["f_p"]), primary_force=f(s["f_p"]),
-        secondary_force_command=f(s["f_s"]), secondary_force=f(s["f_s"]),
-        beam_deflection=no_f, loaded_span_count=no_u, loaded_spans=no_u, midspan_deflection=no_f), ns)
-    m = k1 - k0
-    put("/maglev/loop_status_batch", T["maglev_msgs/msg/LoopStatusBatch"](
-        header=hdr, step=rows, stamp_sec=sec, stamp_nanosec=nsec, primary_status=st_p[k0:k1].copy(),
-        secondary_status=st_s[k0:k1].copy(), primary_round_trip=np.asarray(rt[k0:k1], np.float64).copy(),
-        secondary_round_trip=np.asarray(rt[k0:k1], np.float64).copy(), step_wall_time=np.full(m, 1e-5),
-        deadline_missed=np.zeros(m, dtype=np.bool_)), ns)
+    state = {name: f(s[key]) for name, key in _STATE_SIGNALS.items()}
+    put(names.STATE_BATCH, m.encode(STATE_BATCH_TYPE, {
+        **head, "n_magnets": s["y_p"].shape[1], "n_cars": s["y_s"].shape[1], "n_links": s["f_s"].shape[1],
+        "step": rows, "stamp_sec": sec, "stamp_nanosec": nsec, **state, "beam_deflection": np.zeros(0),
+        "loaded_span_count": np.zeros(0, np.uint32), "loaded_spans": np.zeros(0, np.uint32),
+        "midspan_deflection": np.zeros(0)}), ns)
+    n = k1 - k0
+    put(names.LOOP_STATUS_BATCH, m.encode(STATUS_BATCH_TYPE, {
+        **head, "step": rows, "stamp_sec": sec, "stamp_nanosec": nsec, "primary_status": st_p[k0:k1],
+        "secondary_status": st_s[k0:k1], "primary_round_trip": np.asarray(rt[k0:k1], np.float64),
+        "secondary_round_trip": np.asarray(rt[k0:k1], np.float64), "step_wall_time": np.full(n, 1e-5),
+        "deadline_missed": np.zeros(n, dtype=np.bool_)}), ns)

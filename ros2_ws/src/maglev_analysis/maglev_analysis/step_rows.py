@@ -20,16 +20,15 @@ from maglev_sim import topics
 
 class StepRows:
     """Batch messages (PlantStateBatch, LoopStatusBatch CDR) -> the per-step PlantState /
-    LoopStatus CDR messages of their rows, serialised with rosbags (a plot in Foxglove or
-    PlotJuggler takes one value per message). Measured: ~15 us per row."""
+    LoopStatus CDR messages of their rows (maglev_sim.loop_messages, the project's one
+    serializer; a plot in Foxglove or PlotJuggler takes one value per message)."""
 
     def __init__(self) -> None:
-        from maglev_sim.msg_types import maglev_typestore
+        from maglev_sim.loop_messages import LoopMessages
 
-        self.store = maglev_typestore()
-        t = self.store.types
-        self._Header, self._Time = t["std_msgs/msg/Header"], t["builtin_interfaces/msg/Time"]
-        self._types = {topic: t[name] for topic, name in topics.PER_STEP_TOPIC_TYPES.items()}
+        self.messages = LoopMessages()
+        self.store = self.messages.typestore
+        self._encode = {topics.STATE: self.messages.plant_state, topics.LOOP_STATUS: self.messages.loop_status}
 
     def rows(self, topic: str, data: bytes | memoryview) -> list[tuple[int, bytes]]:
         """[(stamp [ns], CDR of the per-step message)] of batch topic ``topic``'s message ``data``.
@@ -42,7 +41,7 @@ class StepRows:
         except Exception as exc:  # noqa: BLE001 - any decoding failure is the same bad input
             raise ValueError(f"{topic}: not a readable {topics.TOPIC_TYPES[topic]} ({exc})") from None
         cols = rows_reader(topic)(msg)
-        cls, typename = self._types[per_step], topics.PER_STEP_TOPIC_TYPES[per_step]
+        encode = self._encode[per_step]
         names = [n for n in cols if not n.startswith("header.") and n != "step"]
         out = []
         for r in range(len(cols["step"])):
@@ -50,13 +49,9 @@ class StepRows:
             values = {}
             for n in names:
                 v = cols[n][r]
-                if isinstance(v, np.ndarray):
-                    values[n] = v
-                else:
-                    values[n] = v.item()
-            m = cls(header=self._Header(stamp=self._Time(sec=sec, nanosec=ns), frame_id=str(cols["header.frame_id"][r])),
-                    step=int(cols["step"][r]), **values)
-            out.append((sec * 1_000_000_000 + ns, bytes(self.store.serialize_cdr(m, typename))))
+                values[n] = v if isinstance(v, np.ndarray) else v.item()
+            out.append((sec * 1_000_000_000 + ns, encode(int(cols["step"][r]), sec, ns, values,
+                                                         str(cols["header.frame_id"][r]))))
         return out
 
 

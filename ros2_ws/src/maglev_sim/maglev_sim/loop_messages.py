@@ -82,9 +82,9 @@ class LoopMessages:
                                                     "force": force})
 
     def event(self, step: int, t: float, level: int, source: str, code: str, detail: str,
-              stamp: tuple[int, int] | None = None) -> bytes:
+              stamp: tuple[int, int] | None = None, frame_id: str = "") -> bytes:
         """RunEvent at step ``step`` (t [s], or the header ``stamp`` (sec, nanosec)) from node ``source``."""
-        head = header(t) if stamp is None else header_of_stamp(*stamp)
+        head = header(t, frame_id) if stamp is None else header_of_stamp(*stamp, frame_id)
         return self._encoders[EVENT_TYPE].encode({**head, "step": step, "level": level, "source": source,
                                                   "code": code, "detail": detail})
 
@@ -116,12 +116,13 @@ class LoopMessages:
             "loaded_spans": g.spans, "midspan_deflection": g.midspan, "modal_beams": g.beams,
             "modal_amplitude": g.modal.ravel()})
 
-    def plant_state(self, step: int, t: float, values: Mapping[str, Any], frame_id: str = "") -> bytes:
-        """A per-step PlantState (bags of the format before batching; synthetic bags)."""
+    def plant_state(self, step: int, sec: int, nanosec: int, values: Mapping[str, Any], frame_id: str = "") -> bytes:
+        """A per-step PlantState (a batch's row; the bags before batching; synthetic bags);
+        ``values``: its arrays (the beam's may be left out on a rigid guideway)."""
         return self._encoders[STATE_TYPE].encode({"beam_deflection": _EMPTY_F, "loaded_spans": _EMPTY_U,
                                                   "midspan_deflection": _EMPTY_F, **values,
-                                                  **header(t, frame_id), "step": step})
+                                                  **header_of_stamp(sec, nanosec, frame_id), "step": step})
 
-    def loop_status(self, step: int, t: float, values: Mapping[str, Any], frame_id: str = "") -> bytes:
-        """A per-step LoopStatus (bags of the format before batching; synthetic bags)."""
-        return self._encoders[STATUS_TYPE].encode({**values, **header(t, frame_id), "step": step})
+    def loop_status(self, step: int, sec: int, nanosec: int, values: Mapping[str, Any], frame_id: str = "") -> bytes:
+        """A per-step LoopStatus (a batch's row; the bags before batching; synthetic bags)."""
+        return self._encoders[STATUS_TYPE].encode({**values, **header_of_stamp(sec, nanosec, frame_id), "step": step})

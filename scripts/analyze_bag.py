@@ -17,6 +17,8 @@ if str(Path(__file__).resolve().parent) not in sys.path:   # a test loading this
     sys.path.append(str(Path(__file__).resolve().parent))
 import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: scripts/_checkout.py)
 
+from maglev_sim.exit_codes import ExitCode  # noqa: E402
+
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -43,11 +45,11 @@ def main(argv: list[str] | None = None) -> int:
         result = analyze_run(bag_path, limit_curve=args.limit_curve)
     except BagError as exc:
         print(f"analyze_bag: error: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     report = write_report(result, out)
     print("\n".join(summary_lines(result)))
     print(f"report: {report}")
-    return 0
+    return ExitCode.OK
 
 
 if __name__ == "__main__":

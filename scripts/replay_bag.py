@@ -27,6 +27,8 @@ if str(Path(__file__).resolve().parent) not in sys.path:   # a test loading this
     sys.path.append(str(Path(__file__).resolve().parent))
 import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: scripts/_checkout.py)
 
+from maglev_sim.exit_codes import ExitCode  # noqa: E402
+
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1],
@@ -71,19 +73,19 @@ def main(argv: list[str] | None = None) -> int:
                 path = args.out / f"rerun_{result.controller}.json"
                 path.write_text(json.dumps(d, indent=2), encoding="utf-8")
                 print(f"[replay] comparison written to {path}")
-            return 0
+            return ExitCode.OK
         if args.set:
             raise ReplayError("--set only applies with --rerun")
         topics = [t.strip() for t in args.topics.split(",")] if args.topics else None
         counts = play(args.bag, rate=None if args.fast else args.rate, topic_filter=topics, loop=args.loop,
                       progress=progress)
         print(f"[replay] published {sum(counts.values())} messages: {counts}")
-        return 0
+        return ExitCode.OK
     except (BagError, ReplayError, ValueError) as err:
         print(f"replay_bag: error: {err}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     except KeyboardInterrupt:
-        return 130
+        return ExitCode.INTERRUPTED
 
 
 if __name__ == "__main__":

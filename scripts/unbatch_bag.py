@@ -22,6 +22,8 @@ if str(Path(__file__).resolve().parent) not in sys.path:   # a test loading this
     sys.path.append(str(Path(__file__).resolve().parent))
 import _checkout  # noqa: E402,F401  (environment defaults, ros2_ws/src on sys.path: scripts/_checkout.py)
 
+from maglev_sim.exit_codes import ExitCode  # noqa: E402
+
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1],
@@ -37,12 +39,12 @@ def main(argv: list[str] | None = None) -> int:
         counts, warnings = unbatch_bag(src, args.out)
     except (BagError, FileExistsError, ValueError) as err:
         print(f"unbatch_bag: {err}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     for w in warnings:
         print(f"unbatch_bag: warning: {w}", file=sys.stderr)
     listing = ", ".join(f"{t} {n}" for t, n in counts.items() if n)
     print(f"unbatch_bag: wrote {args.out}: {sum(counts.values())} messages ({listing})")
-    return 0
+    return ExitCode.OK
 
 
 if __name__ == "__main__":

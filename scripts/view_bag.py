@@ -24,6 +24,8 @@ if str(Path(__file__).resolve().parent) not in sys.path:   # a test loading this
     sys.path.append(str(Path(__file__).resolve().parent))
 import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: scripts/_checkout.py)
 
+from maglev_sim.exit_codes import ExitCode  # noqa: E402
+
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -46,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
         schemas, msgs, warnings = bag_messages(bag)
     except (BridgeError, BagError) as err:
         print(f"view_bag: {err}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     for w in warnings:
         print(f"view_bag: warning: {w}", file=sys.stderr)
     span = (msgs[-1][0] - msgs[0][0]) * 1e-9
@@ -67,11 +69,11 @@ def main(argv: list[str] | None = None) -> int:
                        stop=stop, on_start=started, loaded=(schemas, msgs))
     except BridgeError as err:
         print(f"view_bag: {err}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     print(f"view_bag: sent {res.messages} messages in {res.loops} pass(es), {res.wall_time:.1f} s; "
           f"{res.stats.clients_seen} client(s), slow-client drop reports {res.stats.slow_client_reports}",
           file=sys.stderr)
-    return 130 if stop.is_set() else 0
+    return ExitCode.INTERRUPTED if stop.is_set() else ExitCode.OK
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from maglev_sim.guideway_inputs import SCENARIO_KINDS
+from maglev_sim.exit_codes import STOP_EVENTS, ExitCode
 from maglev_sim.parameters import ParameterError
 
 from .graph_config import RunConfig, read_yaml_mapping
@@ -174,13 +175,13 @@ def run_and_report(args: argparse.Namespace, runner: str, run_one: RunOne) -> in
                 fifo_prefix(c.realtime_priority)
     except ParameterError as err:
         print(f"{runner}: invalid run settings: {err}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     try:
         root = claim_run_root(args.out, f"{time.strftime('%Y%m%d-%H%M%S')}-{configs[0].design}")
     except OSError as err:
         print(f"{runner}: invalid run settings: --out {args.out}: cannot create a run directory there "
               f"({err.strerror or err}): expected a writable directory with free space", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     results = []
     for i, cfg in enumerate(configs, 1):
         run_dir = root / cfg.scenario
@@ -196,12 +197,12 @@ def run_and_report(args: argparse.Namespace, runner: str, run_one: RunOne) -> in
             summary_path, bag = run_one(cfg, run_dir, args)
         except KeyboardInterrupt:
             print(f"[{runner}] stopped by the user; the recording so far is in {run_dir / 'bag'}", file=sys.stderr)
-            return 130
+            return ExitCode.INTERRUPTED
         except RuntimeError as err:
             code = getattr(err, "exit_code", None)
             if code is None:
                 print(f"[{runner}] run failed: {err}", file=sys.stderr)
-                return 1
+                return ExitCode.FAILED
             stopped = code   # the loop stopped it (touchdown, divergence): reported from the summary below
             summary_path = run_dir / "summary.json"
             bag = run_dir / "bag" if cfg.record else None
@@ -209,7 +210,7 @@ def run_and_report(args: argparse.Namespace, runner: str, run_one: RunOne) -> in
             print(f"[{runner}] run failed: cannot write {err.filename or run_dir}: {err.strerror or err}; the run "
                   f"stopped, what was recorded before is kept in {run_dir / 'bag'} (analyze_bag.py reads it)",
                   file=sys.stderr)
-            return 1
+            return ExitCode.FAILED
         s = json.loads(summary_path.read_text(encoding="utf-8"))
         trip = s["round_trip_s"]["primary"].get("p50")
         trip_text = f", round trip p50 {1e3 * trip:.3f} ms" if trip is not None else ""
@@ -217,7 +218,7 @@ def run_and_report(args: argparse.Namespace, runner: str, run_one: RunOne) -> in
               f"{s['steps_per_second'] or 0:.0f} steps/s{trip_text}", file=sys.stderr)
         if s.get("exit_code"):
             stopped = int(s["exit_code"])
-            stops = [e for e in s.get("events", []) if e.get("code") in ("touchdown", "unstable", "plant_diverged")]
+            stops = [e for e in s.get("events", []) if e.get("code") in STOP_EVENTS]
             print(f"[{runner}] the loop stopped the run with exit code {stopped}"
                   + (f": {stops[0]['detail']}" if stops else "") + f" (summary: {summary_path})", file=sys.stderr)
         if not args.no_report and bag is not None:
@@ -229,7 +230,7 @@ def run_and_report(args: argparse.Namespace, runner: str, run_one: RunOne) -> in
             except OSError as err:
                 print(f"[{runner}] cannot write the report to {err.filename or run_dir / 'analysis'}: "
                       f"{err.strerror or err}; the run itself is complete in {run_dir}", file=sys.stderr)
-                return 1
+                return ExitCode.FAILED
             print("\n".join(summary_lines(analysis)))
             print(f"report: {report}")
         results.append({"scenario": cfg.scenario, "run_dir": str(run_dir), "summary": str(summary_path),

@@ -18,6 +18,7 @@ from maglev_sim.ros_common import ensure_localhost_discovery, make_executor, shu
 
 from maglev_control.primary_controller_node import PrimaryControllerNode
 from maglev_control.secondary_controller_node import SecondaryControllerNode
+from maglev_sim.exit_codes import ExitCode
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -54,14 +55,14 @@ def main(argv: list[str] | None = None) -> int:
             spin_until_done(executor, recorder.done, timeout_sec=recorder.p["drain_timeout"] + 5)
             if not recorder.done.done():
                 print("[graph_host] recorder did not drain in time; closing the bag", file=sys.stderr)
-                code = code or 5
+                code = code or ExitCode.RECORDING_INCOMPLETE
             elif recorder.done.result():
                 code = code or int(recorder.done.result())
     except ParameterError as err:
         print(f"[graph_host] invalid parameter: {err}", file=sys.stderr)
-        code = 2
+        code = ExitCode.BAD_INPUT
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = 130
+        code = ExitCode.INTERRUPTED
     finally:
         shutdown(nodes, executor)
     return code

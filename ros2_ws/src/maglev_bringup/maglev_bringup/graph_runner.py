@@ -19,11 +19,11 @@ from pathlib import Path
 from typing import IO, Any
 
 from maglev_sim.parameters import ParameterError
+from maglev_sim.exit_codes import LOOP_STOPS, STOP_EVENTS, meaning
 
 from .graph_config import NODE_NAMES, RunConfig, node_parameters, write_parameter_file
 from .realtime_priority import fifo_prefix
 
-LOOP_STOPS = {4: "the loop diverged", 6: "touchdown"}   # plant exit codes of maglev_sim.loop
 
 NODE_MODULES = {
     "recorder": "maglev_sim.recorder_node",
@@ -296,9 +296,8 @@ def run_graph(cfg: RunConfig, run_dir: Path, single_process: bool = False, domai
         result.foxglove = json.loads(foxglove_stats.read_text(encoding="utf-8"))
     main_code = result.exit_codes.get("graph", result.exit_codes.get("plant"))
     if main_code in LOOP_STOPS and result.summary:
-        events = [e for e in result.summary.get("events", []) if e.get("code") in ("touchdown", "unstable",
-                                                                                     "plant_diverged")]
-        why = events[0]["detail"] if events else LOOP_STOPS[main_code]
+        events = [e for e in result.summary.get("events", []) if e.get("code") in STOP_EVENTS]
+        why = events[0]["detail"] if events else meaning(main_code)
         raise GraphRunError(f"the loop stopped the run at step {result.summary.get('steps')}: {why} "
                             f"(exit code {main_code}; the bag and summary are complete in {run_dir})",
                             exit_code=main_code, result=result)

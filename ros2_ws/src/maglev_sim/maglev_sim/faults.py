@@ -52,8 +52,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .parameters import ParameterError
+from .sensors import CHANNELS
 
-SENSOR_CHANNELS = ("air_gap", "magnet_acceleration", "body_acceleration", "guideway_deflection")
+
 SENSOR_KINDS = ("sensor_stuck", "sensor_bias", "sensor_drift", "sensor_dropout", "sensor_noise",
                 "sensor_saturation", "sensor_delay")
 ACTUATOR_KINDS = ("actuator_loss", "actuator_stuck", "actuator_saturation", "actuator_lag", "er_field_loss")
@@ -168,9 +169,9 @@ def _step(entry: Mapping[str, Any], key: str, time_key: str, period: float, at: 
 
 def _check_params(kind: str, p: dict[str, Any], at: str, n_magnets: int, n_cars: int) -> None:
     if "channel" in p:
-        if p["channel"] not in SENSOR_CHANNELS:
-            raise ParameterError(f"{at} ({kind}): channel = {p['channel']!r}: expected one of {list(SENSOR_CHANNELS)}"
-                                 + _nearest(str(p["channel"]), SENSOR_CHANNELS))
+        if p["channel"] not in CHANNELS:
+            raise ParameterError(f"{at} ({kind}): channel = {p['channel']!r}: expected one of {list(CHANNELS)}"
+                                 + _nearest(str(p["channel"]), CHANNELS))
     if "actuator" in p and p["actuator"] not in ("primary", "secondary"):
         raise ParameterError(f"{at} ({kind}): actuator = {p['actuator']!r}: expected 'primary' or 'secondary'")
     if "controller" in p and p["controller"] not in ("primary", "secondary"):

@@ -27,6 +27,7 @@ from typing import Any, Callable, NamedTuple
 import numpy as np
 
 from .command_gate import STATUS_OK, CommandChannel
+from .exit_codes import ExitCode
 from .faults import Fault, FaultInjector
 from .finite import vector_min
 from .plant import Plant, PlantTruth, SensorSample
@@ -38,8 +39,9 @@ _new = tuple.__new__
 INFO, WARN, ERROR = 0, 1, 2
 CHANNELS = ("primary", "secondary")
 
-# exit codes of a run (the plant node's and simulate.py's)
-EXIT_OK, EXIT_BAD_INPUT, EXIT_STARTUP_TIMEOUT, EXIT_DIVERGED, EXIT_TOUCHDOWN = 0, 2, 3, 4, 6
+# exit codes of a run (maglev_sim.exit_codes: the one table)
+EXIT_OK, EXIT_STARTUP_TIMEOUT, EXIT_DIVERGED, EXIT_TOUCHDOWN = (ExitCode.OK, ExitCode.STARTUP_TIMEOUT,
+                                                               ExitCode.DIVERGED, ExitCode.TOUCHDOWN)
 TOUCHDOWN_MODES = ("stop", "continue")
 DIVERGED_GAPS = 10.0   # |y_p - y_i| beyond this many nominal air gaps: the loop has diverged
 
@@ -397,68 +399,6 @@ class ControlLoop:
             "exit_code": self.exit_code,
             "events": [e.as_dict() for e in self.events],
         }
-
-
-@dataclass
-class Recorder:
-    """In-memory arrays of a run, one row per completed step (what sweeps use, no bag)."""
-
-    n_magnets: int
-    n_cars: int
-    n_steps: int
-    step: np.ndarray = field(init=False)
-    time: np.ndarray = field(init=False)
-    arrays: dict[str, np.ndarray] = field(init=False)
-    count: int = 0
-
-    STATE_FIELDS = {"guideway_displacement": "m", "guideway_velocity": "m", "primary_displacement": "m",
-                    "primary_velocity": "m", "secondary_displacement": "c", "secondary_velocity": "c",
-                    "primary_force_command": "m", "primary_force": "m", "secondary_force_command": "m",
-                    "secondary_force": "m"}
-
-    n_spans: int = 0                   # flexible guideway: spans of the line (0: rigid)
-
-    def __post_init__(self) -> None:
-        self.step = np.zeros(self.n_steps, dtype=np.int64)
-        self.time = np.zeros(self.n_steps)
-        width = {"m": self.n_magnets, "c": self.n_cars}
-        self.arrays = {k: np.zeros((self.n_steps, width[w])) for k, w in self.STATE_FIELDS.items()}
-        if self.n_spans:
-            self.arrays["beam_deflection"] = np.zeros((self.n_steps, self.n_magnets))
-            self.arrays["midspan_deflection_all"] = np.zeros((self.n_steps, self.n_spans))
-            self.arrays["front_position"] = np.zeros(self.n_steps)
-        self.arrays["primary_status"] = np.zeros(self.n_steps, dtype=np.uint8)
-        self.arrays["secondary_status"] = np.zeros(self.n_steps, dtype=np.uint8)
-
-    def add(self, rec: StepRecord, time_after: float) -> None:
-        i = self.count
-        tr = rec.truth
-        self.step[i] = rec.step + 1
-        self.time[i] = time_after
-        a = self.arrays
-        a["guideway_displacement"][i] = tr.y_i
-        a["guideway_velocity"][i] = tr.dy_i
-        a["primary_displacement"][i] = tr.y_p
-        a["primary_velocity"][i] = tr.v_p
-        a["secondary_displacement"][i] = tr.y_s
-        a["secondary_velocity"][i] = tr.v_s
-        a["primary_force_command"][i] = rec.f_p_command
-        a["primary_force"][i] = tr.f_p
-        a["secondary_force_command"][i] = rec.f_s_command
-        a["secondary_force"][i] = tr.f_s
-        a["primary_status"][i], a["secondary_status"][i] = rec.statuses
-        if self.n_spans and rec.guideway is not None:
-            a["beam_deflection"][i] = tr.beam_deflection
-            a["midspan_deflection_all"][i] = rec.guideway.midspan
-            a["front_position"][i] = rec.guideway.front_position
-        self.count += 1
-
-    def trimmed(self) -> dict[str, np.ndarray]:
-        """{'step', 'time', field...} of the completed steps (the /maglev/state fields)."""
-        n = self.count
-        out = {"step": self.step[:n], "time": self.time[:n]}
-        out.update({k: v[:n] for k, v in self.arrays.items()})
-        return out
 
 
 def write_summary(path, summary: dict[str, Any]) -> None:

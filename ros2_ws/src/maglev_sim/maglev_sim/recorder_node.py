@@ -28,6 +28,7 @@ from . import topics
 from .msg_types import maglev_typestore
 from .recording import SafeBagWriter
 from .ros_common import declare, message_class, qos_for, run_node
+from .exit_codes import ExitCode
 
 STAMPED_TYPES = {t for t in topics.TOPIC_TYPES.values() if t.startswith(("maglev_msgs/", "rosgraph_msgs/"))}
 
@@ -119,7 +120,7 @@ class RecorderNode(Node):
         if missing:
             self.get_logger().error(f"closing the bag with messages missing after the drain timeout: {missing}")
         self.close()
-        self.done.set_result(0 if not missing else 5)
+        self.done.set_result(ExitCode.OK if not missing else ExitCode.RECORDING_INCOMPLETE)
 
     def close(self) -> None:
         writer = getattr(self, "writer", None)

@@ -22,6 +22,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 
 from . import topics
 from .parameters import ParameterError
+from .exit_codes import ExitCode
 
 DATA_DEPTH = 1000
 
@@ -148,14 +149,14 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     except ParameterError as err:
         who = node.get_name() if node is not None else getattr(factory, "__name__", "node")
         print(f"[{who}] invalid parameter: {err}", file=sys.stderr)
-        code = 2
+        code = ExitCode.BAD_INPUT
     except OSError as err:  # e.g. the recorder's disk is full or its directory went read-only
         who = node.get_name() if node is not None else getattr(factory, "__name__", "node")
         params = getattr(node, "p", None)
         target = err.filename or (params.get("bag_path") if isinstance(params, dict) else None) or "its output"
         print(f"[{who}] cannot write {target}: {err.strerror or err}; stopping (what was written before "
               f"stays readable)", file=sys.stderr)
-        code = 1
+        code = ExitCode.FAILED
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -164,7 +165,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         except OSError as err:   # closing a bag on a full disk: its flushed part stays readable
             print(f"[{node.get_name() if node is not None else 'node'}] could not close its output cleanly: "
                   f"{err.strerror or err}", file=sys.stderr)
-            code = code or 1
+            code = code or ExitCode.FAILED
     return code
 
 

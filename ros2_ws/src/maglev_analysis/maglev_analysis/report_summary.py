@@ -1,0 +1,111 @@
+"""The terminal summary of a run's analysis (``summary_lines``): what run_graph.py,
+simulate.py and analyze_bag.py print after a run."""
+from __future__ import annotations
+
+from typing import Any
+
+from .report_format import fmt, mm, value_range
+from .run_analysis import RunAnalysis
+
+
+def summary_lines(result: RunAnalysis) -> list[str]:
+    """Short terminal summary."""
+    n = result.numbers
+    cfg = result.bag.run_config or {}
+    lay = result.layout
+    consist = f", {lay.n_cars} car(s) x {lay.magnets_per_car} magnet(s)" if lay and not lay.single else ""
+    lines = [f"run {result.bag.path}: design {cfg.get('design', '?')}, scenario "
+             f"{(cfg.get('scenario') or {}).get('kind', '?')}{consist}, "
+             f"{sum(len(t) for t in result.bag.topics.values())} messages"
+             + ("" if result.bag.complete else " (INCOMPLETE bag)")]
+    if result.step:
+        lines += _step_summary(result)
+    lines += _body_acceleration_summary(n)
+    gw = n.get("guideway")
+    if gw:
+        lines.extend(_guideway_summary(gw))
+    lines += _loop_health_summary(n.get("loop_health", {}))
+    for w in result.bag.warnings:
+        lines.append(f"  WARNING: {w}")
+    return lines
+
+
+def _step_summary(result: RunAnalysis) -> list[str]:
+    """Overshoot and settling time of the first magnet and car against the model, and
+    (M x N > 1) their range over every channel."""
+    lay = result.layout
+    lines = []
+    for name, cs in result.step.channels.items():
+        m, p = cs.measured, cs.predicted
+        where = f" ({cs.label})" if lay and not lay.single else ""
+        lines.append(f"  step {name:8s} overshoot {fmt(m.overshoot, '%')} (model {fmt(p.overshoot if p else None, '%')}), "
+                     f"settling {fmt(m.settling_time, 's')} (model {fmt(p.settling_time if p else None, 's')}){where}")
+    if lay and not lay.single:
+        for name in ("y_p", "air_gap", "y_s"):
+            chans = result.step.all_channels(name)
+            if len(chans) > 1:
+                what = "cars" if name == "y_s" else "magnets"
+                dev = [c.deviation.get("response_max_abs") for c in chans]
+                lines.append(f"    all {len(chans)} {what} {name}: overshoot "
+                             f"{value_range([c.measured.overshoot for c in chans], '%')}, settling "
+                             f"{value_range([c.measured.settling_time for c in chans], 's')}, max |recorded - model| "
+                             f"{value_range(dev, '')}")
+    return lines
+
+
+def _body_acceleration_summary(n: dict[str, Any]) -> list[str]:
+    """Body-acceleration r.m.s. (against the model in the roughness band) and ride comfort per car."""
+    lines = []
+    per_car = n.get("body_acceleration_per_car") or ([n["body_acceleration"]] if n.get("body_acceleration") else [])
+    for ba in per_car:
+        who = f" car {ba['car'] + 1}" if len(per_car) > 1 else ""
+        line = f"  body acceleration{who} r.m.s. {ba['rms_g']:.4g} g"
+        if ba.get("band_rms"):
+            line += f"; band r.m.s. / model {fmt(ba['band_rms']['ratio'])}"
+            if ba["band_rms"].get("ratio_superposed") is not None:
+                line += f" (/ model with magnet delays {fmt(ba['band_rms']['ratio_superposed'])})"
+        lines.append(line)
+        rc = ba.get("ride_comfort")
+        if rc:
+            keys = [k for k in rc if isinstance(rc[k], (int, float)) and not isinstance(rc[k], bool)][:4]
+            lines.append(f"  ride comfort{who} " + ", ".join(f"{k} {fmt(float(rc[k]))}" for k in keys))
+    return lines
+
+
+def _loop_health_summary(lh: dict[str, Any]) -> list[str]:
+    """Round trip and command statuses per actuator; the number of events and the first."""
+    lines = []
+    for act, e in lh.get("actuators", {}).items():
+        rt = e.get("round_trip_s")
+        if rt and rt.get("count"):
+            sc = e.get("status_counts", {})
+            lines.append(f"  {act:9s} round trip p50 {rt['p50'] * 1e3:.3g} ms, p99 {rt['p99'] * 1e3:.3g} ms, "
+                         f"max {rt['max'] * 1e3:.3g} ms; late {sc.get('late', 0)}, rejected "
+                         f"{sc.get('rejected', 0)}, fallback {sc.get('fallback', 0)}, missing "
+                         f"{e.get('commands', {}).get('missing', 0)}")
+    if lh.get("events"):
+        lines.append(f"  {len(lh['events'])} event(s), first: {lh['events'][0]['code']} at "
+                     f"{lh['events'][0]['time_s']:.4g} s")
+    return lines
+
+
+def _guideway_summary(gw: dict[str, Any]) -> list[str]:
+    amp = gw.get("amplification") or {}
+    spans = gw.get("spans") or []
+    top = max((s for s in spans if s.get("max_abs_m") is not None), key=lambda s: s["max_abs_m"], default=None)
+    alpha = gw.get("speed_ratio")
+    line = (f"  guideway {gw['kind']} ({gw['coupling']}), {gw['n_spans']} span(s), v/v_c "
+            f"{fmt(alpha)} (v_c {gw['critical_speed_m_s']:.4g} m/s): max |midspan| "
+            f"{mm(top['max_abs_m']) if top else '—'} mm"
+            + (f" (span {top['span'] + 1})" if top and len(spans) > 1 else "")
+            + f", static {mm(gw.get('static_max_abs_midspan_m'))} mm, amplification "
+            + (value_range([s.get("amplification") for s in spans], "") if amp else "—"))
+    ref = gw.get("moving_force_reference") or {}
+    if gw.get("coupling") == "uncoupled" and ref.get("max_relative_deviation") is not None:
+        line += f"; recorded vs moving-force reference {ref['max_relative_deviation']:.2g} (relative)"
+    lines = [line]
+    veh = gw.get("vehicle") or {}
+    if veh.get("below_limit"):
+        lines.append(f"  guideway: min air gap {mm(veh['min_air_gap_all_m'])} mm (magnet "
+                     f"{veh['min_air_gap_magnet']}) is below the limit {mm(veh.get('min_air_gap_limit_m'))} mm")
+    return lines

@@ -1,0 +1,367 @@
+"""The report's files: ``write_report(result, out_dir)`` writes ``report.md`` (Markdown),
+``analysis.json`` (every number of :class:`~.run_analysis.RunAnalysis`), the figures of
+:mod:`.report_figures` and ``plotjuggler_layout.xml`` for the run's consist."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .report_figures import draw_figures, draw_guideway_figures
+from .report_format import fmt, mm, shown_spans, value_range
+from .run_analysis import RunAnalysis
+from .step_analysis import ARRIVAL_THRESHOLD, StepAnalysis
+
+#: the report's span table lists every span up to this many, else the first and last half of it
+GUIDEWAY_TABLE_ROWS = 24
+
+
+def write_report(result: RunAnalysis, out_dir: str | Path) -> Path:
+    """Write report.md, analysis.json, the figures and plotjuggler_layout.xml (the run's
+    consist) into ``out_dir``; returns report.md."""
+    from .viewer_layouts import plotjuggler_layout
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "analysis.json").write_text(json.dumps(json_safe(result.numbers), indent=1), encoding="utf-8")
+    figs = draw_figures(result, out)
+    gw_figs = draw_guideway_figures(result, out)
+    lay = result.layout
+    n_spans = result.guideway.n_spans if result.guideway is not None else None
+    if lay is not None:
+        (out / "plotjuggler_layout.xml").write_text(plotjuggler_layout(lay.n_cars, lay.magnets_per_car,
+                                                                       spans=n_spans), encoding="utf-8")
+    n = result.numbers
+    md = _header_md(result)
+    if result.step:
+        md += _step_md(result.step)
+    md += _psd_md(n)
+    md += _fr_md(n)
+    if n.get("guideway"):
+        md += _guideway_md(n["guideway"], gw_figs)
+    md += _loop_health_md(n["loop_health"])
+    if n.get("notes"):
+        md += ["## Notes", ""] + [f"- {x}" for x in n["notes"]] + [""]
+    for title, name in figs:
+        md += [f"## Figure: {title}", "", f"![{title}]({name})", ""]
+    path = out / "report.md"
+    path.write_text("\n".join(md), encoding="utf-8")
+    return path
+
+
+def _header_md(result: RunAnalysis) -> list[str]:
+    """Title, the run (bag, design, scenario, consist, guideway), warnings and message counts."""
+    lay, gw = result.layout, result.guideway
+    cfg = result.bag.run_config or {}
+    md: list[str] = [f"# Run analysis: {result.bag.path.name}", "",
+                     f"- bag: `{result.bag.path}` ({'complete' if result.bag.complete else 'INCOMPLETE'})",
+                     f"- design: {cfg.get('design', 'unknown')}; scenario: "
+                     f"{json.dumps(cfg.get('scenario')) if cfg.get('scenario') else 'unknown'}"]
+    if lay is not None:
+        md.append(f"- consist: {lay.n_cars} car(s) x {lay.magnets_per_car} magnet(s) per car "
+                  f"(magnet j = car * {lay.magnets_per_car} + magnet, front to rear)"
+                  + ("" if lay.single else f"; offsets behind the front magnet "
+                     f"{value_range(list(lay.offsets), 'm')}, speed {fmt(lay.speed, 'm/s')}"))
+    if gw is not None:
+        md.append(f"- guideway: {gw.kind} ({gw.coupling}), {gw.n_spans} span(s) of {gw.span_length:g} m")
+    md += ["- every number below is in `analysis.json`; `plotjuggler_layout.xml` plots the first and last "
+           "magnet and car of this consist" + ("" if gw is None else
+                                              ", and the first and last span and magnet on the guideway"), ""]
+    if result.bag.warnings:
+        md += ["## Warnings", ""] + [f"- {w}" for w in result.bag.warnings] + [""]
+    md += ["## Messages", "", "| topic | messages | bulk | fallback |", "|---|---|---|---|"]
+    for topic, e in result.numbers["bag"]["topics"].items():
+        md.append(f"| {topic} | {e['messages']} | {e['bulk_decoded']} | {e['fallback_decoded']} |")
+    md.append("")
+    return md
+
+
+def _loop_health_md(lh: dict[str, Any]) -> list[str]:
+    """Round-trip percentiles and command statuses per actuator, missed deadlines, events."""
+    md = ["## Loop health", "", "| actuator | p50 | p90 | p99 | max | ok | late | rejected | fallback | missing |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
+    for act, e in lh["actuators"].items():
+        rt = e.get("round_trip_s", {})
+        sc = e.get("status_counts", {})
+        ms = lambda v: "—" if v is None else f"{v * 1e3:.3g} ms"  # noqa: E731
+        md.append(f"| {act} | {ms(rt.get('p50'))} | {ms(rt.get('p90'))} | {ms(rt.get('p99'))} | {ms(rt.get('max'))} | "
+                  f"{sc.get('ok', '—')} | {sc.get('late', '—')} | {sc.get('rejected', '—')} | "
+                  f"{sc.get('fallback', '—')} | {e.get('commands', {}).get('missing', '—')} |")
+    if "deadline_missed" in lh:
+        md.append(f"\nDeadline missed in {lh['deadline_missed']} cycle(s).")
+    if lh["events"]:
+        md += ["", "| time [s] | step | level | source | code | detail |", "|---|---|---|---|---|---|"]
+        for ev in lh["events"][:200]:
+            md.append(f"| {ev['time_s']:.6g} | {ev['step']} | {ev['level']} | {ev['source']} | {ev['code']} | {ev['detail']} |")
+    md.append("")
+    return md
+
+
+def json_safe(x: Any) -> Any:
+    """``x`` with numpy values as Python ones, NaN as null and +-Inf as "inf" / "-inf" (analysis.json)."""
+    if isinstance(x, dict):
+        return {str(k): json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return json_safe(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        if math.isnan(v):
+            return None
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return v
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    if isinstance(x, complex):
+        return [x.real, x.imag]
+    if hasattr(x, "as_dict"):
+        return json_safe(x.as_dict())
+    return x
+
+
+_UNITS = {"overshoot": "%", "peak_time": "s", "settling_time": "s", "steady_state": ""}
+
+
+def _step_md(s: StepAnalysis) -> list[str]:
+    """The step response: the first magnet and car against the model (and every channel for M x N > 1)."""
+    lay = s.layout
+    md = ["## Step response", "",
+          f"Step of {s.amplitude:g} m at {s.start_time:g} s ({s.source}); responses divided by the amplitude"
+          + ("." if lay is None or lay.single else
+             f"; each channel measured from the time its own input arrives (start_time + offset / speed, "
+             f"speed {fmt(lay.speed, 'm/s')})."), ""]
+    if lay is not None and not lay.single:
+        if s.model_exact is None:
+            text = "Model: none (the run config has no vehicle)."
+        elif s.model_exact:
+            text = ("Model: the 2-DOF car of Section 3 (car-level values and laws); it is exact for this "
+                    "consist (every car's magnets at one position, no intercar coupling).")
+        else:
+            text = ("Model: the 2-DOF car of Section 3 (car-level values and laws); for this consist it is a "
+                    "**reference, not an exact prediction** (distributed magnets meet the input one after the "
+                    "other, or the cars are coupled); for a 1 x N car with all magnets at one position it is "
+                    "exact.")
+        first = s.channels["y_p"].label if "y_p" in s.channels else "—"
+        md += [text, "", f"First magnet ({first}) and first car:", ""]
+    md += ["| channel | metric | recorded | model | deviation |", "|---|---|---|---|---|"]
+    for name, cs in s.channels.items():
+        for key, unit in _UNITS.items():
+            md.append(f"| {name} | {key} | {fmt(getattr(cs.measured, key), unit)} | "
+                      f"{fmt(getattr(cs.predicted, key) if cs.predicted else None, unit)} | "
+                      f"{fmt(cs.deviation.get(key), unit)} |")
+        if "response_rms" in cs.deviation:
+            md.append(f"| {name} | response r.m.s. / max deviation | | | "
+                      f"{cs.deviation['response_rms']:.3g} / {cs.deviation['response_max_abs']:.3g} |")
+    md.append("")
+    if lay is None or lay.single:
+        return md
+    return md + _step_channels_md(s)
+
+
+def _step_channels_md(s: StepAnalysis) -> list[str]:
+    """M x N > 1: the model's metrics, then every channel's, one table per car."""
+    lay = s.layout
+    md = ["### Every channel, grouped by car", "",
+           "Arrival: run time at which the channel's input arrives (y_p: first sample past "
+           f"{100 * ARRIVAL_THRESHOLD:g} % of the step in brackets). Deviation: max |recorded − model| over the response "
+           "(car y_s: also against the superposition of its magnets' delayed 2-DOF responses).", ""]
+    pred = {k: (s.all_channels(k)[0].predicted if s.all_channels(k) else None) for k in ("y_p", "air_gap", "y_s")}
+    md += ["| model (2-DOF) | overshoot | peak time | settling time | steady state |", "|---|---|---|---|---|"]
+    for k, p in pred.items():
+        if p is not None:
+            md.append(f"| {k} | {fmt(p.overshoot, '%')} | {fmt(p.peak_time, 's')} | "
+                      f"{fmt(p.settling_time, 's')} | {fmt(p.steady_state)} |")
+    md.append("")
+    header = ("| channel | arrival [s] | overshoot | peak time | settling time | steady state | max deviation |",
+              "|---|---|---|---|---|---|---|")
+    for i in range(lay.n_cars):
+        mags = list(lay.magnets_of(i))
+        md += [f"#### Car {i + 1} (magnets {mags[0]}–{mags[-1]}, offsets "
+               f"{', '.join(f'{lay.offsets[j]:g}' for j in mags)} m)", "", *header]
+        if i < len(s.cars) and "y_s" in s.cars[i]:
+            md.append(_step_row("y_s", s.cars[i]["y_s"]))
+        for name in ("y_p", "air_gap"):
+            for j in mags:
+                if j < len(s.magnets) and name in s.magnets[j]:
+                    md.append(_step_row(name, s.magnets[j][name]))
+        md.append("")
+    return md
+
+
+def _step_row(name: str, cs) -> str:
+    """One channel's row of a car's table: arrival, metrics, max deviation from the model."""
+    arr = f"{cs.arrival:.5g}" + (f" ({cs.arrival_measured:.5g})" if cs.arrival_measured is not None else "")
+    dev = fmt(cs.deviation.get("response_max_abs"))
+    if cs.deviation.get("superposed_response_max_abs") is not None:
+        dev += f" (superposed {fmt(cs.deviation['superposed_response_max_abs'])})"
+    m = cs.measured
+    return (f"| {name} {cs.label} | {arr} | {fmt(m.overshoot, '%')} | {fmt(m.peak_time, 's')} | "
+            f"{fmt(m.settling_time, 's')} | {fmt(m.steady_state)} | {dev} |")
+
+
+def _psd_md(n: dict[str, Any]) -> list[str]:
+    """Welch PSD, band r.m.s. against the model and ride comfort (a table per car for M > 1)."""
+    per_car = n.get("body_acceleration_per_car") or ([n["body_acceleration"]] if n.get("body_acceleration") else [])
+    if not per_car:
+        return []
+    ba = per_car[0]
+    md = ["## Body acceleration and ride comfort", "",
+          f"Welch PSD{' per car' if len(per_car) > 1 else ''}, {ba['segments']} segments of {ba['nperseg']} samples "
+          f"at {ba['fs_hz']:g} Hz, {ba['dof']:.3g} degrees of freedom, {100 * ba['confidence']:g} % chi-square band"
+          + (f"; r.m.s. {ba['rms_g']:.4g} g." if len(per_car) == 1 else "."), ""]
+    if len(per_car) == 1:
+        if ba.get("band_rms"):
+            b = ba["band_rms"]
+            md.append(f"- r.m.s. over {b['band_hz'][0]:g}–{b['band_hz'][1]:g} Hz: recorded {b['measured_g']:.4g} g, "
+                      f"model {b['model_g']:.4g} g (ratio {fmt(b['ratio'])}); model inside the band at "
+                      f"{fmt(100 * ba['model_inside_band_fraction'] if ba.get('model_inside_band_fraction') is not None else None, '%')} of bins")
+            if b.get("model_superposed_g") is not None:
+                md.append(f"- with the delays of the car's magnets: model {b['model_superposed_g']:.4g} g "
+                          f"(ratio {fmt(b['ratio_superposed'])})")
+        rc = ba.get("ride_comfort")
+        if rc:
+            md += ["", "| ride comfort | value |", "|---|---|"]
+            for k, v in json_safe(rc).items():
+                if not isinstance(v, (list, dict)):
+                    md.append(f"| {k} | {v} |")
+                elif isinstance(v, list) and len(v) <= 10:
+                    md.append(f"| {k} | {v} |")
+        md.append("")
+        return md
+    md += ["| car | r.m.s. [g] | band r.m.s. recorded / model [g] | ratio | ratio (magnet delays) | "
+           "a_w [m/s²] | comfort | Sperling W_z | limit |", "|---|---|---|---|---|---|---|---|---|"]
+    for ba in per_car:
+        b = ba.get("band_rms") or {}
+        rc = ba.get("ride_comfort") or {}
+        lim = rc.get("limit") or {}
+        limit = "—" if not lim else ("passes" if lim.get("passes") else
+                                     f"exceeds (worst ×{fmt(lim.get('worst_ratio'))} at {fmt(lim.get('worst_frequency_hz'), 'Hz')})")
+        md.append(f"| {ba['car'] + 1} | {ba['rms_g']:.4g} | "
+                  f"{fmt(b.get('measured_g'))} / {fmt(b.get('model_g'))} | {fmt(b.get('ratio'))} | "
+                  f"{fmt(b.get('ratio_superposed'))} | {fmt(rc.get('a_w'))} | "
+                  f"{', '.join(rc.get('comfort') or []) or '—'} | {fmt(rc.get('sperling_wz'))} | {limit} |")
+    md.append("")
+    return md
+
+
+def _fr_md(n: dict[str, Any]) -> list[str]:
+    """H1 against the model G in the coherent band, per output channel."""
+    chans = n.get("frequency_response_channels") or []
+    if not chans:
+        return []
+    md = ["## Frequency response (H1 estimate vs model)", "",
+          "| output | input | coherent band (γ² > 0.9) | median |H1/G − 1| | max |H1/G − 1| |",
+          "|---|---|---|---|---|"]
+    single = len(chans) <= 2 and all(e["index"] == 0 for e in chans)
+    for e in chans:
+        cb = e.get("coherent_band")
+        name = e["channel"] if single else f"{e['channel']} {e['label']}"
+        if cb:
+            md.append(f"| {name} | {e['input']} | {cb['f_min_hz']:.3g}–{cb['f_max_hz']:.3g} Hz ({cb['bins']} bins) | "
+                      f"{cb['median_rel_error']:.3g} | {cb['max_rel_error']:.3g} |")
+        else:
+            md.append(f"| {name} | {e['input']} | none | — | — |")
+    md.append("")
+    return md
+
+
+def _guideway_md(gw: dict[str, Any], figs: list[tuple[str, str]]) -> list[str]:
+    """The "Guideway" section: the beams, the critical speed, the static reference, the span
+    table, the vehicle on the beams and the guideway figures."""
+    alpha = gw.get("speed_ratio")
+    b = gw["beam"]
+    sr = gw["static_reference"]
+    md = ["## Guideway", "",
+          f"{gw['n_spans']} {'simply supported spans' if gw['kind'] == 'single_span' else 'spans of two-span continuous beams'}"
+          f" of L = {gw['span_length_m']:g} m (EI {b['bending_stiffness']:.4g} N m², m {b['mass_per_length']:.4g} kg/m, "
+          f"ζ {b['modal_damping']:g}, {b['n_modes']} modes per beam), {gw['coupling']} "
+          + ("(the beams carry the vehicle's constant weights only)" if gw["coupling"] == "uncoupled" else
+             "(the beams carry the magnets' dynamic forces)") + ".",
+          "",
+          f"- f_1 = {gw['fundamental_frequency_hz']:.4g} Hz, critical speed v_c = 2 f_1 L = "
+          f"{gw['critical_speed_m_s']:.4g} m/s; speed {fmt(gw.get('speed_m_s'), 'm/s')} (from the recorded front "
+          f"position), **v/v_c = {fmt(alpha)}**",
+          f"- static weight {gw['total_weight_n']:.4g} N on {len(gw['static_weights_n'])} magnet(s), "
+          f"(m_p + m_s/N) g0 each" + (f"; at a midspan {sr['whole_weight_at_midspan_formula']} = "
+                                       f"{mm(-sr['whole_weight_at_midspan_m'])} mm"
+                                       if len(gw["static_weights_n"]) == 1 else ""),
+          "- static reference: " + sr["method"] + "; amplification = max |recorded midspan deflection| / "
+          "max |static midspan deflection| per span",
+          ]
+    sm = gw.get("static_modal_series") or {}
+    ratios = [e["ratio"] for e in sm.get("at_static_peak", []) if e.get("ratio") is not None]
+    if ratios:
+        md.append(f"- the run's {sm['n_modes']}-mode series gives {value_range(ratios, '')} of the exact static value "
+                  f"(truncation; the recorded deflections carry it)")
+    ref = gw.get("moving_force_reference")
+    if ref:
+        md.append("- moving-force reference: " + ref["method"] + "; " + ref["meaning"]
+                  + (f": max relative deviation {ref['max_relative_deviation']:.3g}"
+                     if ref.get("max_relative_deviation") is not None else ""))
+    md.append("")
+    md += _guideway_spans_md(gw)
+    md += _guideway_vehicle_md(gw)
+    md.append("")
+    for title, name in figs:
+        md += [f"![{title}]({name})", ""]
+    return md
+
+
+def _guideway_spans_md(gw: dict[str, Any]) -> list[str]:
+    """The midspan deflection per span (every span up to GUIDEWAY_TABLE_ROWS, else the first
+    and the last half of that) and the amplification over the spans."""
+    ref = gw.get("moving_force_reference")
+    spans = gw["spans"]
+    ref_spans = {e["span"]: e for e in (ref or {}).get("spans", [])}
+    shown = shown_spans(len(spans), GUIDEWAY_TABLE_ROWS, GUIDEWAY_TABLE_ROWS // 2)
+    md = ["Midspan deflection per span (up positive; x_f: front magnet's position, ξ = (x_f − span start)/L):", "",
+          "| span | max \\|w\\| [mm] | at x_f [m] (ξ) | static max \\|w\\| [mm] (ξ) | amplification | "
+          "moving-force amplification | max upward [mm] | max \\|w\\| after the train [mm] |",
+          "|---|---|---|---|---|---|---|---|"]
+    for k, i in enumerate(shown):
+        if k and shown[k - 1] != i - 1:
+            md.append(f"| … {i - shown[k - 1] - 1} more | | | | | | | |")
+        e = spans[i]
+        r = ref_spans.get(i, {})
+        at = "—" if e.get("peak_front_position_m") is None else \
+            f"{e['peak_front_position_m']:.4g} ({e['peak_xi']:.3g})"
+        md.append(f"| {i + 1} | {mm(e.get('max_abs_m'))} | {at} | {mm(e['static_max_abs_m'])} "
+                  f"({e['static_peak_xi']:.3g}) | {fmt(e.get('amplification'))} | {fmt(r.get('amplification'))} | "
+                  f"{mm(e.get('max_m'))} | {mm(e.get('free_vibration_max_abs_m'))} |")
+    amp = gw.get("amplification")
+    if amp:
+        md += ["", f"Amplification over the spans: {amp['min']:.4g} … {amp['max']:.4g} (mean {amp['mean']:.4g}, "
+               f"largest on span {amp['span_of_max'] + 1})."]
+    return md
+
+
+def _guideway_vehicle_md(gw: dict[str, Any]) -> list[str]:
+    """The deflection under the magnets against the static one; the vehicle's air gaps and
+    body accelerations during the run."""
+    md: list[str] = []
+    if gw.get("under_magnets"):
+        md += ["", "Deflection under the magnets (`beam_deflection`; static: the train's weights at rest, the "
+               "magnet at the worst position of a beam):", "",
+               "| magnet | max \\|w\\| [mm] | at its position [m] | static max \\|w\\| [mm] | ratio |", "|---|---|---|---|---|"]
+        for m in gw["under_magnets"]:
+            md.append(f"| {m['label']} ([{m['magnet']}]) | {mm(m['max_abs_m'])} | {m['peak_position_m']:.4g} | "
+                      f"{mm(m['static_max_abs_m'])} | {fmt(m.get('amplification'))} |")
+    veh = gw.get("vehicle") or {}
+    if veh.get("magnets") or veh.get("cars"):
+        parts = [f"{m['label']} min air gap {mm(m['min_air_gap_m'])} mm at {m['at_s']:.4g} s"
+                 for m in veh.get("magnets", [])]
+        parts += [f"{c['label']} max |body acceleration| {c['max_abs_body_acceleration_m_s2']:.4g} m/s² "
+                  f"({c['max_abs_body_acceleration_g']:.3g} g)" for c in veh.get("cars", [])]
+        md += ["", "Vehicle during the run: " + "; ".join(parts) + "."
+               + (f" **The air gap fell below the limit {mm(veh.get('min_air_gap_limit_m'))} mm** (lowest "
+                  f"{mm(veh['min_air_gap_all_m'])} mm, magnet {veh['min_air_gap_magnet']})."
+                  if veh.get("below_limit") else "")]
+    return md
+

@@ -38,9 +38,9 @@ from maglev_analysis.bag_reader import read_bag  # noqa: E402
 from maglev_analysis.bag_writer import RunBagWriter  # noqa: E402
 from maglev_analysis.cdr_bulk import compile_layout, decode_messages  # noqa: E402
 from maglev_analysis.mcap_scan import scan_mcap  # noqa: E402
+from maglev_sim.topics import SENSORS as TOPIC, TOPIC_TYPES  # noqa: E402
 
-TOPIC = "/maglev/sensors"
-TYPE = "maglev_msgs/msg/SuspensionSensors"
+TYPE = TOPIC_TYPES[TOPIC]
 
 
 def write_bench_bag(path: Path, n: int, dt: float = 1e-3) -> Path:

@@ -156,6 +156,7 @@ class RssSampler(threading.Thread):
 def check_run(result, cfg, marker: str, shm_held: set[str], shm_before: set[str]) -> list[str]:
     """What was lost or left behind by one run ([] = nothing)."""
     from maglev_analysis import read_bag
+    from maglev_sim.topics import LOOP_STATUS, STATE
 
     problems = []
     s = result.summary
@@ -165,7 +166,7 @@ def check_run(result, cfg, marker: str, shm_held: set[str], shm_before: set[str]
         if c["accepted"] + c["fallback_steps"] != steps:
             problems.append(f"{name}: accepted {c['accepted']} + fallback {c['fallback_steps']} != {steps} steps")
     bag = read_bag(result.bag_path)
-    for topic in ("/maglev/state", "/maglev/loop_status"):
+    for topic in (STATE, LOOP_STATUS):
         got = len(bag.topic(topic)) if bag.topic(topic) is not None else 0
         if got != steps:
             problems.append(f"{topic}: {got} row(s) in the bag (batches read back per step) for {steps} steps")

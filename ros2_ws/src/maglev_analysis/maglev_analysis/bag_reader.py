@@ -30,9 +30,10 @@ from maglev_sim.topics import BATCHED, RUN_CONFIG_FORMAT, PER_STEP_TOPIC_TYPES  
 from maglev_sim.topics import READABLE_TOPIC_TYPES as TOPIC_TYPES  # noqa: E402  (both bag formats)
 
 from maglev_sim.topics import GUIDEWAY as GUIDEWAY_TOPIC, STATE as STATE_TOPIC  # noqa: E402
+from maglev_sim.topics import CLOCK as CLOCK_TOPIC, EVENTS as EVENTS_TOPIC  # noqa: E402
 
 #: topics whose messages carry free text, so their layout varies message to message
-VARIABLE_LAYOUT_TOPICS = frozenset({"/maglev/events", RUN_CONFIG_TOPIC})
+VARIABLE_LAYOUT_TOPICS = frozenset({EVENTS_TOPIC, RUN_CONFIG_TOPIC})
 #: topics whose arrays change length along a flexible guideway (the loaded spans, the beams
 #: that carry a load): messages with other lengths than the first are expected there
 GUIDEWAY_LAYOUT_TOPICS = frozenset({GUIDEWAY_TOPIC, STATE_TOPIC})
@@ -176,7 +177,7 @@ def read_bag(path: str | Path, topics: list[str] | None = None, bulk: bool = Tru
     for scan in scans:
         warnings.extend(scan.warnings)
     found_topics = {ch.topic for s in scans for ch in s.channels.values()}
-    if not found_topics & set(TOPIC_TYPES) - {"/clock"}:
+    if not found_topics & set(TOPIC_TYPES) - {CLOCK_TOPIC}:
         cut = [s for s in scans if not s.complete]
         if cut and not found_topics:
             raise BagError(f"{cut[0].path}: an MCAP file cut short after "
@@ -184,7 +185,7 @@ def read_bag(path: str | Path, topics: list[str] | None = None, bulk: bool = Tru
                            f"completely: nothing to analyse")
         raise BagError(f"{files[0] if len(files) == 1 else path}: an MCAP file, but not a bag of "
                        f"this project: none of its topics {sorted(found_topics) or '(none)'} is "
-                       f"one of {sorted(set(TOPIC_TYPES) - {'/clock'})}")
+                       f"one of {sorted(set(TOPIC_TYPES) - {CLOCK_TOPIC})}")
     store = _typestore(scans)
     parts: dict[str, list[tuple[np.ndarray, DecodedMessages, str]]] = {}
     batches: dict[str, list[tuple[McapScan, int]]] = {}

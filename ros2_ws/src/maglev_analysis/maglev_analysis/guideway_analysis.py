@@ -45,6 +45,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from maglev_sim.constants import STANDARD_GRAVITY as G0
+from maglev_sim.topics import GUIDEWAY, SENSORS, STATE
 
 from .bag_reader import Bag, TopicData
 
@@ -175,7 +176,7 @@ class GuidewayAnalysis:
     magnet_curves: dict[int, dict[str, np.ndarray]] = field(default_factory=dict)
     reference_midspan: np.ndarray | None = None   # (T, K) moving-force reference at the recorded times
     reference: dict[str, Any] | None = None
-    source: str = "/maglev/guideway"
+    source: str = GUIDEWAY
     notes: list[str] = field(default_factory=list)
     vehicle: dict[str, Any] | None = None          # air gap and body acceleration during the run
     static_modal: dict[str, Any] | None = None     # the static value of the run's truncated modal series
@@ -369,22 +370,22 @@ def analyze_guideway(bag: Bag, config: Mapping[str, Any] | None, n_cars: int, ma
                      "uses zero weights")
         weights = np.zeros(n_magnets)
     # ---------------------------------------------------------------- the recording
-    gw = bag.topic("/maglev/guideway")
-    state = bag.topic("/maglev/state")
-    source = "/maglev/guideway"
+    gw = bag.topic(GUIDEWAY)
+    state = bag.topic(STATE)
+    source = GUIDEWAY
     if gw is not None and len(gw) and "midspan_deflection" in gw.fields:
         t = gw.stamp
         front = np.asarray(gw["front_position"], dtype=float)
         mid = np.asarray(gw["midspan_deflection"], dtype=float).reshape(len(gw), -1)
         steps = _steps(gw)
         if mid.shape[1] != n_spans:
-            notes.append(f"guideway: /maglev/guideway has {mid.shape[1]} spans, the run config {n_spans}; "
+            notes.append(f"guideway: {GUIDEWAY} has {mid.shape[1]} spans, the run config {n_spans}; "
                          f"the recorded number is used")
             n_spans = mid.shape[1]
     elif state is not None and len(state) and "midspan_deflection" in state.fields and \
             "loaded_spans" in state.fields:
-        source = "/maglev/state"
-        notes.append("guideway: no /maglev/guideway topic; midspan deflections from /maglev/state, known only "
+        source = STATE
+        notes.append(f"guideway: no {GUIDEWAY} topic; midspan deflections from {STATE}, known only "
                      "while a span is loaded")
         t = state.stamp
         steps = _steps(state)
@@ -400,8 +401,8 @@ def analyze_guideway(bag: Bag, config: Mapping[str, Any] | None, n_cars: int, ma
             return None
         front = speed_config * (t - entry)
     else:
-        notes.append("guideway: the run has a flexible guideway but the bag has no /maglev/guideway and no "
-                     "midspan deflections in /maglev/state")
+        notes.append(f"guideway: the run has a flexible guideway but the bag has no {GUIDEWAY} and no "
+                     f"midspan deflections in {STATE}")
         return None
     speed, entry = _speed_from(t, front)
     if speed is None:
@@ -477,7 +478,7 @@ def analyze_guideway(bag: Bag, config: Mapping[str, Any] | None, n_cars: int, ma
                             "amplification": float(abs(w[k]) / smax) if smax > 0 else None})
             curves[j] = {"position": xj, "w": w, "static": static_j}
     else:
-        notes.append("guideway: /maglev/state has no beam_deflection; no deflection under the magnets")
+        notes.append(f"guideway: {STATE} has no beam_deflection; no deflection under the magnets")
     vehicle = _vehicle_response(bag, config, n_magnets, n_cars, magnets_per_car)
     result = GuidewayAnalysis(
         kind=kind, coupling=str(g.get("coupling", "coupled")), n_spans=n_spans, span_length=L, stiffness=EI,
@@ -571,7 +572,7 @@ def _vehicle_response(bag: Bag, config: Mapping[str, Any], n_magnets: int, n_car
                       magnets_per_car: int) -> dict[str, Any] | None:
     """Minimum air gap of the first and last magnet and max |body acceleration| of the first
     and last car over the run (/maglev/sensors)."""
-    sensors = bag.topic("/maglev/sensors")
+    sensors = bag.topic(SENSORS)
     if sensors is None or not len(sensors):
         return None
     out: dict[str, Any] = {"min_air_gap_limit_m": config.get("min_air_gap")}

@@ -11,11 +11,14 @@ from typing import Any
 
 import numpy as np
 
+from maglev_sim.topics import EVENTS, LOOP_STATUS, PRIMARY_COMMAND, SECONDARY_COMMAND, SENSORS
+
 from .bag_reader import Bag
 
 STATUS_NAMES = {0: "ok", 1: "late", 2: "rejected", 3: "fallback"}
 PERCENTILES = (50, 90, 99)
 MAX_LISTED = 20
+COMMAND_TOPICS = {"primary": PRIMARY_COMMAND, "secondary": SECONDARY_COMMAND}
 
 
 def latency_stats(x: np.ndarray) -> dict[str, Any]:
@@ -46,8 +49,8 @@ def _runs(times: np.ndarray, mask: np.ndarray) -> list[list[float]]:
 def loop_health(bag: Bag) -> dict[str, Any]:
     """Every loop-health number of a run (JSON-ready)."""
     out: dict[str, Any] = {"actuators": {}, "events": [], "notes": []}
-    status = bag.topic("/maglev/loop_status")
-    sensors = bag.topic("/maglev/sensors")
+    status = bag.topic(LOOP_STATUS)
+    sensors = bag.topic(SENSORS)
     for act in ("primary", "secondary"):
         entry: dict[str, Any] = {}
         if status is not None and len(status):
@@ -61,7 +64,7 @@ def loop_health(bag: Bag) -> dict[str, Any]:
             entry["status_counts"] = counts
             entry["status_intervals_s"] = {name: _runs(t, codes == c) for c, name in STATUS_NAMES.items()
                                            if c != 0 and counts[name]}
-        cmd = bag.topic(f"/maglev/{act}/command")
+        cmd = bag.topic(COMMAND_TOPICS[act])
         if sensors is not None and len(sensors):
             answered = cmd["step"] if cmd is not None and len(cmd) else np.zeros(0, np.uint64)
             missing = ~np.isin(sensors["step"], answered)
@@ -76,8 +79,8 @@ def loop_health(bag: Bag) -> dict[str, Any]:
         out["loop_status_steps_skipped"] = int(np.sum(np.clip(np.diff(np.sort(steps)) - 1, 0, None))) \
             if steps.size > 1 else 0
     else:
-        out["notes"].append("no /maglev/loop_status messages: latency and command statuses unknown")
-    events = bag.topic("/maglev/events")
+        out["notes"].append(f"no {LOOP_STATUS} messages: latency and command statuses unknown")
+    events = bag.topic(EVENTS)
     if events is not None:
         levels = {0: "INFO", 1: "WARN", 2: "ERROR"}
         for k in range(len(events)):

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from maglev_sim.topics import LOOP_STATUS, SENSORS, STATE
+
 from .report_format import fmt, shown_spans
 from .run_analysis import RunAnalysis, fault_windows
 from .step_analysis import StepAnalysis
@@ -217,7 +219,7 @@ def _faults_figure(result: RunAnalysis, out: Path, plt) -> bool:
     """Air gap and forces of the first magnet over the run, the fault windows shaded and the
     loop's reactions (fallback, recovery, touchdown, divergence) marked."""
     windows = fault_windows(result.bag)
-    state, sensors = result.bag.topic("/maglev/state"), result.bag.topic("/maglev/sensors")
+    state, sensors = result.bag.topic(STATE), result.bag.topic(SENSORS)
     if not windows or state is None or not len(state):
         return False
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
@@ -251,7 +253,7 @@ def _faults_figure(result: RunAnalysis, out: Path, plt) -> bool:
 
 def _round_trip_figure(result: RunAnalysis, out: Path, plt) -> bool:
     """Histogram of both controllers' round trips (a note when none were recorded)."""
-    status = result.bag.topic("/maglev/loop_status")
+    status = result.bag.topic(LOOP_STATUS)
     if status is None or not len(status):
         return False
     fig, ax = plt.subplots(figsize=(8, 3.5))

@@ -40,6 +40,7 @@ from .spectra import FrequencyResponseEstimate, Psd, h1_estimate, welch_psd
 from .step_analysis import ConsistLayout, StepAnalysis, analyze_step, consist_layout
 
 from maglev_sim.constants import STANDARD_GRAVITY as G0  # PSDs are reported in g^2/Hz
+from maglev_sim.topics import EVENTS, SENSORS, STATE
 STATIONARY_KINDS = ("roughness", "sine")
 
 
@@ -194,11 +195,11 @@ def _spectra(result: RunAnalysis, config: dict[str, Any], scen: dict[str, Any], 
     (y_i -> y_p of the first and last magnet, mean y_i of a car -> y_s of the first and last
     car), on the stationary part of the run only."""
     bag, numbers, notes = result.bag, result.numbers, result.notes
-    sensors = _after(bag.topic("/maglev/sensors"), stationary_from)
+    sensors = _after(bag.topic(SENSORS), stationary_from)
     numbers["body_acceleration"] = None
     numbers["body_acceleration_per_car"] = None
     if sensors is not None and len(sensors) and (kind in STATIONARY_KINDS or kind is None):
-        fs = _sampling(sensors.stamp, notes, "/maglev/sensors")
+        fs = _sampling(sensors.stamp, notes, SENSORS)
         acc = _cols(sensors["body_acceleration"])
         if fs is not None:
             per_car = _body_acceleration(result, config, scen, kind, fs, acc, limit_curve)
@@ -210,9 +211,9 @@ def _spectra(result: RunAnalysis, config: dict[str, Any], scen: dict[str, Any], 
                      f"roughness or sine run)")
     numbers["frequency_response"] = None
     numbers["frequency_response_channels"] = None
-    state = _after(bag.topic("/maglev/state"), stationary_from)
+    state = _after(bag.topic(STATE), stationary_from)
     if state is not None and len(state) >= 16 and (kind in STATIONARY_KINDS or kind is None):
-        fs = _sampling(state.stamp, [], "/maglev/state")
+        fs = _sampling(state.stamp, [], STATE)
         if fs is not None:
             _frequency_responses(result, config, state, fs)
 
@@ -388,7 +389,7 @@ def _ride_comfort(psd: Psd, limit, notes: list[str]) -> dict[str, Any] | None:
 
 def fault_windows(bag: Bag) -> list[tuple[float, float | None, str]]:
     """(start [s], end [s] or None, label) of every injected fault, from the run's events."""
-    events = bag.topic("/maglev/events")
+    events = bag.topic(EVENTS)
     if events is None:
         return []
     open_: dict[str, float] = {}

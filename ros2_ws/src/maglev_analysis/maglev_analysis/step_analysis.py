@@ -31,6 +31,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from maglev_sim.step_metrics import StepMetrics, step_metrics
+from maglev_sim.topics import SENSORS, STATE
 from .bag_reader import Bag
 from . import model
 
@@ -154,7 +155,7 @@ def _int(x: Any) -> int | None:
 def _array_widths(bag: Bag | None) -> dict[str, int]:
     if bag is None:
         return {}
-    state = bag.topic("/maglev/state")
+    state = bag.topic(STATE)
     if state is not None and len(state):
         out = {}
         for key, name in (("magnets", "primary_displacement"), ("cars", "secondary_displacement")):
@@ -162,7 +163,7 @@ def _array_widths(bag: Bag | None) -> dict[str, int]:
             if a is not None and a.ndim == 2:
                 out[key] = int(a.shape[1])
         return out
-    sensors = bag.topic("/maglev/sensors")
+    sensors = bag.topic(SENSORS)
     if sensors is not None and len(sensors):
         out = {}
         for key, name in (("magnets", "air_gap"), ("cars", "body_acceleration")):
@@ -279,8 +280,8 @@ def _columns(a: np.ndarray) -> np.ndarray:
 
 def step_channels(bag: Bag, nominal_air_gap: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Time [s] and y_p, air-gap deviation, y_i [m] per magnet (columns) and y_s per car."""
-    state = bag.topic("/maglev/state")
-    sensors = bag.topic("/maglev/sensors")
+    state = bag.topic(STATE)
+    sensors = bag.topic(SENSORS)
     if state is not None and len(state):
         t = state.stamp
         ch = {"y_p": _columns(state["primary_displacement"]), "y_s": _columns(state["secondary_displacement"]),

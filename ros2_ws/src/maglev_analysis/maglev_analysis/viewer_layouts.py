@@ -33,36 +33,39 @@ from pathlib import Path
 from typing import Any
 from xml.sax.saxutils import quoteattr
 
+from maglev_sim.topics import (EVENTS, GUIDEWAY, LOOP_STATUS, PRIMARY_COMMAND, RUN_CONFIG, SECONDARY_COMMAND,
+                               SENSORS, STATE)
+
 #: (panel id, title, [(topic, field, per "magnet"/"car"/None, label)])
 PANELS: list[tuple[str, str, list[tuple[str, str, str | None, str]]]] = [
-    ("airgap", "Air gap [m]", [("/maglev/sensors", "air_gap", "magnet", "air gap")]),
+    ("airgap", "Air gap [m]", [(SENSORS, "air_gap", "magnet", "air gap")]),
     ("accel_magnet", "Magnet acceleration [m/s²]",
-     [("/maglev/sensors", "magnet_acceleration", "magnet", "a_p")]),
+     [(SENSORS, "magnet_acceleration", "magnet", "a_p")]),
     ("accel_body", "Car-body acceleration [m/s²]",
-     [("/maglev/sensors", "body_acceleration", "car", "a_s")]),
+     [(SENSORS, "body_acceleration", "car", "a_s")]),
     ("displacement", "Displacement [m] (ground truth)",
-     [("/maglev/state", "guideway_displacement", "magnet", "y_i"),
-      ("/maglev/state", "primary_displacement", "magnet", "y_p"),
-      ("/maglev/state", "secondary_displacement", "car", "y_s")]),
+     [(STATE, "guideway_displacement", "magnet", "y_i"),
+      (STATE, "primary_displacement", "magnet", "y_p"),
+      (STATE, "secondary_displacement", "car", "y_s")]),
     ("forces", "Force [N]",
-     [("/maglev/state", "primary_force", "magnet", "f_p realised"),
-      ("/maglev/primary/command", "force", "magnet", "f_p command"),
-      ("/maglev/state", "secondary_force", "link", "f_s realised"),
-      ("/maglev/secondary/command", "force", "link", "f_s command")]),
+     [(STATE, "primary_force", "magnet", "f_p realised"),
+      (PRIMARY_COMMAND, "force", "magnet", "f_p command"),
+      (STATE, "secondary_force", "link", "f_s realised"),
+      (SECONDARY_COMMAND, "force", "link", "f_s command")]),
     ("latency", "Loop round trip [s]",
-     [("/maglev/loop_status", "primary_round_trip", None, "primary"),
-      ("/maglev/loop_status", "secondary_round_trip", None, "secondary"),
-      ("/maglev/loop_status", "step_wall_time", None, "plant step wall time")]),
+     [(LOOP_STATUS, "primary_round_trip", None, "primary"),
+      (LOOP_STATUS, "secondary_round_trip", None, "secondary"),
+      (LOOP_STATUS, "step_wall_time", None, "plant step wall time")]),
 ]
 #: the flexible guideway (runs with guideway single_span / two_span; docs/guideway.md): per "span"
 #: arrays have K elements (every span of the line), per "magnet" M*N
 GUIDEWAY_PANELS: list[tuple[str, str, list[tuple[str, str, str | None, str]]]] = [
     ("guideway", "Guideway deflection [m]",
-     [("/maglev/guideway", "midspan_deflection", "span", "midspan"),
-      ("/maglev/state", "beam_deflection", "magnet", "under magnet")]),
+     [(GUIDEWAY, "midspan_deflection", "span", "midspan"),
+      (STATE, "beam_deflection", "magnet", "under magnet")]),
 ]
 #: the guideway's midspan deflection against the front magnet's position (x axis)
-GUIDEWAY_X = ("/maglev/guideway", "front_position")
+GUIDEWAY_X = (GUIDEWAY, "front_position")
 FIRST_COLORS = ("#1f77b4", "#2ca02c", "#9467bd", "#17becf")
 LAST_COLORS = ("#d62728", "#ff7f0e", "#8c564b", "#e377c2")
 
@@ -115,9 +118,9 @@ def foxglove_layout() -> dict[str, Any]:
         "showXAxisLabels": True, "showYAxisLabels": True, "showLegend": True, "legendDisplay": "floating",
         "showPlotValuesInLegend": False, "isSynced": False, "xAxisVal": "custom",
         "xAxisPath": {"value": f"{x_topic}.{x_field}", "enabled": True}, "sidebarDimension": 240}
-    config["RawMessages!config"] = {"topicPath": "/maglev/run_config.data", "diffEnabled": False,
+    config["RawMessages!config"] = {"topicPath": f"{RUN_CONFIG}.data", "diffEnabled": False,
                                     "expansion": "all"}
-    config["RawMessages!events"] = {"topicPath": "/maglev/events", "diffEnabled": False, "expansion": "all"}
+    config["RawMessages!events"] = {"topicPath": EVENTS, "diffEnabled": False, "expansion": "all"}
     ids = [f"Plot!{pid}" for pid, _, _ in PANELS + GUIDEWAY_PANELS] + ["Plot!guideway_position"]
     half = (len(ids) + 1) // 2
     layout = {"direction": "row",

@@ -9,7 +9,7 @@ minimal baseline measured in the same run; print a table, save JSON and a PNG fi
 Measurements (each repeated ``--repeat`` times, interleaved; medians reported):
   baseline          three processes written the obvious way: plant publishes
                     SuspensionSensors, two controllers answer, the plant waits for both with
-                    SingleThreadedExecutor.spin_once (maglev_bringup.baseline_loop); no physics
+                    SingleThreadedExecutor.spin_once (maglev_bench.baseline_loop); no physics
   lockstep_mp       the project's graph, one process per node (executor 'events'), without
                     and with the recorder; steps/s from the plant's summary.json
   lockstep_sp       the same with --single-process (graph_host), without and with the recorder
@@ -34,7 +34,7 @@ Measurements (each repeated ``--repeat`` times, interleaved; medians reported):
                     serialisation, publish, controller law): what limits the lockstep rate
 
   floor_mp/_sp      the floor: a bare callback-driven ping-pong with this project's message
-                    types under EventsExecutor, 3 processes and 1 (maglev_bringup.floor_loop);
+                    types under EventsExecutor, 3 processes and 1 (maglev_bench.floor_loop);
                     the table gives each graph row as a fraction of the floor of its kind
   levers            (only with --only ...,levers) the recorder rows again with /clock every
                     step (clock_every 1, as before issue 12), with a state / loop-status
@@ -72,8 +72,8 @@ ROOT = _checkout.ROOT
 from maglev_bringup.graph_config import RunConfig  # noqa: E402
 from maglev_bringup.graph_runner import GraphRunError, run_graph  # noqa: E402
 
-BASELINE = ROOT / "ros2_ws" / "src" / "maglev_bringup" / "maglev_bringup" / "baseline_loop.py"
-FLOOR = ROOT / "ros2_ws" / "src" / "maglev_bringup" / "maglev_bringup" / "floor_loop.py"
+BASELINE = ROOT / "ros2_ws" / "src" / "maglev_bench" / "maglev_bench" / "baseline_loop.py"
+FLOOR = ROOT / "ros2_ws" / "src" / "maglev_bench" / "maglev_bench" / "floor_loop.py"
 TARGETS = {"mp_ratio": 2.0, "sp_steps_per_second": 5_000.0, "rt1k_p99_s": 1.0e-3, "rt1k_miss_fraction": 0.01,
            "simulate_2dof_steps_per_second": 100_000.0, "simulate_4x8_steps_per_second": 10_000.0,
            "flex_2dof_steps_per_second": 5_000.0, "flex_4x8_steps_per_second": 500.0}
@@ -133,12 +133,12 @@ def _run_loop_script(script: Path, tag: str, steps: int, domain: int, workdir: P
 
 
 def run_baseline(steps: int, domain: int, workdir: Path) -> dict[str, Any]:
-    """maglev_bringup.baseline_loop: the naive three-process loop."""
+    """maglev_bench.baseline_loop: the naive three-process loop."""
     return _run_loop_script(BASELINE, "baseline", steps, domain, workdir)
 
 
 def run_floor(steps: int, domain: int, workdir: Path, single: bool) -> dict[str, Any]:
-    """maglev_bringup.floor_loop: the bare ping-pong with this project's messages (the floor)."""
+    """maglev_bench.floor_loop: the bare ping-pong with this project's messages (the floor)."""
     r = _run_loop_script(FLOOR, "floor_sp" if single else "floor_mp", steps, domain, workdir, single)
     r["round_trip_s"] = {}
     return r

@@ -3,7 +3,7 @@
 <package format="3">
   <name>maglev_bringup</name>
   <version>0.1.0</version>
-  <description>Orchestration of maglev runs: run configuration, the node graph (processes or one process), the numeric loop without DDS, replay and benchmarks.</description>
+  <description>Orchestration of maglev runs: run configuration, the node graph (processes or one process), the numeric loop without DDS and replay.</description>
   <maintainer email="maglev-sim@example.org">maglev-sim maintainers</maintainer>
   <license>Apache-2.0</license>
 

@@ -14,9 +14,9 @@ setup(
     zip_safe=True,
     maintainer="maglev-sim maintainers",
     maintainer_email="maglev-sim@example.org",
-    description="Orchestration of maglev runs: run configuration, the node graph (processes or one process), the numeric loop without DDS, replay and benchmarks.",
+    description="Orchestration of maglev runs: run configuration, the node graph (processes or one process), the numeric loop without DDS and replay.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ["graph_host = maglev_bringup.graph_host:main", "baseline_loop = maglev_bringup.baseline_loop:main"],
+        "console_scripts": ["graph_host = maglev_bringup.graph_host:main"],
     },
 )

@@ -14,9 +14,9 @@ run. What "the obvious way" means here:
 
 Usage (each role its own process, same ROS_DOMAIN_ID)::
 
-    python -m maglev_bringup.baseline_loop controller --name primary --steps N
-    python -m maglev_bringup.baseline_loop controller --name secondary --steps N
-    python -m maglev_bringup.baseline_loop plant --steps N --out result.json
+    python -m maglev_bench.baseline_loop controller --name primary --steps N
+    python -m maglev_bench.baseline_loop controller --name secondary --steps N
+    python -m maglev_bench.baseline_loop plant --steps N --out result.json
 
 The plant waits until both controllers are connected, runs ``--warmup`` steps, then times
 ``--steps`` steps and writes ``{"steps": N, "wall_time": s, "steps_per_second": r,

@@ -11,10 +11,10 @@ hot path (a sample out, two commands back).
 
 Usage (same ROS_DOMAIN_ID for every process)::
 
-    python -m maglev_bringup.floor_loop controller --name primary --steps N
-    python -m maglev_bringup.floor_loop controller --name secondary --steps N
-    python -m maglev_bringup.floor_loop plant --steps N --out result.json
-    python -m maglev_bringup.floor_loop all --steps N --out result.json     # the three nodes in one process
+    python -m maglev_bench.floor_loop controller --name primary --steps N
+    python -m maglev_bench.floor_loop controller --name secondary --steps N
+    python -m maglev_bench.floor_loop plant --steps N --out result.json
+    python -m maglev_bench.floor_loop all --steps N --out result.json     # the three nodes in one process
 
 The plant waits until both controllers are matched, runs ``--warmup`` steps, then times
 ``--steps`` steps and writes ``{"steps", "wall_time", "steps_per_second", "processes"}``.

@@ -47,8 +47,9 @@ round trip < 1 ms and < 1 % missed deadlines (and the highest rate that holds). 
 numeric loop >= 100,000 steps/s for the 2-DOF and >= 10,000 for 4 x 8. Issue 9: flexible
 guideway, numeric 2-DOF coupled single spans >= 5,000 steps/s, 4 x 8 coupled two-span >= 500. The script says
 which are met on this machine. Every graph gets its own ROS_DOMAIN_ID (from --domain-base
-upwards) and discovery stays on localhost. The measuring code is the package maglev_bench
-(ros2_ws/src/maglev_bench).
+upwards) and discovery stays on localhost. A row that cannot be measured (and the micro
+table, and the figure) says so on stderr and makes the exit code 1. The measuring code is
+the package maglev_bench (ros2_ws/src/maglev_bench).
 """
 from __future__ import annotations
 
@@ -68,10 +69,10 @@ import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: 
 ROOT = _checkout.ROOT
 
 from maglev_bench.loop_report import make_figure, print_report  # noqa: E402
-from maglev_bench.loop_runs import Domains, loadavg  # noqa: E402
+from maglev_bench.loop_runs import Domains, MeasurementError, loadavg  # noqa: E402
 from maglev_bench.micro import micro_costs  # noqa: E402
 from maglev_bench.plan import DEFAULT_ONLY, build_plan, run_plan  # noqa: E402
-from maglev_bench.results import bench_result, verdicts  # noqa: E402
+from maglev_bench.results import bench_result, failures, verdicts  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -85,7 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", default=DEFAULT_ONLY,
                     help="comma list of: foxglove, baseline, floor, lockstep, single, realtime, simulate, flexible, levers "
                          "(levers: the recorder rows again with /clock every step and with SCHED_FIFO, and "
-                         "1 kHz real time with SCHED_FIFO)")
+                         "1 kHz real time with SCHED_FIFO; the micro table runs unless --no-micro, so "
+                         "--only micro makes it alone)")
     ap.add_argument("--no-micro", action="store_true", help="skip the in-process per-step cost table")
     ap.add_argument("--no-figure", action="store_true")
     ap.add_argument("--keep", action="store_true", help="keep the run directories (printed)")
@@ -106,25 +108,31 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_micro:
         try:
             res["micro"] = micro_costs(1000 if args.quick else 3000)
-        except Exception as err:  # the micro table is an aid, never the reason the bench fails
-            res["micro_error"] = repr(err)
+        except MeasurementError as err:
+            res["micro_error"] = str(err)
     res["verdicts"] = verdicts(res)
     out.write_text(json.dumps(res, indent=2, default=float), encoding="utf-8")
     print_report(res)
-    if not args.no_figure:
-        png = out.with_suffix(".png")
-        try:
-            make_figure(res, png)
-            print(f"\nfigure: {png}")
-        except Exception as err:  # noqa: BLE001
-            print(f"\nfigure not written: {err!r}", file=sys.stderr)
+    figure_ok = args.no_figure or _figure(res, out.with_suffix(".png"))
     print(f"results: {out}")
     if args.keep:
         print(f"run directories: {workdir}")
     else:
         shutil.rmtree(workdir, ignore_errors=True)
-    failed = sum(a.get("failed", 0) for a in res["measurements"].values())
-    return 1 if failed else 0
+    failed = failures(res)
+    for f in failed:
+        print(f"[bench_loop] NOT MEASURED: {f}", file=sys.stderr)
+    return 1 if failed or not figure_ok else 0
+
+
+def _figure(res: dict, png: Path) -> bool:
+    try:
+        make_figure(res, png)
+    except Exception as err:  # noqa: BLE001 - said on stderr and in the exit code
+        print(f"\nfigure not written: {err!r}", file=sys.stderr)
+        return False
+    print(f"\nfigure: {png}")
+    return True
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """One measurement of a loop: the baseline and the floor (their own processes), the
 project's graph (``maglev_bringup.graph_runner``) and the numeric path
-(``maglev_bringup.simulate``). Each returns the numbers of one repeat.
+(``maglev_bringup.simulate``). Each returns the numbers of one repeat or raises
+:class:`MeasurementError` (or the graph's ``GraphRunError``) when the row cannot be measured.
 """
 from __future__ import annotations
 
@@ -14,10 +15,15 @@ from typing import Any
 
 from maglev_bringup.graph_config import RunConfig
 from maglev_bringup.graph_runner import run_graph
+from maglev_sim.loop import ERROR, EXIT_OK
 
 HERE = Path(__file__).resolve().parent
 BASELINE = HERE / "baseline_loop.py"
 FLOOR = HERE / "floor_loop.py"
+
+
+class MeasurementError(RuntimeError):
+    """A benchmark row that could not be measured; the message says why."""
 
 
 class Domains:
@@ -57,7 +63,7 @@ def _run_loop_script(script: Path, tag: str, steps: int, domain: int, workdir: P
         plant = subprocess.run(cmd + ["all" if single else "plant", "--steps", str(steps), "--out", str(out)],
                                env=env, stdout=log, stderr=subprocess.STDOUT, timeout=180 + steps / 50)
         if plant.returncode != 0 or not out.exists():
-            raise RuntimeError(f"{tag} plant failed (exit {plant.returncode}); see {log.name}")
+            raise MeasurementError(f"{tag} plant failed (exit {plant.returncode}); see {log.name}")
         return json.loads(out.read_text(encoding="utf-8"))
     finally:
         for p in procs:
@@ -89,6 +95,11 @@ def run_numeric(cfg: RunConfig) -> dict[str, Any]:
     from maglev_bringup.simulate import simulate
 
     s = simulate(cfg).summary
+    if s.get("exit_code", EXIT_OK) != EXIT_OK:   # the loop stopped the run (touchdown, divergence): part of it
+        stops = [e for e in s.get("events", []) if e.get("level") == ERROR and e.get("code") != "run_finished"]
+        why = f", {stops[0]['code']} at step {stops[0]['step']}: {stops[0]['detail']}" if stops else ""
+        raise MeasurementError(f"the numeric loop stopped the run after {s.get('steps')} of "
+                               f"{round(cfg.duration * cfg.control_rate)} steps (exit code {s.get('exit_code')}{why})")
     return {"steps_per_second": s["steps_per_second"], "steps": s["steps"], "wall_time_s": s["wall_time"],
             "round_trip_s": {}}
 

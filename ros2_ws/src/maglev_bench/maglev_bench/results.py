@@ -36,6 +36,15 @@ def bench_result(runs: dict[str, list[dict[str, Any]]], config: dict[str, Any], 
     }
 
 
+def failures(res: dict[str, Any]) -> list[str]:
+    """What could not be measured: '<row>: <error>' per failed repeat, and the micro table's."""
+    out = [f"{name}: {r['error'][:300]}" for name, a in res["measurements"].items() for r in a["runs"]
+           if "error" in r]
+    if res.get("micro_error"):
+        out.append(f"micro: {res['micro_error']}")
+    return out
+
+
 def median(vals: list[float]) -> float | None:
     vals = [v for v in vals if v is not None]
     return statistics.median(vals) if vals else None

@@ -18,13 +18,15 @@ killed and restarted in some runs). After each run it checks:
     processes created and had open that still exist and that no live process holds);
   - the nodes' memory: the resident set size of every node process, sampled every 0.5 s
     during the run; its growth over the second half of each process's life (after start-up).
-Prints a line per run and writes soak.json (every run, the totals) and soak.png (RSS of
-the nodes over the soak, faults per run) into --out. Exit code 1 if anything was lost or
+Prints a line per run, below a progress bar of the soak's wall time (tqdm; when stderr is not
+a terminal, the bar's final state as a single line at the end), and writes soak.json (every
+run, the totals) and soak.png (RSS of the nodes over the soak, faults per run) into --out. Exit code 1 if anything was lost or
 left behind. Discovery stays on localhost; every run has its own ROS_DOMAIN_ID.
 """
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import os
 import random
@@ -38,6 +40,8 @@ if str(Path(__file__).resolve().parent) not in sys.path:   # a test loading this
 import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: scripts/_checkout.py)
 
 ROOT = _checkout.ROOT
+
+from tqdm import tqdm  # noqa: E402
 
 SENSOR_FAULTS = [
     lambda r: {"kind": "sensor_bias", "channel": "air_gap", "value": r.uniform(-2e-4, 2e-4)},
@@ -153,6 +157,30 @@ class RssSampler(threading.Thread):
         return {pid: v[-1] - v[len(v) // 2] for pid, v in by_pid.items() if len(v) >= 6}
 
 
+class SoakProgress:
+    """The soak's progress over its wall time: a live tqdm bar on a terminal; otherwise the
+    bar's final state as a single line at the end. The per-run lines are written above it."""
+
+    def __init__(self, seconds: float) -> None:
+        self.tty = sys.stderr.isatty()
+        self.t0 = time.monotonic()
+        self.bar = tqdm(total=max(1, round(seconds)), desc="[soak]", unit="s", dynamic_ncols=True,
+                        file=sys.stderr if self.tty else io.StringIO(),
+                        bar_format="{desc} {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} s of wall time "
+                                   "[{elapsed}<{remaining}]{postfix}")
+
+    def run_done(self, line: str, runs: int, with_problems: int) -> None:
+        """One run's line, and the bar moved on to the wall time spent so far."""
+        tqdm.write(line, file=sys.stderr)
+        self.bar.set_postfix_str(f"{runs} run(s), {with_problems} with problems", refresh=False)
+        self.bar.update(min(self.bar.total, round(time.monotonic() - self.t0)) - self.bar.n)
+
+    def close(self) -> None:
+        if not self.tty:
+            print(str(self.bar), file=sys.stderr, flush=True)
+        self.bar.close()
+
+
 def check_run(result, cfg, marker: str, shm_held: set[str], shm_before: set[str]) -> list[str]:
     """What was lost or left behind by one run ([] = nothing)."""
     from maglev_analysis import read_bag
@@ -207,6 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     runs_dir = args.out / f"runs-{time.strftime('%Y%m%d-%H%M%S')}"   # never into an earlier soak's runs
     deadline = time.monotonic() + 60.0 * args.minutes
+    progress = SoakProgress(60.0 * args.minutes)
     runs: list[dict] = []
     k = 0
     period = 1e-3
@@ -241,13 +270,14 @@ def main(argv: list[str] | None = None) -> int:
         entry["rss_samples"] = [(round(t, 2), pid, r) for t, pid, r in sampler.samples]
         runs.append(entry)
         growth = max(entry["rss_growth_kb"].values(), default=0)
-        print(f"[soak] run {k}: {scenario}, {len(faults)} fault(s) ({', '.join(f['kind'] for f in faults)}), "
-              f"{entry['steps']} steps in {entry['wall_s']:.1f} s, RSS max {entry['rss_max_kb']} kB, growth "
-              f"{growth:+d} kB: {'OK' if not entry['problems'] else 'PROBLEMS: ' + '; '.join(entry['problems'])}",
-              file=sys.stderr, flush=True)
+        line = (f"[soak] run {k}: {scenario}, {len(faults)} fault(s) ({', '.join(f['kind'] for f in faults)}), "
+                f"{entry['steps']} steps in {entry['wall_s']:.1f} s, RSS max {entry['rss_max_kb']} kB, growth "
+                f"{growth:+d} kB: {'OK' if not entry['problems'] else 'PROBLEMS: ' + '; '.join(entry['problems'])}")
+        progress.run_done(line, k, sum(1 for r in runs if r["problems"]))
         import shutil
         if not entry["problems"]:
             shutil.rmtree(run_dir, ignore_errors=True)   # keep only the runs that show a problem
+    progress.close()
     totals = {"runs": len(runs), "faults_injected": sum(len(r["faults"]) for r in runs),
               "steps": sum(r["steps"] for r in runs),
               "runs_with_problems": sum(1 for r in runs if r["problems"]),

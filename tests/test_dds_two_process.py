@@ -10,6 +10,7 @@ from pathlib import Path
 
 PUBLISHER = textwrap.dedent("""
     import sys, time, rclpy
+    from rclpy.duration import Duration
     from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
     from maglev_msgs.msg import SuspensionSensors
     rclpy.init()
@@ -25,7 +26,9 @@ PUBLISHER = textwrap.dedent("""
         m = SuspensionSensors(step=k, air_gap=[0.01 + 1e-6 * k, 0.02], magnet_acceleration=[float(k)],
                               body_acceleration=[-float(k), 0.5], guideway_deflection=[1e-3 * k])
         pub.publish(m)
-    time.sleep(2.0)
+    # stay until the subscriber has every sample (reliable: acknowledged), then leave
+    if not pub.wait_for_all_acked(Duration(seconds=30.0)):
+        sys.exit("the subscriber did not acknowledge the 50 samples within 30 s")
     node.destroy_node(); rclpy.shutdown()
 """)
 
@@ -44,6 +47,8 @@ SUBSCRIBER = textwrap.dedent("""
     while len(got) < 50 and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.05)
     print(json.dumps(got))
+    if len(got) < 50:
+        sys.exit(f"received {len(got)} of the 50 samples within 30 s")
     node.destroy_node(); rclpy.shutdown()
 """)
 

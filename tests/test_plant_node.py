@@ -5,13 +5,14 @@
   passive_transfer_functions, python-control step_response) at the sample times;
 - malformed commands are rejected, counted and reported, the run goes on;
 - a controller that stops answering is declared dead, its actuator falls back to
-  passive, and the run completes in bounded time;
+  passive, and the plant stops waiting for it (its statuses and events, and its record of
+  each cycle, say at which steps it waited out command_timeout; no test bounds how long a
+  run takes);
 - bad parameters stop the node with exit code 2 and a message naming the parameter.
 """
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import control
@@ -40,9 +41,11 @@ def plant_params(tmp_path: Path, **extra) -> dict:
     return params
 
 
-def run_plant(params: dict, answer=zero_answer, timeout: float = 30.0, on_sensors=None):
-    """Run one plant to the end against FakeControllers; returns (probe, summary, wall [s]).
+def run_plant(params: dict, answer=zero_answer, timeout: float = 60.0, on_sensors=None):
+    """Run one plant to the end against FakeControllers; returns (probe, summary).
 
+    Waits for the plant's result and then for every state and status row and the
+    run_finished event; ``timeout`` [s] only guards each wait against a hang.
     ``on_sensors(probe, msg)``, if given, runs before each answer (e.g. to leave the graph).
     """
     with RosSession(params) as s:
@@ -54,18 +57,20 @@ def run_plant(params: dict, answer=zero_answer, timeout: float = 30.0, on_sensor
         probe.listen(topics.EVENTS, RunEvent)
         s.add(probe)
         s.add(plant)
-        t0 = time.monotonic()
         assert s.spin_until(plant.done.done, timeout=timeout), \
-            f"plant not finished after {timeout} s: step {plant.plant.step_index}/{plant.n_steps}"
-        wall = time.monotonic() - t0
+            f"waited {timeout} s for the plant's result: step {plant.plant.step_index}/{plant.n_steps}"
         assert plant.done.result() == 0
         n = plant.n_steps
         # the last state / status / run_finished event are on their way
-        s.spin_until(lambda: len(probe.received[topics.STATE]) >= n
-                     and len(probe.received[topics.LOOP_STATUS]) >= n
-                     and any(e.code == "run_finished" for e in probe.received[topics.EVENTS]), timeout=10.0)
+        assert s.spin_until(lambda: len(probe.received[topics.STATE]) >= n
+                            and len(probe.received[topics.LOOP_STATUS]) >= n
+                            and any(e.code == "run_finished" for e in probe.received[topics.EVENTS]),
+                            timeout=timeout), \
+            (f"waited {timeout} s for {n} state and status rows and run_finished: got "
+             f"{len(probe.received[topics.STATE])} / {len(probe.received[topics.LOOP_STATUS])} rows, events "
+             f"{[e.code for e in probe.received[topics.EVENTS]]}")
     summary = json.loads(Path(params["summary_path"]).read_text(encoding="utf-8"))
-    return probe, summary, wall
+    return probe, summary
 
 
 def by_step(messages) -> dict[int, object]:
@@ -74,7 +79,7 @@ def by_step(messages) -> dict[int, object]:
 
 def test_zero_force_step_matches_passive_model(ros_domain: int, tmp_path: Path) -> None:
     period, start, amp, duration, g0 = 1.0e-3, 0.1, 1.0e-3, 0.5, 0.010
-    probe, summary, _ = run_plant(plant_params(
+    probe, summary = run_plant(plant_params(
         tmp_path, duration=duration, control_period=period, substeps=10, nominal_air_gap=g0, batch_steps=7,
         **{"scenario.kind": "step", "scenario.amplitude": amp, "scenario.start_time": start,
            "sensors.accelerometer": "mean"}))
@@ -155,7 +160,7 @@ def test_malformed_commands_are_rejected_counted_and_the_run_goes_on(ros_domain:
         return zero_answer(msg)
 
     n = 80
-    probe, summary, wall = run_plant(plant_params(tmp_path, duration=n * 1e-3, command_timeout=0.2), answer)
+    probe, summary = run_plant(plant_params(tmp_path, duration=n * 1e-3, command_timeout=0.2), answer)
 
     assert summary["steps"] == n and summary["exit_code"] == 0          # it kept running
     prim, sec = summary["commands"]["primary"], summary["commands"]["secondary"]
@@ -176,8 +181,9 @@ def test_malformed_commands_are_rejected_counted_and_the_run_goes_on(ros_domain:
     assert status[40].primary_status == REJECTED and status[40].secondary_status == OK
     assert all(status[j].primary_status == OK for j in range(n) if j != 40)
     assert all(status[j].secondary_status == OK for j in range(n))
-    assert 0.2 <= summary["wall_time"] < 5.0       # one command_timeout (step 40), not more
-    assert wall < 20.0
+    # one command_timeout, at step 40 (its Inf is no answer: the plant waited it out), not more:
+    # the only late command is step 40's (above), and the plant's own record of that cycle
+    assert status[40].step_wall_time > 0.2, status[40].step_wall_time
 
 
 def test_silent_controller_falls_back_to_passive_and_the_run_completes(ros_domain: int, tmp_path: Path) -> None:
@@ -190,14 +196,15 @@ def test_silent_controller_falls_back_to_passive_and_the_run_completes(ros_domai
             out.insert(0, (topics.PRIMARY_COMMAND, k, [active]))
         return out
 
-    probe, summary, wall = run_plant(plant_params(
+    probe, summary = run_plant(plant_params(
         tmp_path, duration=n * 1e-3, command_timeout=timeout, dead_after=dead_after), answer)
 
     assert summary["steps"] == n and summary["exit_code"] == 0
-    # it waited command_timeout for each of the dead_after missed steps, then no more
-    assert dead_after * timeout <= summary["wall_time"] < dead_after * timeout + 5.0, summary["wall_time"]
-    assert wall < 20.0
     status = by_step(probe.received[topics.LOOP_STATUS])
+    # it waited command_timeout for each of the dead_after missed steps (the plant's record of
+    # those cycles), then no more: late, late, dead, and fallback without waiting from there (below)
+    waited = [status[j].step_wall_time for j in range(quiet_from, quiet_from + dead_after)]
+    assert all(w > timeout for w in waited), waited
     assert sorted(status) == list(range(n))
     prim = [status[j].primary_status for j in range(n)]
     dead_at = quiet_from + dead_after - 1
@@ -226,17 +233,20 @@ def test_silent_controller_falls_back_to_passive_and_the_run_completes(ros_domai
 def test_controller_that_leaves_the_graph_is_declared_lost_without_waiting(ros_domain: int,
                                                                           tmp_path: Path) -> None:
     """A controller process that dies takes its publisher with it: the plant notices on the
-    graph (no command_timeout wait), falls back to passive and finishes the run."""
-    leave_at, n, timeout = 30, 100, 2.0
+    graph (no command_timeout wait), falls back to passive and finishes the run. The timeout
+    is long so that only the graph can have told it, however slow the machine."""
+    leave_at, n, timeout = 30, 100, 20.0
 
     def on_sensors(probe, msg):
         if int(msg.step) == leave_at:
             probe.leave(topics.PRIMARY_COMMAND)
 
-    probe, summary, _ = run_plant(plant_params(tmp_path, duration=n * 1e-3, command_timeout=timeout),
-                                  on_sensors=on_sensors)
+    probe, summary = run_plant(plant_params(tmp_path, duration=n * 1e-3, command_timeout=timeout),
+                               on_sensors=on_sensors)
     assert summary["steps"] == n and summary["exit_code"] == 0
-    assert summary["wall_time"] < 0.9 * timeout, summary["wall_time"]      # never waited a timeout
+    # it never waited out a command_timeout: no command was late, nobody was declared dead by timeouts
+    codes = [e.code for e in probe.received[topics.EVENTS]]
+    assert "command_late" not in codes and "fallback_passive" not in codes, codes
     lost = [e for e in probe.received[topics.EVENTS] if e.code == "controller_lost"]
     assert len(lost) == 1 and lost[0].level == RunEvent.ERROR and "primary" in lost[0].detail
     assert leave_at <= lost[0].step <= leave_at + 1

@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import json
 import signal
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 from mcap.reader import make_reader
+from rclpy.duration import Duration
 from rosbags.rosbag2 import Reader
 
 from maglev_msgs.msg import PlantStateBatch, RunEvent, SuspensionSensors
@@ -72,8 +72,9 @@ def start_probe(s: RosSession, n_recorders: int = 1, timeout: float = 40.0) -> P
     return probe
 
 
-def wait_readable(s: RosSession, bag: Path, counts: dict[str, int], timeout: float = 15.0):
-    """Spin until read_bag(bag) sees at least ``counts`` (data on disk, i.e. flushed)."""
+def wait_readable(s: RosSession, bag: Path, counts: dict[str, int], timeout: float = 60.0):
+    """Spin until read_bag(bag) sees at least ``counts`` (data on disk, i.e. flushed);
+    ``timeout`` [s] only guards against a hang."""
     seen: dict[str, int] = {}
 
     def ok() -> bool:
@@ -85,10 +86,15 @@ def wait_readable(s: RosSession, bag: Path, counts: dict[str, int], timeout: flo
         seen = {t: len(b.topics[t]) if t in b.topics else 0 for t in counts}
         return all(seen[t] >= n for t, n in counts.items())
 
-    deadline = time.monotonic() + timeout
-    while not ok():
-        assert time.monotonic() < deadline, f"bag on disk has {seen}, expected at least {counts}"
-        s.spin_for(0.2)
+    assert s.spin_until(ok, timeout=timeout, slice_s=0.2), \
+        f"waited {timeout} s for the bag on disk to hold at least {counts}: it has {seen}"
+
+
+def wait_acked(probe: Probe, topic: str, timeout: float = 60.0) -> None:
+    """Wait until every subscriber (the recorder) has acknowledged every message published
+    on ``topic`` (reliable QoS): it has them, whatever it did with them since."""
+    assert probe.pubs[topic].wait_for_all_acked(Duration(seconds=timeout)), \
+        f"waited {timeout} s for the recorder to acknowledge every message on {topic}"
 
 
 def check_sensor_fields(topic_data, ks) -> None:
@@ -187,13 +193,12 @@ def test_sigkill_keeps_what_was_flushed_readable(ros_domain: int, tmp_path: Path
         for k in range(n_a):
             probe.pubs[topics.SENSORS].publish(sensor_msg(k))
         probe.pubs[topics.EVENTS].publish(event_msg(1, "run_started", "batch A"))
-        # the stream pauses for longer than flush_period: batch A must reach the disk without
-        # another message coming to trigger the flush
-        s.spin_for(2 * flush_period)
-        wait_readable(s, bag, {topics.SENSORS: n_a, topics.EVENTS: 1}, timeout=5.0)
+        # the stream pauses: batch A must reach the disk without another message coming to
+        # trigger the flush (nothing is published while waiting)
+        wait_readable(s, bag, {topics.SENSORS: n_a, topics.EVENTS: 1})
         for k in range(n_a, n_a + n_b):            # batch B: probably still in memory when killed
             probe.pubs[topics.SENSORS].publish(sensor_msg(k))
-        s.spin_for(0.05)
+        wait_acked(probe, topics.SENSORS)          # the recorder has batch B
         rec.send_signal(signal.SIGKILL)
         assert rec.wait(timeout=10) == -signal.SIGKILL
 
@@ -229,17 +234,17 @@ def test_closes_and_exits_after_run_finished_with_the_published_counts(ros_domai
         for k in range(n_state):
             probe.pubs[topics.STATE_BATCH].publish(state_batch([2 * k, 2 * k + 1]))
         probe.pubs[topics.EVENTS].publish(finished)
-        t_finished = time.monotonic()
         # the hasty recorder gives up on the missing sensors and exits 5
-        assert s.spin_until(lambda: rec_h.poll() is not None, timeout=15.0), "hasty recorder still running"
+        assert s.spin_until(lambda: rec_h.poll() is not None, timeout=60.0), \
+            "waited 60 s for the hasty recorder (drain_timeout 0.5 s) to exit"
         assert rec_h.poll() == 5, rec_h.stderr()
         assert "missing" in rec_h.stderr()
         assert rec_p.poll() is None, rec_p.stderr()      # the patient one is still waiting
         for k in range(n_early, n_early + n_late):
             probe.pubs[topics.SENSORS].publish(sensor_msg(k))
-        assert s.spin_until(lambda: rec_p.poll() is not None, timeout=15.0), "patient recorder still running"
-        assert rec_p.poll() == 0, rec_p.stderr()
-        assert time.monotonic() - t_finished < 12.0
+        assert s.spin_until(lambda: rec_p.poll() is not None, timeout=60.0), \
+            "waited 60 s for the patient recorder to exit after the late sensors"
+        assert rec_p.poll() == 0, rec_p.stderr()         # 0: it drained them all (5: its drain_timeout ran out)
 
     for path, n_sensors in ((patient, n_early + n_late), (hasty, n_early)):
         meta = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))

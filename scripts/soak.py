@@ -20,8 +20,8 @@ killed and restarted in some runs). After each run it checks:
     during the run; its growth over the second half of each process's life (after start-up).
 Prints a line per run, below a progress bar of the soak's wall time (tqdm; when stderr is not
 a terminal, the bar's final state as a single line at the end), and writes soak.json (every
-run, the totals) and soak.png (RSS of the nodes over the soak, faults per run) into --out. Exit code 1 if anything was lost or
-left behind. Discovery stays on localhost; every run has its own ROS_DOMAIN_ID.
+run, the totals) and soak.png (RSS of the nodes over the soak, faults per run) into --out.
+Exit code 1 if anything was lost or left behind. Discovery stays on localhost; every run has its own ROS_DOMAIN_ID.
 """
 from __future__ import annotations
 
@@ -214,6 +214,24 @@ def check_run(result, cfg, marker: str, shm_held: set[str], shm_before: set[str]
     return problems
 
 
+def soak_figure(runs: list[dict], png: Path) -> None:
+    """The largest node RSS per run (top) and the faults injected per run, red where a problem
+    was found (bottom)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6))
+    a1.plot([r["run"] for r in runs], [(r["rss_max_kb"] or 0) / 1024 for r in runs], "o-", ms=3)
+    a1.set_ylabel("largest node RSS [MiB]")
+    a2.bar([r["run"] for r in runs], [len(r["faults"]) for r in runs],
+           color=["C3" if r["problems"] else "C0" for r in runs])
+    a2.set_ylabel("faults injected")
+    a2.set_xlabel("run (red: a problem was found)")
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
@@ -286,19 +304,7 @@ def main(argv: list[str] | None = None) -> int:
               "minutes": args.minutes}
     (args.out / "soak.json").write_text(json.dumps({"totals": totals, "runs": runs}, indent=1), encoding="utf-8")
     try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6))
-        a1.plot([r["run"] for r in runs], [(r["rss_max_kb"] or 0) / 1024 for r in runs], "o-", ms=3)
-        a1.set_ylabel("largest node RSS [MiB]")
-        a2.bar([r["run"] for r in runs], [len(r["faults"]) for r in runs],
-               color=["C3" if r["problems"] else "C0" for r in runs])
-        a2.set_ylabel("faults injected")
-        a2.set_xlabel("run (red: a problem was found)")
-        fig.tight_layout()
-        fig.savefig(args.out / "soak.png", dpi=100)
-        plt.close(fig)
+        soak_figure(runs, args.out / "soak.png")
     except Exception as err:  # noqa: BLE001 - the figure is an aid
         print(f"[soak] figure not written: {err!r}", file=sys.stderr)
     print(json.dumps(totals, indent=1))

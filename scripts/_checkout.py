@@ -16,7 +16,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("maglev_sim", "maglev_control", "maglev_analysis", "maglev_bringup", "maglev_numeric")
+#: the workspace's Python packages (every ros2_ws/src package with a setup.py)
+PACKAGES = tuple(sorted(p.parent.name for p in (ROOT / "ros2_ws" / "src").glob("*/setup.py")))
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")

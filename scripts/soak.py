@@ -18,13 +18,15 @@ killed and restarted in some runs). After each run it checks:
     processes created and had open that still exist and that no live process holds);
   - the nodes' memory: the resident set size of every node process, sampled every 0.5 s
     during the run; its growth over the second half of each process's life (after start-up).
-Prints a line per run and writes soak.json (every run, the totals) and soak.png (RSS of
-the nodes over the soak, faults per run) into --out. Exit code 1 if anything was lost or
-left behind. Discovery stays on localhost; every run has its own ROS_DOMAIN_ID.
+Prints a line per run, below a progress bar of the soak's wall time (tqdm; when stderr is not
+a terminal, the bar's final state as a single line at the end), and writes soak.json (every
+run, the totals) and soak.png (RSS of the nodes over the soak, faults per run) into --out.
+Exit code 1 if anything was lost or left behind. Discovery stays on localhost; every run has its own ROS_DOMAIN_ID.
 """
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import os
 import random
@@ -38,6 +40,8 @@ if str(Path(__file__).resolve().parent) not in sys.path:   # a test loading this
 import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: scripts/_checkout.py)
 
 ROOT = _checkout.ROOT
+
+from tqdm import tqdm  # noqa: E402
 
 SENSOR_FAULTS = [
     lambda r: {"kind": "sensor_bias", "channel": "air_gap", "value": r.uniform(-2e-4, 2e-4)},
@@ -153,9 +157,34 @@ class RssSampler(threading.Thread):
         return {pid: v[-1] - v[len(v) // 2] for pid, v in by_pid.items() if len(v) >= 6}
 
 
+class SoakProgress:
+    """The soak's progress over its wall time: a live tqdm bar on a terminal; otherwise the
+    bar's final state as a single line at the end. The per-run lines are written above it."""
+
+    def __init__(self, seconds: float) -> None:
+        self.tty = sys.stderr.isatty()
+        self.t0 = time.monotonic()
+        self.bar = tqdm(total=max(1, round(seconds)), desc="[soak]", unit="s", dynamic_ncols=True,
+                        file=sys.stderr if self.tty else io.StringIO(),
+                        bar_format="{desc} {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} s of wall time "
+                                   "[{elapsed}<{remaining}]{postfix}")
+
+    def run_done(self, line: str, runs: int, with_problems: int) -> None:
+        """One run's line, and the bar moved on to the wall time spent so far."""
+        tqdm.write(line, file=sys.stderr)
+        self.bar.set_postfix_str(f"{runs} run(s), {with_problems} with problems", refresh=False)
+        self.bar.update(min(self.bar.total, round(time.monotonic() - self.t0)) - self.bar.n)
+
+    def close(self) -> None:
+        if not self.tty:
+            print(str(self.bar), file=sys.stderr, flush=True)
+        self.bar.close()
+
+
 def check_run(result, cfg, marker: str, shm_held: set[str], shm_before: set[str]) -> list[str]:
     """What was lost or left behind by one run ([] = nothing)."""
     from maglev_analysis import read_bag
+    from maglev_sim.topics import LOOP_STATUS, STATE
 
     problems = []
     s = result.summary
@@ -165,7 +194,7 @@ def check_run(result, cfg, marker: str, shm_held: set[str], shm_before: set[str]
         if c["accepted"] + c["fallback_steps"] != steps:
             problems.append(f"{name}: accepted {c['accepted']} + fallback {c['fallback_steps']} != {steps} steps")
     bag = read_bag(result.bag_path)
-    for topic in ("/maglev/state", "/maglev/loop_status"):
+    for topic in (STATE, LOOP_STATUS):
         got = len(bag.topic(topic)) if bag.topic(topic) is not None else 0
         if got != steps:
             problems.append(f"{topic}: {got} row(s) in the bag (batches read back per step) for {steps} steps")
@@ -183,6 +212,24 @@ def check_run(result, cfg, marker: str, shm_held: set[str], shm_before: set[str]
     if left:
         problems.append(f"shared-memory files of the run's processes left in /dev/shm: {left[:5]}")
     return problems
+
+
+def soak_figure(runs: list[dict], png: Path) -> None:
+    """The largest node RSS per run (top) and the faults injected per run, red where a problem
+    was found (bottom)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6))
+    a1.plot([r["run"] for r in runs], [(r["rss_max_kb"] or 0) / 1024 for r in runs], "o-", ms=3)
+    a1.set_ylabel("largest node RSS [MiB]")
+    a2.bar([r["run"] for r in runs], [len(r["faults"]) for r in runs],
+           color=["C3" if r["problems"] else "C0" for r in runs])
+    a2.set_ylabel("faults injected")
+    a2.set_xlabel("run (red: a problem was found)")
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -206,6 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     runs_dir = args.out / f"runs-{time.strftime('%Y%m%d-%H%M%S')}"   # never into an earlier soak's runs
     deadline = time.monotonic() + 60.0 * args.minutes
+    progress = SoakProgress(60.0 * args.minutes)
     runs: list[dict] = []
     k = 0
     period = 1e-3
@@ -240,13 +288,14 @@ def main(argv: list[str] | None = None) -> int:
         entry["rss_samples"] = [(round(t, 2), pid, r) for t, pid, r in sampler.samples]
         runs.append(entry)
         growth = max(entry["rss_growth_kb"].values(), default=0)
-        print(f"[soak] run {k}: {scenario}, {len(faults)} fault(s) ({', '.join(f['kind'] for f in faults)}), "
-              f"{entry['steps']} steps in {entry['wall_s']:.1f} s, RSS max {entry['rss_max_kb']} kB, growth "
-              f"{growth:+d} kB: {'OK' if not entry['problems'] else 'PROBLEMS: ' + '; '.join(entry['problems'])}",
-              file=sys.stderr, flush=True)
+        line = (f"[soak] run {k}: {scenario}, {len(faults)} fault(s) ({', '.join(f['kind'] for f in faults)}), "
+                f"{entry['steps']} steps in {entry['wall_s']:.1f} s, RSS max {entry['rss_max_kb']} kB, growth "
+                f"{growth:+d} kB: {'OK' if not entry['problems'] else 'PROBLEMS: ' + '; '.join(entry['problems'])}")
+        progress.run_done(line, k, sum(1 for r in runs if r["problems"]))
         import shutil
         if not entry["problems"]:
             shutil.rmtree(run_dir, ignore_errors=True)   # keep only the runs that show a problem
+    progress.close()
     totals = {"runs": len(runs), "faults_injected": sum(len(r["faults"]) for r in runs),
               "steps": sum(r["steps"] for r in runs),
               "runs_with_problems": sum(1 for r in runs if r["problems"]),
@@ -255,19 +304,7 @@ def main(argv: list[str] | None = None) -> int:
               "minutes": args.minutes}
     (args.out / "soak.json").write_text(json.dumps({"totals": totals, "runs": runs}, indent=1), encoding="utf-8")
     try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6))
-        a1.plot([r["run"] for r in runs], [(r["rss_max_kb"] or 0) / 1024 for r in runs], "o-", ms=3)
-        a1.set_ylabel("largest node RSS [MiB]")
-        a2.bar([r["run"] for r in runs], [len(r["faults"]) for r in runs],
-               color=["C3" if r["problems"] else "C0" for r in runs])
-        a2.set_ylabel("faults injected")
-        a2.set_xlabel("run (red: a problem was found)")
-        fig.tight_layout()
-        fig.savefig(args.out / "soak.png", dpi=100)
-        plt.close(fig)
+        soak_figure(runs, args.out / "soak.png")
     except Exception as err:  # noqa: BLE001 - the figure is an aid
         print(f"[soak] figure not written: {err!r}", file=sys.stderr)
     print(json.dumps(totals, indent=1))

@@ -3,7 +3,7 @@
 Every input a user (or a misbehaving node) can hand the simulator, and what it gets: a
 clear error naming the input and what was expected, exit code 2 for bad input, and
 nothing already recorded lost. The run-parameter rows are generated from RunConfig's own
-declarations (``maglev_bringup.graph_config.run_param`` metadata), so a new parameter is
+declarations (``maglev_sim.run_params.Param``, the fields' metadata), so a new parameter is
 in the catalogue (and tested) the moment it is declared; ``python tests/test_bad_input.py``
 prints those rows for the doc.
 
@@ -529,7 +529,7 @@ def test_a_conflicting_duplicate_command_does_not_replace_the_first() -> None:
     assert ch.offer(5, [1.0], 5, 0.0) is None
     ch.offer(5, [9.0], 5, 0.0)
     force, *_ = ch.take(5)
-    assert force.tolist() == [1.0] and ch.counters.duplicates == 1
+    assert list(force) == [1.0] and ch.counters.duplicates == 1
 
 
 # ------------------------------------------------------------------ bag files

@@ -36,7 +36,7 @@ from maglev_sim.ros_common import declare, message_class, qos_for, run_node
 from .foxglove_bridge import (DEFAULT_BACKLOG, DEFAULT_HOST, DEFAULT_PORT, STEPPED_TOPICS, BridgeError,
                               FoxgloveServer, StepRows, message_step, project_schemas)
 
-NODE_NAME = "maglev_foxglove_bridge"
+NODE_NAME = topics.NODE_NAMES["foxglove"]
 READER_DEPTH = 1000
 
 

@@ -21,7 +21,8 @@ from typing import IO, Any
 from maglev_sim.parameters import ParameterError
 from maglev_sim.exit_codes import LOOP_STOPS, STOP_EVENTS, meaning
 
-from .graph_config import NODE_NAMES, RunConfig, node_parameters, write_parameter_file
+from .graph_config import RunConfig, node_parameters, write_parameter_file, write_run_config
+from maglev_sim.topics import NODE_NAMES
 from .realtime_priority import fifo_prefix
 
 
@@ -186,7 +187,7 @@ def run_graph(cfg: RunConfig, run_dir: Path, single_process: bool = False, domai
                              expect_recorder=cfg.record, foxglove_stats_path=str(foxglove_stats) if cfg.foxglove else "",
                              requests_path=str(run_dir / "restart_requests.jsonl"))
     params_path = write_parameter_file(run_dir / "params.yaml", params)
-    (run_dir / "run_config.json").write_text(json.dumps(cfg.as_dict(), indent=2), encoding="utf-8")
+    write_run_config(run_dir / "run_config.json", cfg)
     env = graph_env(domain_id)
     echo = (lambda line: False) if quiet else _echo_progress
     ros_args = ["--ros-args", "--params-file", str(params_path)]

@@ -32,7 +32,6 @@ class ControllerNode(Node):
     def __init__(self, name: str, spec: list[tuple[str, Any, str]], **node_kwargs: Any) -> None:
         super().__init__(name, **node_kwargs)
         self.p = declare(self, spec + [
-            ("executor", "events", "events | single"),
             ("command_topic", self.command_topic, "where the commands go"),
             ("required_command_subscribers", 1, "announce 'node_ready' once this many readers matched "
                                                 "the command publisher (plant, recorder)"),

@@ -13,9 +13,9 @@ from __future__ import annotations
 from typing import Any
 
 
-from maglev_sim.constants import NOMINAL_AIR_GAP
-from maglev_sim.parameters import PrimaryControlParameters, SecondaryControlParameters, load_study_parameters
+from maglev_sim.parameters import PrimaryControlParameters, SecondaryControlParameters
 
+from .law_params import primary_node_defaults, secondary_node_defaults
 from .controllers import (PrimaryController, PrimaryControllerConfig, ScalarPrimaryController,
                           ScalarSecondaryController, SecondaryController, SecondaryControllerConfig)
 
@@ -23,31 +23,18 @@ ParamSpec = list[tuple[str, Any, str]]
 
 
 def primary_parameter_spec() -> ParamSpec:
-    law = load_study_parameters().primary_control
-    return [
-        ("gain", law.gain, "K [N/m] per magnet of F = -K (s + a)/(s + b) y_p (0 = passive)"),
-        ("zero", law.zero, "a [1/s]"),
-        ("pole", law.pole, "b [1/s]"),
-        ("control_period", 1.0e-3, "T [s], the period the law is discretised at"),
-        ("nominal_air_gap", NOMINAL_AIR_GAP, "air gap at equilibrium [m]"),
-        ("estimator", "gap_guideway", "gap_guideway | complementary"),
+    """(name, default, description) of the primary controller's parameters: the default run's
+    (maglev_control.law_params.primary_node_defaults) and its own."""
+    return primary_node_defaults() + [
         ("estimator_crossover_hz", 5.0, "complementary estimator crossover [Hz]"),
-        ("discretisation", "tustin", "tustin | zoh | matched"),
-        ("n_magnets", 1, "number of magnets M*N (array length)"),
     ]
 
 
 def secondary_parameter_spec() -> ParamSpec:
-    law = load_study_parameters().secondary_control
-    return [
-        ("skyhook_damping", law.skyhook_damping, "c_sky [N s/m] per car of F = -c_sky v_s (0 = passive)"),
-        ("control_period", 1.0e-3, "T [s]"),
-        ("nominal_air_gap", NOMINAL_AIR_GAP, "air gap at equilibrium [m]"),
-        ("semi_active", False, "clip the force to what a passive (ER) damper can produce"),
+    """(name, default, description) of the secondary controller's parameters: the default run's
+    (maglev_control.law_params.secondary_node_defaults) and its own."""
+    return secondary_node_defaults() + [
         ("velocity_washout_hz", 0.0, "high-pass of the integrated body accelerometer [Hz] (0 = none)"),
-        ("integrator", "rectangular", "rectangular (mean accelerometer) | trapezoidal (instantaneous)"),
-        ("n_cars", 1, "number of cars M (array length of the body accelerometers)"),
-        ("n_magnets", 1, "number of magnets M*N (array length of gap channels and of the commands)"),
     ]
 
 

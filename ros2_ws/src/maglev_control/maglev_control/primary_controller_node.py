@@ -17,7 +17,7 @@ class PrimaryControllerNode(ControllerNode):
     command_topic = topics.PRIMARY_COMMAND
 
     def __init__(self, **node_kwargs) -> None:
-        super().__init__("maglev_primary_controller", primary_parameter_spec(), **node_kwargs)
+        super().__init__(topics.NODE_NAMES["primary"], primary_parameter_spec(), **node_kwargs)
         self.get_logger().info(f"primary lag-lead: K={self.p['gain']:.3g} N/m per magnet, a={self.p['zero']}, "
                                f"b={self.p['pole']}, T={self.p['control_period']} s, {self.p['estimator']}, "
                                f"{self.p['n_magnets']} magnet(s)")

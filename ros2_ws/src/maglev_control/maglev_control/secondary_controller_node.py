@@ -18,7 +18,7 @@ class SecondaryControllerNode(ControllerNode):
     command_topic = topics.SECONDARY_COMMAND
 
     def __init__(self, **node_kwargs) -> None:
-        super().__init__("maglev_secondary_controller", secondary_parameter_spec(), **node_kwargs)
+        super().__init__(topics.NODE_NAMES["secondary"], secondary_parameter_spec(), **node_kwargs)
         self.get_logger().info(f"secondary skyhook: c_sky={self.p['skyhook_damping']:.3g} N s/m per car, "
                                f"semi_active={self.p['semi_active']}, T={self.p['control_period']} s, "
                                f"{self.p['n_cars']} car(s), {self.p['n_magnets']} link(s)")

@@ -14,7 +14,6 @@ writes a whole run directory (``bag/``, ``params.yaml``, ``summary.json``) like
 from __future__ import annotations
 
 import gc
-import json
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -23,13 +22,15 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 
-from maglev_bringup.graph_config import NODE_NAMES, RunConfig, node_parameters, write_parameter_file
+from maglev_bringup.graph_config import RunConfig, node_parameters, write_parameter_file, write_run_config
 from maglev_control.controller_setup import make_primary, make_secondary
 from maglev_sim import topics
+from maglev_sim.topics import NODE_NAMES
 from maglev_sim.loop import write_summary
 from maglev_sim.loop_messages import LoopMessages
 from maglev_sim.pacing import Lockstep
-from maglev_sim.plant_setup import build_loop, build_output, flatten, make_setup, parameter_spec
+from maglev_sim.plant_setup import build_loop, build_output, make_setup, parameter_spec
+from maglev_sim.run_params import flatten
 from maglev_sim.recording import RecordingError, SafeBagWriter
 from maglev_sim.runner import LoopRunner
 
@@ -147,7 +148,7 @@ def simulate_run(cfg: RunConfig, run_dir: Path, progress: Callable[[int, int], N
     params = node_parameters(cfg, bag_path=str(bag) if bag else "", summary_path=str(summary_path),
                              expect_recorder=False)
     write_parameter_file(run_dir / "params.yaml", params)
-    (run_dir / "run_config.json").write_text(json.dumps(cfg.as_dict(), indent=2), encoding="utf-8")
+    write_run_config(run_dir / "run_config.json", cfg)
     result = simulate(cfg, bag=bag, progress=progress, parameters=params)
     write_summary(summary_path, result.summary)
     return result

@@ -44,14 +44,13 @@ the fault) on /maglev/events and in summary.json.
 """
 from __future__ import annotations
 
-import difflib
 import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .parameters import ParameterError
+from .parameters import ParameterError, did_you_mean
 from .sensors import CHANNELS
 
 
@@ -113,8 +112,7 @@ class Fault:
 
 
 def _nearest(value: str, options: Sequence[str]) -> str:
-    hint = difflib.get_close_matches(value, list(options), n=1)
-    return f" (did you mean {hint[0]!r}?)" if hint else ""
+    return did_you_mean(value, options)
 
 
 def parse_faults(raw: Any, control_period: float, n_steps: int, n_magnets: int, n_cars: int,

@@ -7,13 +7,14 @@ value stops a node or a script at start-up instead of producing NaN later.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import functools
 import math
 from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any, Iterable, Mapping
 
 import yaml
 
@@ -22,6 +23,13 @@ STUDY_FILE = "tr06_study.yaml"
 
 class ParameterError(ValueError):
     """A parameter is missing, of the wrong type, or outside its physical range."""
+
+
+def did_you_mean(value: str, candidates: Iterable[str]) -> str:
+    """`` (did you mean 'x'?)`` with the candidate nearest to a misspelt ``value``, or ''
+    (every "unknown key / not a choice" message of the project ends with it)."""
+    hint = difflib.get_close_matches(str(value), [str(c) for c in candidates], n=1)
+    return f" (did you mean {hint[0]!r}?)" if hint else ""
 
 
 def _check_positive(owner: str, name: str, value: Any) -> float:

@@ -38,8 +38,7 @@ from .ros_common import declare, message_class, qos_for, run_node
 from .runner import LoopRunner
 
 #: the nodes whose RunEvents the runner acts on, and which of its names each is
-NODE_ROLES = {"maglev_primary_controller": "primary", "maglev_secondary_controller": "secondary",
-              "maglev_recorder": "recorder"}
+NODE_ROLES = {topics.NODE_NAMES[role]: role for role in ("primary", "secondary", "recorder")}
 
 
 def parameter_spec() -> list[tuple[str, Any, str]]:
@@ -54,7 +53,6 @@ def parameter_spec() -> list[tuple[str, Any, str]]:
         ("summary_path", "", "write the run summary JSON here at the end ('' = don't)"),
         ("requests_path", "", "append the process restarts a restart fault needs here, one JSON line each "
                               "({step, action: kill | start, node}); the orchestrator acts on them ('' = none)"),
-        ("executor", "events", "events | single"),
     ]
 
 
@@ -64,7 +62,7 @@ class PlantNode(Node):
     synchronous = False
 
     def __init__(self) -> None:
-        super().__init__("maglev_plant")
+        super().__init__(topics.NODE_NAMES["plant"])
         p = declare(self, parameter_spec())
         if not (math.isfinite(p["startup_timeout"]) and p["startup_timeout"] > 0):
             raise ParameterError(f"parameter 'startup_timeout' = {p['startup_timeout']!r}: expected a finite value > 0")
@@ -100,7 +98,7 @@ class PlantNode(Node):
         self._watchdog = None
         c = self.setup.consist
         self.get_logger().info(
-            f"plant ready: design={p['design']} mode={p['mode']} scenario={self.setup.scenario.kind} "
+            f"plant ready: design={self.setup.design or '-'} mode={p['mode']} scenario={self.setup.scenario.kind} "
             f"consist={c.n_cars}x{c.magnets_per_car} T={p['control_period']} s x {n} steps, "
             f"substeps={p['substeps']}")
 

@@ -17,100 +17,39 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from .actuators import PrimaryActuatorConfig, SecondaryActuatorConfig
-from .consist import Consist, default_magnet_positions
-from .constants import MIN_AIR_GAP, NOMINAL_AIR_GAP
-from .guideway import BeamParameters, load_beam_parameters
+from .consist import Consist
+from .guideway import BeamParameters
 from .guideway_coupling import FlexibleGuideway, GuidewayConfig
 from .guideway_inputs import GuidewayInput, ScenarioConfig
 from .faults import Fault, parse_faults
 from .loop import TOUCHDOWN_MODES, ControlLoop, Event, LoopSettings
 from .pacing import MODES
-from .parameters import ParameterError, RoughnessParameters, VehicleParameters, load_study_parameters
+from .parameters import ParameterError, RoughnessParameters, VehicleParameters
 from . import plant_scalar
 from .plant import Plant
 from .plant_scalar import ScalarPlant
 from .sensors import SensorConfig, SensorModel
 from .loop_messages import LoopMessages
 from .loop_output import LoopOutput, Send
-from .step_batch import DEFAULT_BATCH_STEPS, StepBatcher, check_batch_steps
+from .step_batch import StepBatcher, check_batch_steps
+from .run_params import plant_node_defaults
 from .topics import RUN_CONFIG_FORMAT
 
 ParamSpec = list[tuple[str, Any, str]]
 
 
 def parameter_spec() -> ParamSpec:
-    """(name, default, description) of the plant's physics and loop settings."""
-    study = load_study_parameters()
-    v, r = study.vehicle, study.roughness
-    pa, sa, sc, sn, cs = (PrimaryActuatorConfig(), SecondaryActuatorConfig(), ScenarioConfig(), SensorConfig(),
-                          Consist())
-    spec: ParamSpec = [
-        ("design", "tr06_passive", "name of the design this run uses (recorded only)"),
-        ("mode", "lockstep", "lockstep | realtime"),
-        ("duration", 3.0, "simulated duration [s]"),
-        ("control_period", 1.0e-3, "control period T [s]"),
-        ("substeps", 10, "plant integration steps per control period"),
-        ("nominal_air_gap", NOMINAL_AIR_GAP, "air gap at equilibrium [m]"),
-        ("min_air_gap", MIN_AIR_GAP, "air-gap safety limit [m]: below it an event is recorded"),
-        ("command_timeout", 2.0, "lockstep: wall time to wait for a command before fallback [s]"),
+    """(name, default, description) of the plant's physics and loop settings: the default
+    run's values (maglev_sim.run_params.plant_node_defaults) and the plant's own settings."""
+    return plant_node_defaults() + [
         ("dead_after", 0, "consecutive missed steps after which a controller is declared dead "
                           "(0: 3 in lockstep, 100 = 100 periods in realtime)"),
-        ("faults", "[]", "fault schedule, JSON list of faults (maglev_sim.faults; '[]' = none)"),
-        ("touchdown", "stop", "air gap < 0: stop (exit 6) | continue (no contact model; reported)"),
-        ("clock_every", 10, "publish /clock on every this many steps (for tools; the loop keys on the step index)"),
-        ("batch_steps", DEFAULT_BATCH_STEPS, "steps per /maglev/state_batch and /maglev/loop_status_batch message"),
-        ("run_config", "", "JSON of the orchestrator's run configuration, published on /maglev/run_config"),
-        ("consist.n_cars", cs.n_cars, "cars M"),
-        ("consist.magnets_per_car", cs.magnets_per_car, "magnets per car N"),
-        ("consist.car_length", cs.car_length, "car front to next car front [m]"),
-        ("consist.magnet_positions", list(default_magnet_positions(1, cs.car_length)),
-         "position of each magnet behind its car's front [m], N values"),
-        ("consist.intercar_stiffness", cs.intercar_stiffness, "k_v [N/m]"),
-        ("consist.intercar_damping", cs.intercar_damping, "c_v [N s/m]"),
     ]
-    spec += [(f"vehicle.{k}", float(val), "per magnet / per link (SI)") for k, val in v.as_dict().items()]
-    beam = load_beam_parameters()
-    spec += [
-        ("guideway.kind", "rigid", "rigid | single_span | two_span"),
-        ("guideway.coupling", "coupled", "coupled | uncoupled (the beam carries only the moving weights)"),
-        ("guideway.spans", 1, "spans K of the line (even for two_span); the front magnet reaches "
-                              "x = 0 at scenario.start_time"),
-    ]
-    spec += [(f"guideway.{k}", val, "Bernoulli-Euler span (SI), Table 1") for k, val in beam.as_dict().items()]
-    spec += [
-        ("scenario.kind", sc.kind, "step | sine | bump | roughness | crossing"),
-        ("scenario.amplitude", sc.amplitude, "step height / sine amplitude / bump height [m]"),
-        ("scenario.start_time", 0.1, "input starts at this time [s]"),
-        ("scenario.frequency", sc.frequency, "sine frequency [Hz]"),
-        ("scenario.width", sc.width, "bump duration [s]"),
-        ("scenario.roughness_amplitude", r.amplitude, "roughness A [m] (Eq. 44)"),
-        ("scenario.speed", r.speed, "vehicle speed v [m/s]: roughness spectrum and magnet delays"),
-        ("scenario.seed", sc.seed, "roughness random seed"),
-        ("scenario.f_min", sc.f_min, "roughness band low edge [Hz]"),
-        ("scenario.f_max", sc.f_max, "roughness band high edge [Hz]"),
-        ("scenario.fade_in", sc.fade_in, "roughness raised-cosine fade-in [s]"),
-    ]
-    spec += [(f"primary_actuator.{k}", val, "electro-hydraulic actuator (SI)") for k, val in pa.as_dict().items()]
-    spec += [(f"secondary_actuator.{k}", val, "ER damper (SI)") for k, val in sa.as_dict().items()]
-    spec += [(f"sensors.{k}", val, "sensor model (SI)") for k, val in sn.as_dict().items()]
-    return spec
 
 
 def section(values: dict[str, Any], prefix: str) -> dict[str, Any]:
     """The ``prefix.*`` entries of a flat mapping, without the prefix."""
     return {k[len(prefix) + 1:]: v for k, v in values.items() if k.startswith(prefix + ".")}
-
-
-def flatten(nested: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """{'a': {'b': 1}} -> {'a.b': 1} (the ROS parameter-file nesting, undone)."""
-    out: dict[str, Any] = {}
-    for k, v in nested.items():
-        name = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(flatten(v, name + "."))
-        else:
-            out[name] = v
-    return out
 
 
 @dataclass
@@ -132,11 +71,21 @@ class PlantSetup:
     def mode(self) -> str:
         return self.values["mode"]
 
+    @property
+    def design(self) -> str:
+        """The design's name as the orchestrator's run config names it ('' when none does)."""
+        text = self.values.get("run_config") or ""
+        try:
+            doc = json.loads(text) if text else {}
+        except json.JSONDecodeError:
+            return ""
+        return str(doc.get("design", "")) if isinstance(doc, dict) else ""
+
     def run_config_fields(self) -> dict[str, Any]:
         """The plant's part of the run configuration published on /maglev/run_config."""
         p = self.values
         return {
-            "design": p["design"], "mode": p["mode"], "duration": p["duration"],
+            "design": self.design, "mode": p["mode"], "duration": p["duration"],
             "control_period": p["control_period"], "substeps": p["substeps"],
             "nominal_air_gap": p["nominal_air_gap"], "min_air_gap": p["min_air_gap"],
             "n_magnets": self.consist.n_magnets, "n_cars": self.consist.n_cars,
@@ -246,7 +195,7 @@ def build_loop(setup: PlantSetup, on_event: Callable[[Event], None] | None = Non
     plant = (ScalarPlant if scalar else Plant)(setup.vehicle, guideway, p["control_period"], p["substeps"],
                                                setup.primary, setup.secondary, p["nominal_air_gap"],
                                                consist=setup.consist, beam=beam)
-    settings = LoopSettings(n_steps=setup.n_steps, mode=p["mode"], design=p["design"],
+    settings = LoopSettings(n_steps=setup.n_steps, mode=p["mode"], design=setup.design,
                             min_air_gap=p["min_air_gap"], dead_after=p["dead_after"],
                             accelerometer=setup.sensors.accelerometer, faults=setup.faults,
                             touchdown=p["touchdown"])

@@ -16,7 +16,6 @@ import math
 import struct
 import time
 from pathlib import Path
-from typing import Any
 
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
@@ -41,7 +40,7 @@ def stamp_ns(data: bytes) -> int:
 
 class RecorderNode(Node):
     def __init__(self) -> None:
-        super().__init__("maglev_recorder")
+        super().__init__(topics.NODE_NAMES["recorder"])
         p = declare(self, [
             ("bag_path", "", "bag directory to create (required; must not exist)"),
             ("flush_period", 1.0, "close the MCAP chunk and flush at least this often [s]"),

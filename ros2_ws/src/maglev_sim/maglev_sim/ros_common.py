@@ -21,7 +21,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rcl_interfaces.msg import ParameterDescriptor
 
 from . import topics
-from .parameters import ParameterError
+from .parameters import ParameterError, did_you_mean
 from .exit_codes import ExitCode
 
 DATA_DEPTH = 1000
@@ -82,16 +82,13 @@ def refuse_undeclared(node: Node) -> None:
     """A parameter given to the node (parameter file, ``-p``, overrides) that it does not
     declare is a ParameterError naming it and the nearest declared name (rclpy would
     silently ignore it: a typo in a parameter file would run with the default)."""
-    import difflib
-
     given = getattr(node, "_parameter_overrides", None) or {}
     declared = set(node._parameters)
     unknown = sorted(name for name in given if name not in declared)
     if unknown:
         hints = []
         for name in unknown:
-            hint = difflib.get_close_matches(name, sorted(declared), n=1)
-            hints.append(f"{name!r}" + (f" (did you mean {hint[0]!r}?)" if hint else ""))
+            hints.append(f"{name!r}" + did_you_mean(name, sorted(declared)))
         raise ParameterError(f"parameter(s) {', '.join(hints)} not declared by {node.get_name()}: expected "
                              f"some of {sorted(declared)}")
 

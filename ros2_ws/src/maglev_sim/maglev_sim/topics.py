@@ -1,4 +1,4 @@
-"""Topic names and types of a run: the one place they are written down (no rclpy).
+"""Topic names and types of a run, and its node names: the one place they are written down (no rclpy).
 
 A run publishes and records TOPIC_TYPES; the ground truth and the loop status travel in
 batches of K steps (maglev_sim.step_batch). QoS (see ros_common.qos_for): data topics
@@ -25,6 +25,11 @@ GUIDEWAY = "/maglev/guideway"
 COMMAND_TOPICS: dict[str, str] = {"primary": PRIMARY_COMMAND, "secondary": SECONDARY_COMMAND}
 
 RUN_CONFIG_FORMAT = "maglev_run_config/1"
+
+#: the graph's node names, by role
+NODE_NAMES: dict[str, str] = {"plant": "maglev_plant", "primary": "maglev_primary_controller",
+                              "secondary": "maglev_secondary_controller", "recorder": "maglev_recorder",
+                              "foxglove": "maglev_foxglove_bridge"}
 
 TOPIC_TYPES: dict[str, str] = {
     SENSORS: "maglev_msgs/msg/SuspensionSensors",

@@ -1,0 +1,389 @@
+"""Run parameters declared once: the declaration type, and the plant side's parameters (no rclpy).
+
+A :class:`Param` is one run parameter: name, default, unit, help and check. Each package
+declares the parameters it owns: this module the plant side's (``PLANT_PARAMS``: scenario,
+timing, vehicle set and consist, guideway, hardware and sensor models, loop settings),
+maglev_control the laws' (``maglev_control.law_params``), maglev_bringup the
+orchestration's. ``maglev_bringup.graph_config.RunConfig`` is made of all of them; its
+YAML keys and CLI flags come from these declarations, and so do the plant node's ROS
+parameters: :func:`plant_node_parameters` maps a run onto them, and the node declares
+the values it gives the default run (``plant_node_defaults``). No two defaults can differ.
+
+:class:`PlantRun` holds what follows from the plant side's values (the consist, the span,
+the default duration of a crossing, ...) and their cross checks; RunConfig has it as a
+base class, and so has ``PlantRunConfig`` (the plant side alone, for the node's defaults).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from .actuators import PrimaryActuatorConfig, SecondaryActuatorConfig
+from .consist import Consist
+from .constants import MIN_AIR_GAP, NOMINAL_AIR_GAP
+from .guideway import BeamParameters, load_beam_parameters
+from .guideway_coupling import COUPLINGS, GUIDEWAY_KINDS
+from .guideway_inputs import SCENARIO_KINDS, ScenarioConfig
+from .loop import TOUCHDOWN_MODES
+from .pacing import MODES
+from .parameters import ParameterError, VehicleParameters, did_you_mean, load_study_parameters
+from .sensors import SensorConfig
+from .step_batch import DEFAULT_BATCH_STEPS
+
+#: default duration [s] of each scenario (crossing: until the train has left the last span)
+DEFAULT_DURATION = {"step": 3.0, "sine": 5.0, "bump": 3.0, "roughness": 30.0}
+CROSSING_SETTLE = 0.5   # [s] simulated after the last magnet left the last span
+EXECUTORS = ("events", "single")
+_KIND_WORDS = {float: "a number", int: "an integer", bool: "true or false", str: "a string", dict: "a mapping",
+               list: "a list"}
+
+
+@dataclass(frozen=True)
+class Param:
+    """One run parameter (SI units; rates in Hz).
+
+    Args:
+        name: the YAML key and (with '-' for '_') the ``--flag``.
+        default: default value (None: resolved from the study or the scenario).
+        help: one line for --help, the node parameter's description and the docs.
+        unit: SI unit ('' for none).
+        choices: allowed values.
+        minimum: lowest allowed value (``exclusive``: the value must exceed it).
+        kind: the value's type (float, int, bool, str, list, dict); default: type(default).
+        cli: 'auto' (a --flag), None (YAML only), or a custom flag handled in maglev_bringup.cli.
+    """
+
+    name: str
+    default: Any
+    help: str
+    unit: str = ""
+    choices: tuple | None = None
+    minimum: float | None = None
+    exclusive: bool = False
+    kind: type | None = None
+    cli: str | None = "auto"
+
+    def __post_init__(self) -> None:
+        if self.kind is None:
+            object.__setattr__(self, "kind", type(self.default))
+
+    @property
+    def metadata(self) -> dict[str, Any]:
+        return {"help": self.help, "unit": self.unit, "choices": self.choices, "minimum": self.minimum,
+                "exclusive": self.exclusive, "kind": self.kind, "cli": self.cli}
+
+    def dataclass_field(self) -> tuple[str, Any, Any]:
+        """(name, type, field) for ``dataclasses.make_dataclass``."""
+        default = self.default
+        if isinstance(default, (dict, list)):
+            f = field(default_factory=lambda: type(default)(default), metadata=self.metadata)
+        else:
+            f = field(default=default, metadata=self.metadata)
+        return self.name, Any, f
+
+    def unit_text(self) -> str:
+        return f" [{self.unit}]" if self.unit else ""
+
+    def check(self, value: Any, where: str = "") -> Any:
+        """Coerce and check one value against the declaration; returns the value to keep.
+        Raises ParameterError naming ``where + name``, the value and what was expected."""
+        kind, name = self.kind, f"{where}{self.name}"
+        if value is None:
+            if self.default is None:      # None means "resolved from the study or the scenario"
+                return None
+            what = _KIND_WORDS.get(kind, getattr(kind, "__name__", str(kind)))
+            raise ParameterError(f"{name} = null: expected {what}{self.unit_text()} (leave the key out for the "
+                                 "default)")
+        value = _check_kind(name, kind, value, self.unit_text())
+        if self.choices is not None and value not in self.choices:
+            raise ParameterError(f"{name} = {value!r}: expected one of {list(self.choices)}"
+                                 + did_you_mean(str(value), [str(c) for c in self.choices]))
+        low = self.minimum
+        if low is not None and (value < low or (self.exclusive and value == low)):
+            raise ParameterError(f"{name} = {value!r}: expected a value {'>' if self.exclusive else '>='} "
+                                 f"{low}{self.unit_text()}")
+        return value
+
+
+def _check_kind(name: str, kind: type, value: Any, unit: str) -> Any:
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(f"{name} = {value!r}: expected a number{unit}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ParameterError(f"{name} = {value!r}: expected a finite number{unit}")
+    elif kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ParameterError(f"{name} = {value!r}: expected an integer")
+    elif kind is bool:
+        if not isinstance(value, bool):
+            raise ParameterError(f"{name} = {value!r}: expected true or false")
+    elif kind is str:
+        if not isinstance(value, str):
+            raise ParameterError(f"{name} = {value!r}: expected a string")
+    elif kind is dict:
+        if not isinstance(value, dict):
+            raise ParameterError(f"{name} = {value!r}: expected a mapping")
+    elif kind is list:
+        if not isinstance(value, (list, tuple)):
+            raise ParameterError(f"{name} = {value!r}: expected a list")
+        value = list(value)
+    return value
+
+
+def check_section(name: str, values: dict, cls: type) -> None:
+    """A nested section (primary_actuator, secondary_actuator, sensors): unknown keys are
+    named with the nearest valid key, bad values by the section's own check."""
+    known = [f.name for f in dataclasses.fields(cls)]
+    for key in values:
+        if key not in known:
+            raise ParameterError(f"{name}: unknown key {key!r}" + did_you_mean(str(key), known)
+                                 + f"; expected some of {known}")
+    try:
+        cls(**values)
+    except TypeError as err:  # e.g. a value the section's arithmetic cannot take
+        raise ParameterError(f"{name} = {values!r}: {err}") from None
+
+
+_STUDY = load_study_parameters()
+VEHICLE_SETS = tuple(_STUDY.vehicle_sets)   # table2 (TR06, Section 3), table1 (Section 2)
+
+PLANT_PARAMS: tuple[Param, ...] = (
+    Param("scenario", "step", "guideway input", choices=SCENARIO_KINDS, cli=None),
+    Param("duration", None, "simulated seconds (default: step 3, sine 5, bump 3, roughness 30, crossing: until "
+                            "the train left the last span + 0.5)", "s", minimum=0.0, exclusive=True, kind=float),
+    Param("mode", "lockstep", "loop closure", choices=MODES),
+    Param("control_rate", 1000.0, "control rate", "Hz", minimum=0.0, exclusive=True),
+    Param("substeps", 10, "plant integration steps per control period", minimum=1),
+    Param("amplitude", 1.0e-3, "step height / sine amplitude / bump height", "m"),
+    Param("start_time", 0.1, "the input starts at", "s", minimum=0.0),
+    Param("frequency", 1.0, "sine frequency", "Hz", minimum=0.0, exclusive=True),
+    Param("width", 0.2, "bump duration", "s", minimum=0.0, exclusive=True),
+    Param("roughness", None, "roughness amplitude A of Eq. 44 (default: the study's 1e-6)", "m", minimum=0.0,
+          exclusive=True, kind=float),
+    Param("speed", None, "vehicle speed v: roughness spectrum and each magnet's input delay (default: the "
+                         "study's 100)", "m/s", minimum=0.0, exclusive=True, kind=float),
+    Param("seed", 0, "roughness seed", minimum=0),
+    Param("fade_in", 2.0, "roughness raised-cosine fade-in", "s", minimum=0.0),
+    Param("nominal_air_gap", NOMINAL_AIR_GAP, "air gap at equilibrium", "m", minimum=0.0, exclusive=True),
+    Param("min_air_gap", MIN_AIR_GAP, "air-gap safety limit (an event below it)", "m", minimum=0.0),
+    Param("vehicle", "table2", "vehicle parameter set: table2 (TR06, Sec. 3) or table1 (Sec. 2)",
+          choices=VEHICLE_SETS),
+    Param("vehicle_parameters", {}, "override values of the vehicle set: primary_mass, secondary_mass, "
+                                    "primary_damping, secondary_damping, primary_stiffness, secondary_stiffness "
+                                    "(SI; per car for table2, per magnet of the set's reference N for table1)",
+          kind=dict, cli=None),
+    Param("cars", 1, "cars M", minimum=1),
+    Param("magnets_per_car", 1, "magnets per car N", minimum=1),
+    Param("car_length", None, "car front to next car front (default: the vehicle set's)", "m", minimum=0.0,
+          exclusive=True, kind=float),
+    Param("magnet_positions", None, "N positions of the magnets behind the car's front (default: evenly "
+                                    "spread)", "m", kind=list, cli=None),
+    Param("intercar_stiffness", None, "k_v between neighbouring cars (default: the set's)", "N/m", minimum=0.0,
+          kind=float),
+    Param("intercar_damping", None, "c_v between neighbouring cars (default: the set's)", "N s/m", minimum=0.0,
+          kind=float),
+    Param("guideway", "rigid", "guideway: rigid, or flexible Bernoulli-Euler spans (Section 2.3)",
+          choices=GUIDEWAY_KINDS),
+    Param("coupling", "coupled", "flexible guideway: coupled, or uncoupled (the beams carry the moving weights "
+                                 "only)", choices=COUPLINGS),
+    Param("spans", 4, "flexible guideway: spans K of the line (even for two_span); the front magnet reaches the "
+                      "first span at start_time", minimum=1),
+    Param("span_length", None, "span length L (default: Table 1's)", "m", minimum=0.0, exclusive=True, kind=float),
+    Param("bending_stiffness", None, "beam EI (default: Table 1's)", "N m^2", minimum=0.0, exclusive=True,
+          kind=float),
+    Param("mass_per_length", None, "beam mass per length m (default: Table 1's)", "kg/m", minimum=0.0,
+          exclusive=True, kind=float),
+    Param("modal_damping", None, "beam modal damping zeta_n (default: Table 1's 0.03)", "", minimum=0.0, kind=float),
+    Param("beam_modes", None, "modes per beam (default 5, as the study)", minimum=1, kind=int),
+    Param("faults", [], "fault schedule: a list of faults (maglev_sim.faults: kind, start/end steps or "
+                        "start_time/end_time, target and parameters)", kind=list, cli="--faults"),
+    Param("touchdown", "stop", "air gap below zero: stop the run (exit 6), or continue (no contact model: the "
+                               "negative gap is reported)", choices=TOUCHDOWN_MODES),
+    Param("primary_actuator", {}, "PrimaryActuatorConfig fields", kind=dict, cli="--primary-actuator"),
+    Param("secondary_actuator", {}, "SecondaryActuatorConfig fields", kind=dict, cli="--secondary-actuator"),
+    Param("sensors", {}, "SensorConfig fields", kind=dict, cli="--sensor-noise"),
+    Param("command_timeout", 2.0, "lockstep: wall time to wait for a command before fallback", "s", minimum=0.0,
+          exclusive=True),
+    Param("executor", "events", "rclpy executor", choices=EXECUTORS),
+    Param("record", True, "record the bag", cli=None),
+    Param("clock_every", 10, "publish /clock on every this many steps (tools only: the lockstep handshake keys on "
+                             "the step index in the messages)", "steps", minimum=1),
+    Param("batch_steps", DEFAULT_BATCH_STEPS, "steps of ground truth and loop status per message "
+                                             "(/maglev/state_batch, /maglev/loop_status_batch; 1: a message per "
+                                             "step)", "steps", minimum=1),
+)
+PLANT_PARAM = {p.name: p for p in PLANT_PARAMS}
+
+
+class PlantRun:
+    """What follows from the plant side's run values (a base class of every run configuration:
+    it reads the PLANT_PARAMS attributes of ``self``)."""
+
+    @property
+    def control_period(self) -> float:
+        """T [s] = 1 / control_rate."""
+        return 1.0 / self.control_rate
+
+    def vehicle_speed(self) -> float:
+        return _STUDY.roughness.speed if self.speed is None else self.speed
+
+    def roughness_amplitude(self) -> float:
+        return _STUDY.roughness.amplitude if self.roughness is None else self.roughness
+
+    def vehicle_set(self):
+        return _STUDY.vehicle_sets[self.vehicle]
+
+    def beam(self) -> BeamParameters:
+        """The span's BeamParameters (Table 1's, with this run's overrides)."""
+        b = load_beam_parameters()
+        changes = {k: v for k, v in (("span_length", self.span_length), ("bending_stiffness", self.bending_stiffness),
+                                     ("mass_per_length", self.mass_per_length),
+                                     ("modal_damping", self.modal_damping), ("n_modes", self.beam_modes))
+                   if v is not None}
+        return b.replace(**changes) if changes else b
+
+    def consist(self) -> Consist:
+        """The run's consist (defaults from the vehicle set)."""
+        vs = self.vehicle_set()
+        return Consist(n_cars=self.cars, magnets_per_car=self.magnets_per_car,
+                       car_length=vs.car_length if self.car_length is None else self.car_length,
+                       magnet_positions=tuple(self.magnet_positions or ()),
+                       intercar_stiffness=vs.intercar_stiffness if self.intercar_stiffness is None
+                       else self.intercar_stiffness,
+                       intercar_damping=vs.intercar_damping if self.intercar_damping is None
+                       else self.intercar_damping)
+
+    def crossing_duration(self) -> float:
+        """[s] until the last magnet left the last span, plus CROSSING_SETTLE."""
+        c = self.consist()
+        length = self.spans * self.beam().span_length + float(c.magnet_offsets.max())
+        return self.start_time + length / self.vehicle_speed() + CROSSING_SETTLE
+
+    def check_plant(self) -> None:
+        """Check each plant-side value against its declaration, then how they fit together;
+        resolve the default duration. Raises ParameterError."""
+        for p in PLANT_PARAMS:
+            setattr(self, p.name, p.check(getattr(self, p.name)))
+        if self.scenario == "crossing" and self.guideway == "rigid":
+            raise ParameterError("scenario 'crossing' with guideway = 'rigid': expected --guideway single_span or "
+                                 "two_span (a rigid guideway has nothing to cross)")
+        if self.guideway == "two_span" and self.spans % 2:
+            raise ParameterError(f"spans = {self.spans} with guideway = 'two_span': expected an even number "
+                                 "(each two-span beam has two spans)")
+        self.beam()
+        if self.faults:
+            from .faults import parse_faults
+            c = self.consist()
+            parse_faults(self.faults, self.control_period, 0, c.n_magnets, c.n_cars)
+        if self.vehicle_parameters:
+            known = [f.name for f in dataclasses.fields(VehicleParameters)]
+            for key in self.vehicle_parameters:
+                if key not in known:
+                    raise ParameterError(f"vehicle_parameters: unknown key {key!r}"
+                                         + did_you_mean(str(key), sorted(known))
+                                         + f"; expected some of {sorted(known)}")
+            self.vehicle_set().vehicle.replace(**self.vehicle_parameters)  # validates the values
+        if self.duration is None:
+            self.duration = (self.crossing_duration() if self.scenario == "crossing"
+                             else DEFAULT_DURATION[self.scenario])
+        for key, cls in (("primary_actuator", PrimaryActuatorConfig), ("secondary_actuator", SecondaryActuatorConfig),
+                         ("sensors", SensorConfig)):
+            check_section(key, getattr(self, key), cls)
+        self.consist()
+        if self.min_air_gap >= self.nominal_air_gap:
+            raise ParameterError(f"min_air_gap = {self.min_air_gap!r} m: expected less than nominal_air_gap = "
+                                 f"{self.nominal_air_gap!r} m (the safety limit lies below the air gap at rest)")
+        if round(self.duration * self.control_rate) < 1:
+            raise ParameterError(f"duration = {self.duration!r} s: expected at least one control period "
+                                 f"({self.control_period:g} s at control_rate = {self.control_rate:g} Hz)")
+
+
+PlantRunConfig = dataclasses.make_dataclass(
+    "PlantRunConfig", [p.dataclass_field() for p in PLANT_PARAMS], bases=(PlantRun,),
+    namespace={"__post_init__": lambda self: self.check_plant(), "__module__": __name__,
+               "__doc__": "The plant side of a run alone (PLANT_PARAMS; what the plant node's defaults come from)."})
+
+
+# ------------------------------------------------------------------ the plant node's parameters
+#: plant node parameters that are not run parameters: (name, default, description)
+NodeSpec = list[tuple[str, Any, str]]
+
+
+def plant_node_parameters(run: PlantRun, vehicle: VehicleParameters, run_config: str = "") -> dict[str, Any]:
+    """The plant node's parameters of a run (nested as in params.yaml): its timing and loop
+    settings, ``consist.*``, ``vehicle.*`` (``vehicle``: per magnet / link, resolved by the
+    caller from the design and the set), ``scenario.*``, ``guideway.*``, the hardware and
+    sensor models, and the orchestrator's ``run_config`` JSON."""
+    consist = run.consist()
+    return {
+        "mode": run.mode, "duration": float(run.duration), "control_period": run.control_period,
+        "substeps": int(run.substeps), "nominal_air_gap": run.nominal_air_gap, "min_air_gap": run.min_air_gap,
+        "command_timeout": run.command_timeout, "run_config": run_config, "executor": run.executor,
+        "faults": json.dumps(run.faults), "touchdown": run.touchdown, "clock_every": int(run.clock_every),
+        "batch_steps": int(run.batch_steps),
+        "consist": {**consist.as_dict(), "magnet_positions": [float(x) for x in consist.magnet_positions]},
+        "vehicle": vehicle.as_dict(),
+        "scenario": {"kind": run.scenario, "amplitude": run.amplitude, "start_time": run.start_time,
+                     "frequency": run.frequency, "width": run.width, "roughness_amplitude": run.roughness_amplitude(),
+                     "speed": run.vehicle_speed(), "seed": int(run.seed), "fade_in": float(run.fade_in),
+                     "f_min": ScenarioConfig.f_min, "f_max": ScenarioConfig.f_max},
+        "primary_actuator": PrimaryActuatorConfig(**run.primary_actuator).as_dict(),
+        "secondary_actuator": SecondaryActuatorConfig(**run.secondary_actuator).as_dict(),
+        "sensors": SensorConfig(**run.sensors).as_dict(),
+        "guideway": {"kind": run.guideway, "coupling": run.coupling, "spans": int(run.spans), **run.beam().as_dict()},
+    }
+
+
+#: the description of each plant node parameter: the run parameter it comes from, or its own
+_NODE_HELP: dict[str, str | Callable[[str], str]] = {
+    "control_period": "control period T [s] (1 / control_rate)",
+    "run_config": "JSON of the orchestrator's run configuration, published on /maglev/run_config",
+    "faults": "fault schedule, JSON list of faults (maglev_sim.faults; '[]' = none)",
+    "consist.n_cars": "cars M", "consist.magnets_per_car": "magnets per car N",
+    "consist.magnet_positions": "position of each magnet behind its car's front [m], N values",
+    "scenario.kind": "step | sine | bump | roughness | crossing",
+    "scenario.roughness_amplitude": "roughness A [m] (Eq. 44)",
+    "scenario.f_min": "roughness band low edge [Hz]", "scenario.f_max": "roughness band high edge [Hz]",
+    "guideway.kind": "rigid | single_span | two_span", "guideway.n_modes": "modes per beam",
+}
+_SECTION_HELP = {"vehicle": "per magnet / per link (SI)", "primary_actuator": "electro-hydraulic actuator (SI)",
+                 "secondary_actuator": "ER damper (SI)", "sensors": "sensor model (SI)",
+                 "guideway": "Bernoulli-Euler span (SI), Table 1"}
+
+
+def flatten(nested: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """{'a': {'b': 1}} -> {'a.b': 1} (the ROS parameter-file nesting, undone)."""
+    out: dict[str, Any] = {}
+    for k, v in nested.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, name + "."))
+        else:
+            out[name] = v
+    return out
+
+
+def plant_node_defaults() -> NodeSpec:
+    """(name, default, description) of the plant node's run-derived parameters: the values
+    ``plant_node_parameters`` gives the default run (PlantRunConfig()), so the node's
+    defaults are the run's."""
+    run = PlantRunConfig()
+    vehicle = run.vehicle_set().per_magnet(run.magnets_per_car)
+    out: NodeSpec = []
+    for name, value in flatten(plant_node_parameters(run, vehicle)).items():
+        out.append((name, value, _describe(name)))
+    return out
+
+
+def _describe(name: str) -> str:
+    if name in _NODE_HELP:
+        return _NODE_HELP[name]
+    section, _, leaf = name.rpartition(".")
+    source = PLANT_PARAM.get(leaf) if section in ("", "scenario", "consist", "guideway") else None
+    if source is not None:
+        return source.help + source.unit_text()
+    return _SECTION_HELP.get(section, name)

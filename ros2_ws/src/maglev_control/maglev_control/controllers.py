@@ -15,7 +15,8 @@ import numpy as np
 
 from maglev_sim.constants import NOMINAL_AIR_GAP
 from maglev_sim.finite import all_finite
-from maglev_sim.parameters import ParameterError, PrimaryControlParameters, SecondaryControlParameters
+from maglev_sim.parameters import (ParameterError, PrimaryControlParameters, SecondaryControlParameters,
+                                   check_period)
 
 from .estimators import PositionEstimator, VelocityIntegrator
 from .lag_lead import LagLeadFilter
@@ -38,8 +39,7 @@ def check_channel(name: str, values, expected_len: int) -> np.ndarray:
 
 def _check_period_and_count(control_period: float, count_name: str, count: int) -> None:
     """Both controllers: a finite control period > 0 s and at least one actuator."""
-    if not (math.isfinite(control_period) and control_period > 0):
-        raise ParameterError(f"control_period = {control_period!r}: expected a finite value > 0 s")
+    check_period(control_period)
     if not isinstance(count, int) or count < 1:
         raise ParameterError(f"{count_name} = {count!r}: expected an integer >= 1")
 
@@ -49,7 +49,7 @@ class PrimaryControllerConfig:
     """Primary controller settings (control law + estimator + discretisation)."""
 
     law: PrimaryControlParameters
-    control_period: float = 1.0e-3      # [s]
+    control_period: float               # [s] (the run's 1 / control_rate)
     nominal_air_gap: float = NOMINAL_AIR_GAP  # [m]
     estimator: str = "gap_guideway"
     estimator_crossover_hz: float = 5.0  # [Hz] complementary estimator only
@@ -142,7 +142,7 @@ class SecondaryControllerConfig:
     """Secondary (skyhook) controller settings."""
 
     law: SecondaryControlParameters
-    control_period: float = 1.0e-3     # [s]
+    control_period: float              # [s] (the run's 1 / control_rate)
     nominal_air_gap: float = NOMINAL_AIR_GAP  # [m]
     semi_active: bool = False          # clip to what a passive damper can do
     velocity_washout_hz: float = 0.0   # [Hz]

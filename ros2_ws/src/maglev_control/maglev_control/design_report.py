@@ -16,7 +16,6 @@ import numpy as np
 
 from maglev_sim.parameters import RoughnessParameters, StudyParameters, load_study_parameters
 from maglev_sim.ride_comfort import G0, LimitCurve, evaluate_ride_comfort, example_limit_curve_path
-from maglev_sim.step_metrics import step_response_metrics
 
 from . import study_tables as st
 from .designs import (DESIGN_NAMES, Design, all_designs, body_acceleration_psd, closed_loop_eigenvalues,

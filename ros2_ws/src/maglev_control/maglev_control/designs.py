@@ -31,7 +31,7 @@ from maglev_sim.parameters import (ParameterError, PrimaryControlParameters, Rou
                                    load_study_parameters)
 from maglev_sim.roughness import G0, acceleration_psd
 from maglev_sim.step_metrics import StepMetrics, step_response_metrics
-from maglev_sim.vehicle import STATE_NAMES, OUTPUT_NAMES, vehicle_matrices
+from maglev_sim.vehicle import STATE_NAMES, vehicle_matrices
 
 DESIGN_NAMES = ("tr06_passive", "passive_adjustment", "active_primary",
                 "active_primary_semiactive_secondary")

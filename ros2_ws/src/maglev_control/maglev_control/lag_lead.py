@@ -14,7 +14,7 @@ import math
 import control
 import numpy as np
 
-from maglev_sim.parameters import ParameterError, PrimaryControlParameters
+from maglev_sim.parameters import ParameterError, PrimaryControlParameters, check_period
 
 DISCRETISATIONS = ("tustin", "zoh", "matched")
 
@@ -59,8 +59,7 @@ class LagLeadFilter:
 
     def __init__(self, p: PrimaryControlParameters, dt: float, method: str = "tustin",
                  n: int | None = None) -> None:
-        if not (math.isfinite(dt) and dt > 0.0):
-            raise ParameterError(f"control period dt = {dt!r}: expected a finite value > 0 s")
+        check_period(dt, "control period dt")
         if method not in DISCRETISATIONS:
             raise ParameterError(f"discretisation = {method!r}: expected one of {DISCRETISATIONS}")
         self.params, self.dt, self.method = p, dt, method

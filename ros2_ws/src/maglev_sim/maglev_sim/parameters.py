@@ -25,6 +25,14 @@ class ParameterError(ValueError):
     """A parameter is missing, of the wrong type, or outside its physical range."""
 
 
+def check_period(value: Any, name: str = "control_period") -> float:
+    """A control period T [s]: finite and > 0 (the one check; every class that takes a period
+    calls it). Returns it as a float; raises ParameterError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+        raise ParameterError(f"{name} = {value!r}: expected a finite value > 0 s")
+    return float(value)
+
+
 def did_you_mean(value: str, candidates: Iterable[str]) -> str:
     """`` (did you mean 'x'?)`` with the candidate nearest to a misspelt ``value``, or ''
     (every "unknown key / not a choice" message of the project ends with it)."""

@@ -28,7 +28,7 @@ from .constants import NOMINAL_AIR_GAP
 from .finite import all_finite
 from .guideway_coupling import FlexibleGuideway
 from .guideway_inputs import GuidewayInput
-from .parameters import ParameterError, VehicleParameters
+from .parameters import ParameterError, VehicleParameters, check_period
 from .vehicle import SINGLE, vehicle_matrices
 
 BLOCK_STEPS = 512  # steps of guideway input precomputed at once (ideal actuators)
@@ -112,8 +112,7 @@ class Plant:
                  secondary: SecondaryActuatorConfig | None = None,
                  nominal_air_gap: float = NOMINAL_AIR_GAP, consist: Consist = SINGLE,
                  beam: FlexibleGuideway | None = None) -> None:
-        if not (math.isfinite(control_period) and control_period > 0):
-            raise ParameterError(f"control_period = {control_period!r}: expected a finite value > 0 s")
+        check_period(control_period)
         if not isinstance(substeps, int) or substeps < 1:
             raise ParameterError(f"substeps = {substeps!r}: expected an integer >= 1")
         if not (math.isfinite(nominal_air_gap) and nominal_air_gap > 0):

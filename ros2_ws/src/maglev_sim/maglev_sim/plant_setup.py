@@ -11,7 +11,6 @@ a per-car parameter set out over the N magnets, see docs/conventions.md).
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -22,17 +21,16 @@ from .guideway import BeamParameters
 from .guideway_coupling import FlexibleGuideway, GuidewayConfig
 from .guideway_inputs import GuidewayInput, ScenarioConfig
 from .faults import Fault, parse_faults
-from .loop import TOUCHDOWN_MODES, ControlLoop, Event, LoopSettings
-from .pacing import MODES
-from .parameters import ParameterError, RoughnessParameters, VehicleParameters
+from .loop import ControlLoop, Event, LoopSettings
+from .parameters import ParameterError, RoughnessParameters, VehicleParameters, check_period
 from . import plant_scalar
 from .plant import Plant
 from .plant_scalar import ScalarPlant
 from .sensors import SensorConfig, SensorModel
 from .loop_messages import LoopMessages
 from .loop_output import LoopOutput, Send
-from .step_batch import StepBatcher, check_batch_steps
-from .run_params import plant_node_defaults
+from .step_batch import StepBatcher
+from .run_params import PLANT_PARAM, plant_node_defaults
 from .topics import RUN_CONFIG_FORMAT
 
 ParamSpec = list[tuple[str, Any, str]]
@@ -117,15 +115,19 @@ class PlantSetup:
         return cfg
 
 
+#: plant parameters that are run parameters of the same name, checked by their declaration
+_RUN_VALUES = ("mode", "duration", "substeps", "nominal_air_gap", "min_air_gap", "command_timeout", "touchdown",
+               "clock_every", "batch_steps", "executor")
+
+
 def make_setup(values: dict[str, Any]) -> PlantSetup:
     """Validate flat plant settings (``parameter_spec`` names). Raises ParameterError."""
     p = dict(values)
-    if p["mode"] not in MODES:
-        raise ParameterError(f"parameter 'mode' = {p['mode']!r}: expected one of {MODES}")
-    for name in ("duration", "control_period", "command_timeout"):
-        if isinstance(p[name], bool) or not isinstance(p[name], (int, float)) \
-                or not (math.isfinite(p[name]) and p[name] > 0):
-            raise ParameterError(f"parameter '{name}' = {p[name]!r}: expected a finite value > 0")
+    for name in _RUN_VALUES:   # the run parameter's own check (maglev_sim.run_params)
+        p[name] = PLANT_PARAM[name].check(p[name], where="parameter ")
+    if p["duration"] is None:
+        raise ParameterError("parameter duration = None: expected a finite number > 0 [s]")
+    p["control_period"] = check_period(p["control_period"], "parameter control_period")
     if not isinstance(p["dead_after"], int) or p["dead_after"] < 0:
         raise ParameterError(f"parameter 'dead_after' = {p['dead_after']!r}: expected an integer >= 0")
     if p["dead_after"] == 0:
@@ -153,14 +155,6 @@ def make_setup(values: dict[str, Any]) -> PlantSetup:
     if scenario.kind == "crossing" and not guideway.flexible:
         raise ParameterError("scenario 'crossing' on guideway.kind = 'rigid': expected single_span or two_span "
                              "(a rigid guideway has nothing to cross)")
-    if isinstance(p["clock_every"], bool) or not isinstance(p["clock_every"], int) or p["clock_every"] < 1:
-        raise ParameterError(f"parameter 'clock_every' = {p['clock_every']!r}: expected an integer >= 1 [steps]")
-    try:
-        check_batch_steps(p["batch_steps"])
-    except ValueError as err:
-        raise ParameterError(str(err)) from None
-    if p["touchdown"] not in TOUCHDOWN_MODES:
-        raise ParameterError(f"parameter 'touchdown' = {p['touchdown']!r}: expected one of {TOUCHDOWN_MODES}")
     try:
         raw_faults = json.loads(p["faults"]) if isinstance(p["faults"], str) else p["faults"]
     except json.JSONDecodeError as err:

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("maglev_sim", "maglev_control", "maglev_analysis", "maglev_bringup")
+PACKAGES = ("maglev_sim", "maglev_control", "maglev_analysis", "maglev_bringup", "maglev_sweeps")
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")

@@ -1,11 +1,11 @@
 #!/usr/bin/env python3
-"""Benchmark of parameter sweeps on Dask (maglev_bringup.sweep): points per second with 1
+"""Benchmark of parameter sweeps on Dask (maglev_sweeps): points per second with 1
 and 2 workers, the scaling, the Dask overhead per point, and a 200-point sweep end to end.
 
     python scripts/bench_sweep.py              # the full benchmark (about 10 min on 2 cores)
     python scripts/bench_sweep.py --quick      # fewer points and a 20-point end-to-end sweep
 
-Measured, with the metrics of every point (maglev_bringup.sweep.run_point, as a sweep runs it):
+Measured, with the metrics of every point (maglev_sweeps.worker.run_point, as a sweep runs it):
   1. one 2-DOF roughness point (30 s at 1 kHz) called directly in this process, split into
      resolving the run (node_parameters + plant set-up, which generates the roughness
      inputs), the loop (simulate) and the metrics;
@@ -48,8 +48,8 @@ def direct(points, split: bool) -> dict:
     """run_point in this process, one after the other (after one warm-up point)."""
     from maglev_bringup.graph_config import RunConfig, node_parameters
     from maglev_bringup.simulate import plant_values, simulate
-    from maglev_bringup.sweep import run_point
-    from maglev_bringup.sweep_metrics import point_metrics
+    from maglev_sweeps.metrics import point_metrics
+    from maglev_sweeps.worker import run_point
     from maglev_sim.plant_setup import make_setup
     from maglev_sim.ride_comfort import LimitCurve, example_limit_curve_path
 
@@ -82,7 +82,8 @@ def on_cluster(points, workers: int) -> dict:
     """The points through run_sweep on a LocalCluster started and warmed up beforehand."""
     from distributed import Client
 
-    from maglev_bringup.sweep import local_cluster, probe_worker, run_sweep
+    from maglev_sweeps.execution import local_cluster, run_sweep
+    from maglev_sweeps.worker import probe_worker
 
     t0 = time.perf_counter()
     cluster = local_cluster(workers)
@@ -110,7 +111,8 @@ def on_cluster(points, workers: int) -> dict:
 def _points(base: dict, n: int):
     """n distinct points near the base run: vehicle speeds 100, 99, 101, 98, ... m/s (seed 0; some
     roughness seeds make the default design touch down, which would end a point early)"""
-    from maglev_bringup.sweep import Axis, build_points
+    from maglev_sweeps.axes import Axis
+    from maglev_sweeps.points import build_points
 
     speeds = [float(base.get("speed") or 100.0) + (-1) ** k * ((k + 1) // 2) for k in range(n)]
     return build_points(base, [Axis("speed", tuple(speeds))])
@@ -150,7 +152,7 @@ def end_to_end(n_speeds: int, n_gains: int, out_dir: Path) -> dict:
     total = time.perf_counter() - t0
     if proc.returncode != 0:
         raise RuntimeError(f"sweep failed: {proc.stderr[-2000:]}")
-    from maglev_bringup.sweep import read_table
+    from maglev_sweeps.table import read_table
     rows = read_table(out_dir / "results.parquet")
     busy = sum(r["wall_time_s"] or 0.0 for r in rows)
     return {"points": len(rows), "failed": sum(r["status"] != "ok" for r in rows), "seconds": total,

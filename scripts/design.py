@@ -15,7 +15,7 @@ writes into --out:
     sweep_primary_gain.png   K = 1.3e8 ... 3.7e8 N/m (Figs. 48-50), LTI loop
     sweep_skyhook.png        c_sky = 3e4 ... 1.5e5 N s/m (Figs. 51-53), LTI loop
     sweep_time_domain.png    the same gains through the numeric loop beside the LTI numbers
-    time_domain/             that sweep (maglev_bringup.sweep: results.parquet/csv,
+    time_domain/             that sweep (maglev_sweeps: results.parquet/csv,
                              points.jsonl, summary.md); rerun with the same --out to reuse it
 
 The gain sweeps are computed twice: on the LTI closed loop (python-control) and as a
@@ -42,7 +42,7 @@ import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: 
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from maglev_bringup.sweep import add_execution_arguments
+    from maglev_sweeps.cli_args import add_execution_arguments
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_execution_arguments(parser, Path("out/design"))    # --out, --workers, --scheduler, --retry-failed
@@ -80,7 +80,7 @@ def time_domain_section(args):
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
 
-    from maglev_bringup.sweep import SweepError
+    from maglev_sweeps.errors import SweepError
     from maglev_control.design_report import run
     from maglev_sim.parameters import ParameterError
 

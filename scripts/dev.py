@@ -163,7 +163,8 @@ def ensure_build(force: bool = False) -> bool:
             and BUILD_STAMP.read_text().strip() == want):
         return False
     BUILD_STAMP.unlink(missing_ok=True)
-    run_step("colcon build of ros2_ws (maglev_msgs, maglev_sim, maglev_control, maglev_analysis, maglev_bringup)",
+    run_step("colcon build of ros2_ws (maglev_msgs, maglev_sim, maglev_control, maglev_analysis, maglev_bringup, "
+             "maglev_sweeps)",
              [str(VENV / "bin" / "colcon"), "build", "--symlink-install",
               "--event-handlers", "console_cohesion+",
               "--cmake-args", f"-DPython3_EXECUTABLE={venv_python()}", "-DBUILD_TESTING=OFF"],

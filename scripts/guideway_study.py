@@ -3,7 +3,7 @@
 
 Every curve comes from the numeric path (maglev_bringup.simulate: the plant, beams and
 loop of the graph, no DDS) on the 'crossing' scenario, beside the study's statements and
-independent checks. The runs are points of a parameter sweep (maglev_bringup.sweep):
+independent checks. The runs are points of a parameter sweep (maglev_sweeps):
 on Dask workers (a LocalCluster with one worker per core, --workers N, 0 = in this
 process; or --scheduler ADDRESS), each point keyed by a hash of its run config and of what
 the study computes from it, recorded as it finishes. Rerunning with the same --out reuses
@@ -46,7 +46,7 @@ import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: 
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from maglev_bringup.sweep import add_execution_arguments
+    from maglev_sweeps.cli_args import add_execution_arguments
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_execution_arguments(parser, Path("out/guideway_study"))   # --out, --workers, --scheduler, --retry-failed
@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
 
     from maglev_bringup.guideway_study import run_study
-    from maglev_bringup.sweep import SweepError
+    from maglev_sweeps.errors import SweepError
     from maglev_sim.parameters import ParameterError
 
     def terminate(signum, frame):  # SIGTERM: stop like Ctrl-C (recorded points kept)

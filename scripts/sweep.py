@@ -15,7 +15,7 @@ default. Or --points FILE.csv: a header of axis names, one point per row (empty 
 base value); with --grid too, every row is combined with the grid. Several --scenario
 values become a 'scenario' axis (without --scenario the default runs: step and roughness).
 
-Each point runs the numeric loop (maglev_bringup.simulate, no ROS) on a Dask worker: a
+Each point runs the numeric loop (maglev_bringup.simulate, no ROS; maglev_sweeps) on a Dask worker: a
 LocalCluster with one single-threaded worker process per core on 127.0.0.1 (--workers N;
 0 = in this process, no Dask), or an existing cluster (--scheduler ADDRESS). Every point
 is keyed by a hash of its resolved run config; results are appended to OUT/points.jsonl as
@@ -45,7 +45,7 @@ ROOT = _checkout.ROOT
 
 def build_parser() -> argparse.ArgumentParser:
     from maglev_bringup.cli import add_run_arguments
-    from maglev_bringup.sweep import add_execution_arguments
+    from maglev_sweeps import add_execution_arguments
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -87,7 +87,7 @@ def _limit_spec(arg: str | None) -> dict | None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from maglev_bringup import sweep as sw
+    import maglev_sweeps as sw
     from maglev_bringup.cli import configs_from_args
     from maglev_bringup.graph_config import read_yaml_mapping
     from maglev_sim.parameters import ParameterError

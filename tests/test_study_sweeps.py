@@ -1,4 +1,4 @@
-"""The study scripts' sweeps go through maglev_bringup.sweep (issue 10).
+"""The study scripts' sweeps go through maglev_sweeps (issue 10).
 
 - scripts/design.py's gain sweeps in the time domain (maglev_bringup.design_sweeps): the
   points are sweep points (Figs. 48-53's gains x step / roughness); a point's row equals a
@@ -17,12 +17,12 @@ import math
 import numpy as np
 import pytest
 
+import maglev_sweeps as sw
 from maglev_analysis.guideway_analysis import dynamic_amplification, static_max_midspan
 from maglev_bringup import design_sweeps as ds
-from maglev_bringup import sweep as sw
 from maglev_bringup.graph_config import RunConfig
 from maglev_bringup.simulate import simulate
-from maglev_bringup.sweep_metrics import point_metrics
+from maglev_sweeps.metrics import point_metrics
 
 L, EI = 25.0, 7.16e9
 

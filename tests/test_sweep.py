@@ -1,4 +1,4 @@
-"""Parameter sweeps (maglev_bringup.sweep, scripts/sweep.py) on dask.distributed.
+"""Parameter sweeps (maglev_sweeps, scripts/sweep.py) on dask.distributed.
 
 Checked: axes and points parse as documented; a sweep's metrics equal single runs of its
 points (a gain and a speed axis, step and roughness); a LocalCluster of 2 workers gives
@@ -22,11 +22,11 @@ from pathlib import Path
 
 import pytest
 
-from maglev_bringup import sweep as sw
+import maglev_sweeps as sw
 from maglev_bringup.graph_config import RunConfig
 from maglev_bringup.simulate import simulate
-from maglev_bringup.sweep_metrics import METRICS, point_metrics
 from maglev_sim.ride_comfort import LimitCurve, example_limit_curve_path
+from maglev_sweeps.metrics import METRICS, point_metrics
 
 ROOT = Path(__file__).resolve().parent.parent
 STEP = {"scenario": "step", "duration": 0.5}

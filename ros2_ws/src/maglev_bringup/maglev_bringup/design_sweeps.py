@@ -32,7 +32,9 @@ import numpy as np
 from maglev_sim.constants import STANDARD_GRAVITY as G0
 
 from .graph_config import RunConfig
-from .sweep import Axis, Point, SweepOutcome, build_points, run_sweep
+from maglev_sweeps.axes import Axis
+from maglev_sweeps.execution import SweepOutcome, run_sweep
+from maglev_sweeps.points import Point, build_points
 
 DESIGN = "active_primary_semiactive_secondary"
 SWEEP_DIR = "time_domain"

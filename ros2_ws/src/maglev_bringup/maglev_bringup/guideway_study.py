@@ -661,7 +661,7 @@ class Study:
         return next(p.cfg for p in self.points if p.key == k)
 
     def sweep_points(self) -> list:
-        from .sweep import config_point
+        from maglev_sweeps.points import config_point
 
         return [config_point(i, p.cfg, {"study_point": p.key}, {"fn": STUDY_POINT_FN, "args": p.spec})
                 for i, p in enumerate(self.points)]
@@ -673,7 +673,8 @@ class Study:
         collect the records (raises RuntimeError naming the failed points)."""
         import sys
 
-        from .sweep import load_arrays, run_sweep
+        from maglev_sweeps.execution import run_sweep
+        from maglev_sweeps.store import load_arrays
 
         points = self.sweep_points()
         outcome = run_sweep(points, out, workers=workers, scheduler=scheduler, retry_failed=retry_failed,

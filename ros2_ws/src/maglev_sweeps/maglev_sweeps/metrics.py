@@ -39,10 +39,9 @@ from typing import Any
 
 import numpy as np
 
+from maglev_bringup.graph_config import NODE_NAMES, RunConfig
 from maglev_sim.constants import STANDARD_GRAVITY as G0
 from maglev_sim.step_metrics import step_metrics
-
-from .graph_config import NODE_NAMES, RunConfig
 
 #: an air-gap deviation |y_p - y_i| beyond this many nominal air gaps is a diverged run
 UNSTABLE_GAP_FACTOR = 10.0

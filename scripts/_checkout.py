@@ -16,7 +16,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("maglev_sim", "maglev_control", "maglev_analysis", "maglev_bringup", "maglev_sweeps")
+PACKAGES = ("maglev_sim", "maglev_control", "maglev_analysis", "maglev_bringup", "maglev_sweeps",
+            "maglev_studies")
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")

@@ -21,7 +21,7 @@ writes into --out:
 The gain sweeps are computed twice: on the LTI closed loop (python-control) and as a
 parameter sweep of the numeric loop (each gain on the 1 mm step and on the roughness, on
 Dask workers: --workers N, --scheduler ADDRESS; --no-time-domain skips it); the report
-says whether they agree within maglev_bringup.design_sweeps.TOLERANCE.
+says whether they agree within maglev_studies.design_sweeps.TOLERANCE.
 
 Parameters come from ros2_ws/src/maglev_sim/maglev_sim/config/tr06_study.yaml (or
 --study FILE). Without --limit-curve the PSD is judged against the shipped EXAMPLE curve
@@ -61,8 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def time_domain_section(args):
-    """The report section of the time-domain gain sweeps (maglev_bringup.design_sweeps)."""
-    from maglev_bringup import design_sweeps as ds
+    """The report section of the time-domain gain sweeps (maglev_studies.design_sweeps)."""
+    from maglev_studies import design_sweeps as ds
 
     def section(out: Path, study, data, figures: bool):
         if args.study is not None:
@@ -80,9 +80,9 @@ def time_domain_section(args):
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
 
-    from maglev_sweeps.errors import SweepError
     from maglev_control.design_report import run
     from maglev_sim.parameters import ParameterError
+    from maglev_sweeps.errors import SweepError
 
     t0 = time.monotonic()
     try:

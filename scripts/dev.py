@@ -164,7 +164,7 @@ def ensure_build(force: bool = False) -> bool:
         return False
     BUILD_STAMP.unlink(missing_ok=True)
     run_step("colcon build of ros2_ws (maglev_msgs, maglev_sim, maglev_control, maglev_analysis, maglev_bringup, "
-             "maglev_sweeps)",
+             "maglev_sweeps, maglev_studies)",
              [str(VENV / "bin" / "colcon"), "build", "--symlink-install",
               "--event-handlers", "console_cohesion+",
               "--cmake-args", f"-DPython3_EXECUTABLE={venv_python()}", "-DBUILD_TESTING=OFF"],

@@ -59,9 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
 
-    from maglev_bringup.guideway_study import run_study
-    from maglev_sweeps.errors import SweepError
     from maglev_sim.parameters import ParameterError
+    from maglev_studies.guideway import run_study
+    from maglev_sweeps.errors import SweepError
 
     def terminate(signum, frame):  # SIGTERM: stop like Ctrl-C (recorded points kept)
         raise KeyboardInterrupt

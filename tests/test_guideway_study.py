@@ -1,4 +1,4 @@
-"""scripts/guideway_study.py and maglev_bringup.guideway_study (Section 2.5, Figs. 3-17).
+"""scripts/guideway_study.py and maglev_studies.guideway (Section 2.5, Figs. 3-17).
 
 Fast checks (about 40-60 s, most of it the --quick script: through the sweep on a
 LocalCluster, then again in process reusing every recorded point): the nondimensional 2-DOF vehicle
@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from maglev_bringup import guideway_study as gs
 from maglev_bringup.graph_config import NODE_NAMES, node_parameters
+from maglev_studies import guideway as gs
 
 ROOT = Path(__file__).resolve().parent.parent
 G0 = 9.80665

@@ -1,6 +1,6 @@
 """The study scripts' sweeps go through maglev_sweeps (issue 10).
 
-- scripts/design.py's gain sweeps in the time domain (maglev_bringup.design_sweeps): the
+- scripts/design.py's gain sweeps in the time domain (maglev_studies.design_sweeps): the
   points are sweep points (Figs. 48-53's gains x step / roughness); a point's row equals a
   direct simulate() of its config; the numeric loop agrees with the LTI sweep of
   maglev_control.design_report within design_sweeps.TOLERANCE; a rerun skips every point.
@@ -19,9 +19,9 @@ import pytest
 
 import maglev_sweeps as sw
 from maglev_analysis.guideway_analysis import dynamic_amplification, static_max_midspan
-from maglev_bringup import design_sweeps as ds
 from maglev_bringup.graph_config import RunConfig
 from maglev_bringup.simulate import simulate
+from maglev_studies import design_sweeps as ds
 from maglev_sweeps.metrics import point_metrics
 
 L, EI = 25.0, 7.16e9

@@ -268,7 +268,7 @@ def dynamic_amplification(max_abs_midspan: float, layout: str, span_length: floa
     max |w| / (P L^3 / 48 EI); for a car whose magnets spread over a span the static value
     is the influence-line sum (161/256 of the concentrated weight's for 8 magnets over 25 m),
     and for a train of cars of span length each span carries one car's worth. None when the
-    static value is 0. Used by the bag analysis (per span), ``maglev_bringup.sweep_metrics``
+    static value is 0. Used by the bag analysis (per span), ``maglev_sweeps.metrics``
     and the guideway study."""
     static, _ = static_max_midspan(layout, span_length, stiffness, offsets, weights)
     return float(max_abs_midspan) / static if static > 0 else None

@@ -356,7 +356,7 @@ def run(out_dir: str | Path = "out/design", speed: float | None = None, amplitud
     curve (clearly labelled; not UTACV). Returns (data, text, written paths).
 
     ``sections``: further parts of the report computed elsewhere (scripts/design.py passes
-    the time-domain gain sweeps of ``maglev_bringup.design_sweeps``, which this package must
+    the time-domain gain sweeps of ``maglev_studies.design_sweeps``, which this package must
     not import): each is called as ``section(out_dir, study, data, figures)`` and returns
     (JSON key, JSON-able dict, text appended to the tables, figure paths)."""
     out = Path(out_dir)

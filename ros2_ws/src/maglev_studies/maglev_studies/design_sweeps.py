@@ -3,12 +3,12 @@
 ``maglev_control.design_report`` computes the sweeps of the lag-lead gain K and the skyhook
 damping c_sky on the LTI closed loop (python-control: step responses, body-acceleration
 PSD under the roughness spectrum). This module runs the same gains through the numeric
-loop (``maglev_bringup.sweep.run_sweep``: Dask workers, resumable in ``OUT/time_domain/``,
+loop (``maglev_sweeps.run_sweep``: Dask workers, resumable in ``OUT/time_domain/``,
 failures recorded) on two scenarios each, the guideway step and the random roughness, and
 sets the sweep's metrics beside the LTI numbers:
 
 - step (1 mm, ``STEP_DURATION`` = 6 s): overshoot, peak time and 5 % settling time of y_p and y_s per
-  unit step (``sweep_metrics``: the loop's state arrays, ``maglev_sim.step_metrics``),
+  unit step (``maglev_sweeps.metrics``: the loop's state arrays, ``maglev_sim.step_metrics``),
   against ``maglev_control.designs.step_metrics_of`` of the LTI loop;
 - roughness (A, v of the study or the script's --roughness / --speed; default 30 s, seed
   0): the body-acceleration r.m.s. in the roughness band 0.1-50 Hz (``body_band_rms_g``,
@@ -17,9 +17,9 @@ sets the sweep's metrics beside the LTI numbers:
 
 Where both apply they agree to ``TOLERANCE`` (the loop is sampled at 1 kHz with a Tustin
 lag-lead and a rectangular velocity integrator; the PSD is one seeded 27 s record):
-tests/test_design_sweeps.py checks it. The package order is kept: maglev_control stays
-free of maglev_bringup; scripts/design.py calls this module and hands its section to
-``design_report.run``.
+tests/test_study_sweeps.py checks it. The package order is kept: maglev_control stays
+free of the sweeps and studies; scripts/design.py calls this module and hands its section
+to ``design_report.run``.
 """
 from __future__ import annotations
 
@@ -29,9 +29,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from maglev_bringup.graph_config import RunConfig
 from maglev_sim.constants import STANDARD_GRAVITY as G0
-
-from .graph_config import RunConfig
 from maglev_sweeps.axes import Axis
 from maglev_sweeps.execution import SweepOutcome, run_sweep
 from maglev_sweeps.points import Point, build_points
@@ -179,7 +178,7 @@ def _check(diff: float, tol: float) -> dict[str, Any]:
 def format_comparison(cmp: dict[str, Any]) -> str:
     """The comparison as text (appended to the design report's tables)."""
     t = cmp["tolerance"]
-    L = ["", "Gain sweeps in the time domain (numeric loop, 1 kHz, through maglev_bringup.sweep: "
+    L = ["", "Gain sweeps in the time domain (numeric loop, 1 kHz, through maglev_sweeps: "
          f"{cmp['ran']} point(s) run, {cmp['skipped']} reused from {cmp['sweep_dir']}) against the LTI loop",
          f"  tolerance: overshoot {t['overshoot_pp']} pp, peak time {1e3 * t['peak_time_s']:.0f} ms, settling "
          f"max({1e3 * t['settling_time_s']:.0f} ms, {100 * t['settling_time_rel']:.0f} %), band r.m.s. and a_w "

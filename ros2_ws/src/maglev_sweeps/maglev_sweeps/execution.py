@@ -27,7 +27,7 @@ from typing import Any, Callable, Iterable, Sequence, TextIO
 from .axes import Axis, check_axis_name
 from .errors import SweepError
 from .points import SWEEP_FORMAT, Point, build_points
-from .progress import Progress
+from .progress import SweepProgress
 from .store import RESULTS_FILE, OutputLock, ResultStore, save_arrays
 from .summary import write_outputs
 from .table import table_rows
@@ -104,7 +104,7 @@ def run_sweep(points: Sequence[Point], out: str | Path, *, workers: int | None =
         _write_definition(out, points, axes, base)
         todo, distinct, invalid = _plan(points, records, store, out, retry_failed)
         skipped = distinct - len(todo) - invalid
-        bar = Progress(distinct, skipped, stream=stream, enabled=progress, invalid=invalid)
+        bar = SweepProgress(distinct, skipped, stream=stream, enabled=progress, invalid=invalid)
         options = {"bag_dir": str((out / "runs").resolve()) if keep_bags else None, "limit_curve": limit_curve}
 
         def finished(p: Point, rec: dict[str, Any]) -> None:
@@ -123,12 +123,15 @@ def run_sweep(points: Sequence[Point], out: str | Path, *, workers: int | None =
                   file=stream, flush=True)
         try:
             if todo and workers == 0 and scheduler is None:
+                bar.start()
                 for p in todo:
                     finished(p, run_point(p.config, p.key, _point_options(options, p)))
             elif todo:
-                backend = _run_on_dask(todo, options, finished, workers, scheduler, stream, progress, bar.restart)
+                backend = _run_on_dask(todo, options, finished, workers, scheduler, stream, progress, bar.start)
         except KeyboardInterrupt:
             interrupted = True
+        finally:
+            bar.close()
         outcome = SweepOutcome(out, list(points), records, table_rows(points, records, axes), ran, skipped,
                                time.monotonic() - t0, backend, interrupted)
         outcome.files = write_outputs(outcome, axes, base, figures, limit_curve)

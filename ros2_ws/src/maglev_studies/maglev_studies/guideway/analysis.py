@@ -4,14 +4,16 @@ statements are judged (``maglev_studies.guideway.judging``)."""
 from __future__ import annotations
 
 import math
+import sys
 import time
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
 from maglev_sim.constants import STANDARD_GRAVITY as G0
 from maglev_sim.guideway import static_midspan_deflection
 from maglev_sim.parameters import load_study_parameters
+from maglev_sweeps.progress import progress_bar
 
 from .checks import frozen_eigen, library_moving_force, ode_two_dof_single_span, vehicle_body_modes
 from .configs import StudyGrid, alpha_index
@@ -21,11 +23,15 @@ from .references import (nondimensional_vehicle, omega_1, quasi_static_max_midsp
                          table1_beam, table1_car_weight, two_dof_beam)
 
 
-def analyse(st: Study) -> dict[str, Any]:
-    """All numbers of the study run (JSON-able, plus arrays for the figures under '_plot')."""
+def analyse(st: Study, progress: bool = False, stream: TextIO | None = None) -> dict[str, Any]:
+    """All numbers of the study run (JSON-able, plus arrays for the figures under '_plot');
+    ``progress``: a bar of the independent checks on ``stream`` (default stdout)."""
     out: dict[str, Any] = {"_plot": {}}
     plot = out["_plot"]
-    out["two_dof"] = _two_dof(st, plot)
+    g = st.grid
+    with progress_bar(2 * len(g.alphas) + len(g.ode_alphas), "[guideway_study] checks", unit="check",
+                      stream=stream or sys.stdout, enabled=progress) as bar:
+        out["two_dof"] = _two_dof(st, plot, bar)
     out["magnets"] = _magnets(st, plot)
     out["cars"] = _cars(st, plot)
     out["intercar"] = _intercar(st, plot)
@@ -34,8 +40,9 @@ def analyse(st: Study) -> dict[str, Any]:
     return out
 
 
-def _two_dof(st: Study, plot: dict[str, Any]) -> dict[str, Any]:
-    """Figs. 3-5: the nondimensional vehicle, its histories and sweeps, the checks."""
+def _two_dof(st: Study, plot: dict[str, Any], bar) -> dict[str, Any]:
+    """Figs. 3-5: the nondimensional vehicle, its histories and sweeps, the checks (each
+    moving-force and ODE check one step of ``bar``)."""
     g = st.grid
     vehicle = nondimensional_vehicle()
     beam1 = two_dof_beam("single_span")
@@ -65,8 +72,8 @@ def _two_dof(st: Study, plot: dict[str, Any]) -> dict[str, Any]:
             sweeps[f"{layout}/{coupling}"] = rows
     two["sweeps"] = {"alphas": list(g.alphas), **sweeps}
     # checks: library (uncoupled), ODE (coupled), eigenvalues, rate
-    two["check_library_uncoupled"] = _library_check(g, vehicle, vc, y_m, sweeps)
-    two["check_ode_coupled"] = _ode_check(st, vehicle, beam1, y_m)
+    two["check_library_uncoupled"] = _library_check(g, vehicle, vc, y_m, sweeps, bar)
+    two["check_ode_coupled"] = _ode_check(st, vehicle, beam1, y_m, bar)
     two["frozen_eigen"] = {f"{xi:.2f}": frozen_eigen(vehicle, beam1, xi) for xi in (0.0, 0.25, 0.5)}
     if g.rate_check:
         hi = st.rec("check/rate/2dof")["two_dof"]["steady"]
@@ -76,13 +83,17 @@ def _two_dof(st: Study, plot: dict[str, Any]) -> dict[str, Any]:
     return two
 
 
-def _library_check(g: StudyGrid, vehicle: dict[str, float], vc: float, y_m: float, sweeps: dict[str, Any]) -> dict[str, Any]:
+def _library_check(g: StudyGrid, vehicle: dict[str, float], vc: float, y_m: float, sweeps: dict[str, Any],
+                   bar) -> dict[str, Any]:
     """The uncoupled plant's max Y_g against the moving-force library, per layout and speed."""
     weight2 = (vehicle["primary_mass"] + vehicle["secondary_mass"]) * G0
     lib = {}
     for layout in ("single_span", "two_span"):
         b = two_dof_beam(layout)
-        res = [library_moving_force(b, layout, weight2, a * vc) for a in g.alphas]
+        res = []
+        for a in g.alphas:
+            res.append(library_moving_force(b, layout, weight2, a * vc))
+            bar.update()
         plant = [r["steady"] for r in sweeps[f"{layout}/uncoupled"]]
         keys = ["xi0.5"] if layout == "single_span" else ["xi0.5", "xi1.5"]
         devs = [max(abs(p["max_yg" + ("" if layout == "single_span" else "_" + k)] - r[k] / abs(y_m)) for k in keys)
@@ -93,7 +104,7 @@ def _library_check(g: StudyGrid, vehicle: dict[str, float], vc: float, y_m: floa
     return lib
 
 
-def _ode_check(st: Study, vehicle: dict[str, float], beam1, y_m: float) -> list[dict[str, Any]]:
+def _ode_check(st: Study, vehicle: dict[str, float], beam1, y_m: float, bar) -> list[dict[str, Any]]:
     """The coupled plant's per-span max Y_g against the independent ODE solution."""
     g = st.grid
     vc = beam1.critical_speed
@@ -108,6 +119,7 @@ def _ode_check(st: Study, vehicle: dict[str, float], beam1, y_m: float) -> list[
                     "plant_rate_hz": 1.0 / st.cfg(key).control_period,
                     "max_abs_deviation": max(abs(a - b) / abs(y_m) for a, b in zip(sags, plant)),
                     "wall_time": time.monotonic() - t0})
+        bar.update()
     return ode
 
 

@@ -47,7 +47,7 @@ def run_study(out_dir: str | Path, quick: bool = False, figures: bool = True, pr
         print(f"[guideway_study] {len(st.points)} points done in {t_runs:.1f} s elapsed ({st.outcome.ran} run, "
               f"{st.outcome.skipped} reused); checks and analysis ...", flush=True)
     t0 = time.monotonic()
-    result = analyse(st)
+    result = analyse(st, progress=bool(progress))
     t_analysis = time.monotonic() - t0
     t0 = time.monotonic()
     paths = write_figures(out_dir, result, grid) if figures else []

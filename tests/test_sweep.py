@@ -249,6 +249,21 @@ def test_a_record_cut_by_a_kill_is_dropped(tmp_path: Path) -> None:
     assert list(store.load()) == ["a", "c"]
 
 
+def test_a_second_sweep_on_the_same_directory_is_refused(tmp_path: Path) -> None:
+    from maglev_sweeps.store import OutputLock
+
+    points = sw.build_points({}, (), [dict(STEP)])
+    held = OutputLock(tmp_path)                       # another sweep writing there
+    try:
+        with pytest.raises(sw.SweepError, match="another sweep is writing there"):
+            sw.run_sweep(points, tmp_path, workers=0, progress=False, figures="none")
+        assert not (tmp_path / sw.RESULTS_FILE).exists()
+    finally:
+        held.release()
+    out = sw.run_sweep(points, tmp_path, workers=0, progress=False, figures="none")   # free again
+    assert out.ran == 1 and (tmp_path / ".lock").exists()
+
+
 # ------------------------------------------------------------- the bag and the graph
 def test_metrics_equal_the_bag_analysis_of_the_kept_run(tmp_path: Path) -> None:
     from maglev_analysis import analyze_run

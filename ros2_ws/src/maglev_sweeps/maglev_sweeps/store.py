@@ -7,7 +7,7 @@
 - ``OUT/arrays/<key>.npz`` (``save_arrays`` / ``load_arrays``): the arrays a point's own
   analysis returned, written, fsync'd and renamed into place before its record is
   appended, so a recorded point always has its file.
-- ``OUT/.lock`` (``OutputLock``): one sweep writes a directory at a time.
+- ``OUT/.lock`` (``OutputLock``, filelock): one sweep writes a directory at a time.
 """
 from __future__ import annotations
 
@@ -63,20 +63,26 @@ class ResultStore:
 
 
 class OutputLock:
-    """One sweep writes an output directory at a time (flock on OUT/.lock)."""
+    """One sweep writes an output directory at a time: filelock's FileLock on OUT/.lock, taken
+    without waiting (a second sweep there is refused at once). On Unix it is an flock, which
+    the system releases when the holding process ends however it ends (a SIGKILL'd sweep
+    leaves no stale lock: the rerun resumes); no soft-lock fallback, for that reason. The
+    file stays in place."""
 
     def __init__(self, out: Path) -> None:
-        import fcntl
+        from filelock import FileLock, Timeout
 
-        self._f = open(out / LOCK_FILE, "w")
+        path = out / LOCK_FILE
+        self._lock = FileLock(path, fallback_to_soft=False)
         try:
-            fcntl.flock(self._f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            self._f.close()
-            raise SweepError(f"{out}: another sweep is writing there (lock {out / LOCK_FILE})") from None
+            self._lock.acquire(blocking=False)
+        except Timeout:
+            raise SweepError(f"{out}: another sweep is writing there (lock {path})") from None
+        except OSError as err:     # e.g. a file system without flock
+            raise SweepError(f"{out}: cannot lock {path}: {err}") from None
 
     def release(self) -> None:
-        self._f.close()
+        self._lock.release()
 
 
 def save_arrays(out: Path, rec: dict[str, Any]) -> None:

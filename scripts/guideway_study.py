@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Reproduce Section 2.5 of Cai, Chen & Rote (1992), Figs. 3-17, with the plant.
 
-Every curve comes from the numeric path (maglev_bringup.simulate: the plant, beams and
+Every curve comes from the numeric path (maglev_numeric.simulate: the plant, beams and
 loop of the graph, no DDS) on the 'crossing' scenario, beside the study's statements and
 independent checks. The runs are points of a parameter sweep (maglev_sweeps):
 on Dask workers (a LocalCluster with one worker per core, --workers N, 0 = in this

@@ -15,7 +15,7 @@ default. Or --points FILE.csv: a header of axis names, one point per row (empty 
 base value); with --grid too, every row is combined with the grid. Several --scenario
 values become a 'scenario' axis (without --scenario the default runs: step and roughness).
 
-Each point runs the numeric loop (maglev_bringup.simulate, no ROS; maglev_sweeps) on a Dask worker: a
+Each point runs the numeric loop (maglev_numeric.simulate, no ROS; maglev_sweeps) on a Dask worker: a
 LocalCluster with one single-threaded worker process per core on 127.0.0.1 (--workers N;
 0 = in this process, no Dask), or an existing cluster (--scheduler ADDRESS). Every point
 is keyed by a hash of its resolved run config; results are appended to OUT/points.jsonl as

@@ -20,7 +20,7 @@ import pytest
 import maglev_sweeps as sw
 from maglev_analysis.guideway_analysis import dynamic_amplification, static_max_midspan
 from maglev_bringup.graph_config import RunConfig
-from maglev_bringup.simulate import simulate
+from maglev_numeric.simulate import simulate
 from maglev_studies import design_sweeps as ds
 from maglev_sweeps.metrics import point_metrics
 

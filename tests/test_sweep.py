@@ -24,7 +24,7 @@ import pytest
 
 import maglev_sweeps as sw
 from maglev_bringup.graph_config import RunConfig
-from maglev_bringup.simulate import simulate
+from maglev_numeric.simulate import simulate
 from maglev_sim.ride_comfort import LimitCurve, example_limit_curve_path
 from maglev_sweeps.metrics import METRICS, point_metrics
 

@@ -10,6 +10,7 @@
   <exec_depend>maglev_sim</exec_depend>
   <exec_depend>maglev_control</exec_depend>
   <exec_depend>maglev_bringup</exec_depend>
+  <exec_depend>maglev_numeric</exec_depend>
   <exec_depend>maglev_sweeps</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>

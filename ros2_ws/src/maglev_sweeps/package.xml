@@ -10,6 +10,7 @@
   <exec_depend>maglev_sim</exec_depend>
   <exec_depend>maglev_analysis</exec_depend>
   <exec_depend>maglev_bringup</exec_depend>
+  <exec_depend>maglev_numeric</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-dask</exec_depend>

@@ -22,39 +22,31 @@ import json
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
 from .command_gate import STATUS_OK, CommandChannel
+from .exit_codes import ExitCode
 from .faults import Fault, FaultInjector
-from .plant import Plant, PlantTruth
+from .finite import vector_min
+from .plant import Plant, PlantTruth, SensorSample
 from .sensors import SensorModel
+
+_new = tuple.__new__
 
 # RunEvent levels (= maglev_msgs/RunEvent constants)
 INFO, WARN, ERROR = 0, 1, 2
 CHANNELS = ("primary", "secondary")
 
-# exit codes of a run (the plant node's and simulate.py's)
-EXIT_OK, EXIT_BAD_INPUT, EXIT_STARTUP_TIMEOUT, EXIT_DIVERGED, EXIT_TOUCHDOWN = 0, 2, 3, 4, 6
+# exit codes of a run (maglev_sim.exit_codes: the one table)
+EXIT_OK, EXIT_STARTUP_TIMEOUT, EXIT_DIVERGED, EXIT_TOUCHDOWN = (ExitCode.OK, ExitCode.STARTUP_TIMEOUT,
+                                                               ExitCode.DIVERGED, ExitCode.TOUCHDOWN)
 TOUCHDOWN_MODES = ("stop", "continue")
 DIVERGED_GAPS = 10.0   # |y_p - y_i| beyond this many nominal air gaps: the loop has diverged
 
 
-@dataclass
-class SensorSample:
-    """What the sensors report at step ``step`` (time ``time`` [s]); arrays per magnet / car."""
-
-    step: int
-    time: float
-    air_gap: np.ndarray
-    magnet_acceleration: np.ndarray
-    body_acceleration: np.ndarray
-    guideway_deflection: np.ndarray
-
-
-@dataclass
-class StepRecord:
+class StepRecord(NamedTuple):
     """One completed step k: what the loop applied and the state it led to (at t_{k+1})."""
 
     step: int
@@ -63,8 +55,8 @@ class StepRecord:
     wall_time: float                   # [s] of this cycle (read -> write done)
     deadline_missed: bool
     truth: PlantTruth                  # after the step (t_{k+1})
-    f_p_command: np.ndarray
-    f_s_command: np.ndarray
+    f_p_command: np.ndarray | list[float]   # [N] the commands the gates took (before actuator faults)
+    f_s_command: np.ndarray | list[float]
     guideway: Any = None               # maglev_sim.guideway_coupling.BeamSnapshot after the step, or None
 
 
@@ -79,6 +71,11 @@ class Event:
     def as_dict(self) -> dict[str, Any]:
         return {"step": self.step, "time": self.time, "level": self.level, "code": self.code,
                 "detail": self.detail}
+
+
+def _no_clock() -> float:
+    """The clock of a loop without one (``clock=None``): every time is NaN."""
+    return math.nan
 
 
 def _stats(values: list[float]) -> dict[str, float | int]:
@@ -112,17 +109,19 @@ class ControlLoop:
         sensors: the sensor model (noise, bias, delay).
         settings: loop settings.
         on_event: called with every Event as it happens (the node publishes it).
-        clock: monotonic clock [s] for round trips and cycle times.
+        clock: monotonic clock [s] for round trips and cycle times; None: no wall clock (the
+            numeric path: every round trip and cycle time is NaN).
     """
 
     def __init__(self, plant: Plant, sensors: SensorModel, settings: LoopSettings,
                  on_event: Callable[[Event], None] | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] | None = time.monotonic) -> None:
         self.plant = plant
         self.sensors = sensors
         self.settings = settings
         self.on_event = on_event
-        self.clock = clock
+        self._timed = clock is not None
+        self.clock: Callable[[], float] = clock if clock is not None else _no_clock
         self.channels = {"primary": CommandChannel("primary", plant.n_magnets, settings.dead_after),
                          "secondary": CommandChannel("secondary", plant.n_magnets, settings.dead_after)}
         self.events: list[Event] = []
@@ -142,9 +141,19 @@ class ControlLoop:
         #: sends its last, partial state / loop-status batch there, so the counts include it)
         self.before_finish: Callable[[], None] | None = None
         self.faults = FaultInjector(settings.faults, plant.period)
+        self.has_faults = bool(self.faults)
+        self._plain_sensors = sensors.config.ideal and not self.has_faults
+        self._accelerometer = settings.accelerometer
+        self._pair = (self.channels["primary"], self.channels["secondary"])
+        self._flexible = plant.beam is not None
+        self._gap_limit = settings.min_air_gap
+        self._diverged_at = DIVERGED_GAPS * plant.nominal_air_gap   # [m] |y_p| or |y_s| beyond: diverged
         self._touchdown_steps = 0
         self.no_sample_steps = 0
         self._sent = False
+        #: set when the loop must stop (touchdown): the runner sends the last step's record,
+        #: then finishes with this exit code
+        self.stop_code: int | None = None
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -154,8 +163,8 @@ class ControlLoop:
 
     @property
     def done(self) -> bool:
-        """All planned steps completed (or the run was stopped)."""
-        return self.finished or self.plant.step_index >= self.settings.n_steps
+        """All planned steps completed (or the run was stopped, or asked to stop)."""
+        return self.finished or self.stop_code is not None or self.plant.step_index >= self.settings.n_steps
 
     def event(self, level: int, code: str, detail: str) -> Event:
         """Record an event at the current step (and hand it to ``on_event``)."""
@@ -177,21 +186,24 @@ class ControlLoop:
         Returns None when no sample goes out this step: a ``sensor_dropout`` fault with
         ``mode: no_sample``, or the run just stopped (touchdown).
         """
+        if self.stop_code is not None:
+            return None
         plant = self.plant
         k = plant.step_index
-        if self.faults:
+        if self.has_faults:
             for code, fault in self.faults.transitions(k):
                 self.event(WARN, code, f"{fault.label()} (steps {fault.start}..{fault.end})")
             for channel, step, forces in self.faults.released(k):
                 self._offer_now(channel, step, forces, self.clock())
         self._sent = False
-        true = plant.sense(self.settings.accelerometer)
-        measured = self.sensors.measure(true.as_dict())
-        self._t_read = self.clock()
-        gap = float(true.air_gap.min())
+        true = plant.sense(self._accelerometer)
+        if self._timed:
+            self._t_read = self.clock()
+        air = true.air_gap
+        gap = air[0] if type(air) is list and len(air) == 1 else vector_min(air)
         if gap < self.min_gap:
             self.min_gap = gap
-        if gap < self.settings.min_air_gap:
+        if gap < self._gap_limit:
             self.gap_violations += 1
             j = int(np.argmin(true.air_gap))
             if self.gap_violations == 1:
@@ -204,15 +216,19 @@ class ControlLoop:
                     self.event(ERROR, "touchdown", f"magnet {j} ({plant.consist.magnet_label(j)}) touched the "
                                                    f"guideway: air gap {gap * 1e3:.3f} mm")
                 if self.settings.touchdown == "stop":
-                    self.finish(EXIT_TOUCHDOWN)
+                    self.stop_code = EXIT_TOUCHDOWN   # the runner finishes once the last step's record is out
                     return None
-        if self.faults:
+        if self._plain_sensors:   # ideal sensors, no fault schedule: the true channels
+            self._sent = True
+            return true
+        measured = self.sensors.measure(true.as_dict())
+        if self.has_faults:
             measured = self.faults.sensors(k, measured)
             if measured is None:
                 self.no_sample_steps += 1
                 return None
         self._sent = True
-        return SensorSample(plant.step_index, plant.time, measured["air_gap"], measured["magnet_acceleration"],
+        return SensorSample(k, plant.time, measured["air_gap"], measured["magnet_acceleration"],
                             measured["body_acceleration"], measured["guideway_deflection"])
 
     # ------------------------------------------------------------------ update
@@ -221,8 +237,11 @@ class ControlLoop:
         if self.finished:
             return None
         arrival = self.clock() if arrival is None else arrival
-        if not self.faults:
-            return self._offer_now(channel, step, forces, arrival)
+        if not self.has_faults:
+            reason = self.channels[channel].offer(int(step), forces, self.plant.step_index, arrival)
+            if reason is not None:
+                self.event(WARN, "command_rejected", reason)
+            return reason
         reason = None
         delivered = self.faults.commands(self.plant.step_index, channel, int(step), forces)
         if int(step) == self.plant.step_index and not any(k == int(step) for k, _ in delivered):
@@ -276,46 +295,51 @@ class ControlLoop:
         """
         plant = self.plant
         k = plant.step_index
-        statuses, trips, forces = [], [], []
-        for name in CHANNELS:
-            channel = self.channels[name]
-            f, status, arrival, text = channel.take(k, hold_last=hold_last, asked=self._sent, timed_out=timed_out)
-            if text:
-                self.event(ERROR if channel.dead else INFO,
-                           "fallback_passive" if channel.dead else "controller_recovered", text)
-            elif status != STATUS_OK and timed_out:
-                self.event(WARN, "command_late", f"no valid {name} command for step {k} within "
-                                                 f"{timeout_text}: passive for this step")
-            trip = arrival - self._t_read if status == STATUS_OK else math.nan
-            if status == STATUS_OK and math.isfinite(trip):
-                self._round_trips[name].append(trip)
-            statuses.append(status)
-            trips.append(trip)
-            forces.append(f)
-        commanded = (forces[0], forces[1])
-        if self.faults:
-            forces[0], forces[1] = self.faults.actuators(k, forces[0], forces[1], (plant.f_p, plant.f_s))
+        ch_p, ch_s = self._pair
+        f_p, st_p, trip_p = self._take(ch_p, k, hold_last, timed_out, timeout_text)
+        f_s, st_s, trip_s = self._take(ch_s, k, hold_last, timed_out, timeout_text)
+        a_p, a_s = f_p, f_s
+        if self.has_faults:
+            a_p, a_s = self.faults.actuators(k, f_p, f_s, (plant.f_p, plant.f_s))
         try:
-            plant.advance(forces[0], forces[1])
+            plant.advance(a_p, a_s)
         except FloatingPointError as err:
             self.event(ERROR, "plant_diverged", str(err))
             self.finish(EXIT_DIVERGED)
             return None
-        if self._diverged():
+        if plant.max_displacement() > self._diverged_at and self._diverged():   # cheap: displacements only
             return None
-        wall = self.clock() - self._t_read
-        if math.isfinite(wall):
-            self._step_wall.append(wall)
-        return StepRecord(k, (statuses[0], statuses[1]), (trips[0], trips[1]), wall, missed, plant.truth(),
-                          np.asarray(commanded[0], dtype=float), np.asarray(commanded[1], dtype=float),
-                          plant.guideway_snapshot())
+        wall = math.nan
+        if self._timed:
+            wall = self.clock() - self._t_read
+            if wall == wall:
+                self._step_wall.append(wall)
+        # tuple.__new__: the named tuple without its Python-level constructor (the hot path)
+        return _new(StepRecord, (k, (st_p, st_s), (trip_p, trip_s), wall, missed, plant.truth(), f_p, f_s,
+                                 plant.guideway_snapshot() if self._flexible else None))
+
+    def _take(self, channel: CommandChannel, k: int, hold_last: bool, timed_out: bool,
+              timeout_text: str) -> tuple[Any, int, float]:
+        """(force, status, round trip [s]) of one channel at step k, with its events."""
+        f, status, arrival, text = channel.take(k, hold_last, self._sent, timed_out)
+        if text:
+            self.event(ERROR if channel.dead else INFO,
+                       "fallback_passive" if channel.dead else "controller_recovered", text)
+        elif status != STATUS_OK and timed_out:
+            self.event(WARN, "command_late", f"no valid {channel.name} command for step {k} within "
+                                             f"{timeout_text}: passive for this step")
+        if status != STATUS_OK:
+            return f, status, math.nan
+        trip = arrival - self._t_read
+        if trip == trip and trip not in (math.inf, -math.inf):
+            self._round_trips[channel.name].append(trip)
+        return f, status, trip
 
     def _diverged(self) -> bool:
         """Stop a loop that has left the linear range far behind (before it becomes NaN),
         naming what grew: the gap collapsing under a primary force, or the body running away."""
         p = self.plant
-        limit = DIVERGED_GAPS * p.nominal_air_gap
-        if float(np.abs(p.x[:p.n_magnets + p.n_cars]).max()) <= limit:   # cheap: displacements only
+        if p.max_displacement() <= self._diverged_at:
             return False
         stroke = np.abs(p.channel("y_p") - self._now_y_i())
         j = int(np.argmax(stroke))
@@ -375,68 +399,6 @@ class ControlLoop:
             "exit_code": self.exit_code,
             "events": [e.as_dict() for e in self.events],
         }
-
-
-@dataclass
-class Recorder:
-    """In-memory arrays of a run, one row per completed step (what sweeps use, no bag)."""
-
-    n_magnets: int
-    n_cars: int
-    n_steps: int
-    step: np.ndarray = field(init=False)
-    time: np.ndarray = field(init=False)
-    arrays: dict[str, np.ndarray] = field(init=False)
-    count: int = 0
-
-    STATE_FIELDS = {"guideway_displacement": "m", "guideway_velocity": "m", "primary_displacement": "m",
-                    "primary_velocity": "m", "secondary_displacement": "c", "secondary_velocity": "c",
-                    "primary_force_command": "m", "primary_force": "m", "secondary_force_command": "m",
-                    "secondary_force": "m"}
-
-    n_spans: int = 0                   # flexible guideway: spans of the line (0: rigid)
-
-    def __post_init__(self) -> None:
-        self.step = np.zeros(self.n_steps, dtype=np.int64)
-        self.time = np.zeros(self.n_steps)
-        width = {"m": self.n_magnets, "c": self.n_cars}
-        self.arrays = {k: np.zeros((self.n_steps, width[w])) for k, w in self.STATE_FIELDS.items()}
-        if self.n_spans:
-            self.arrays["beam_deflection"] = np.zeros((self.n_steps, self.n_magnets))
-            self.arrays["midspan_deflection_all"] = np.zeros((self.n_steps, self.n_spans))
-            self.arrays["front_position"] = np.zeros(self.n_steps)
-        self.arrays["primary_status"] = np.zeros(self.n_steps, dtype=np.uint8)
-        self.arrays["secondary_status"] = np.zeros(self.n_steps, dtype=np.uint8)
-
-    def add(self, rec: StepRecord, time_after: float) -> None:
-        i = self.count
-        tr = rec.truth
-        self.step[i] = rec.step + 1
-        self.time[i] = time_after
-        a = self.arrays
-        a["guideway_displacement"][i] = tr.y_i
-        a["guideway_velocity"][i] = tr.dy_i
-        a["primary_displacement"][i] = tr.y_p
-        a["primary_velocity"][i] = tr.v_p
-        a["secondary_displacement"][i] = tr.y_s
-        a["secondary_velocity"][i] = tr.v_s
-        a["primary_force_command"][i] = rec.f_p_command
-        a["primary_force"][i] = tr.f_p
-        a["secondary_force_command"][i] = rec.f_s_command
-        a["secondary_force"][i] = tr.f_s
-        a["primary_status"][i], a["secondary_status"][i] = rec.statuses
-        if self.n_spans and rec.guideway is not None:
-            a["beam_deflection"][i] = tr.beam_deflection
-            a["midspan_deflection_all"][i] = rec.guideway.midspan
-            a["front_position"][i] = rec.guideway.front_position
-        self.count += 1
-
-    def trimmed(self) -> dict[str, np.ndarray]:
-        """{'step', 'time', field...} of the completed steps (the /maglev/state fields)."""
-        n = self.count
-        out = {"step": self.step[:n], "time": self.time[:n]}
-        out.update({k: v[:n] for k, v in self.arrays.items()})
-        return out
 
 
 def write_summary(path, summary: dict[str, Any]) -> None:

@@ -8,7 +8,7 @@ figures and a Markdown summary (docs/sweeps.md).
 A sweep is a base run (a mapping of ``RunConfig`` fields, as the YAML ``--config``) and
 axes or an explicit list of points; every point is resolved to a full RunConfig and keyed
 by a hash of it. Each point runs ``maglev_sweeps.worker.run_point`` on a Dask worker (the
-numeric loop ``maglev_bringup.simulate``, no ROS; one small record of scalars comes back),
+numeric loop ``maglev_numeric.simulate``, no ROS; one small record of scalars comes back),
 the client appends each record to ``OUT/points.jsonl`` as it arrives (a rerun skips what is
 there), then writes ``results.parquet`` / ``results.csv``, ``fig_<metric>.png``,
 ``summary.md`` and ``sweep.json``.

@@ -1,6 +1,6 @@
 """The metrics of one sweep point, from the in-memory arrays of a numeric run (no bag).
 
-``point_metrics(cfg, result)`` turns a :class:`~maglev_bringup.simulate.SimulationResult`
+``point_metrics(cfg, result)`` turns a :class:`~maglev_numeric.simulate.SimulationResult`
 into one flat row of scalars (every value a float, int, bool, str or None), with the
 project's own functions and the definitions the bag analysis (``maglev_analysis``) uses,
 so a sweep row and the report of the same run agree (tests/test_sweep.py checks it

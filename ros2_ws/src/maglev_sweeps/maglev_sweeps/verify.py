@@ -66,7 +66,7 @@ def _verify_point(outcome: SweepOutcome, p, e: dict[str, Any], single_process: b
 
     from maglev_analysis import read_bag
     from maglev_bringup.graph_runner import run_graph
-    from maglev_bringup.simulate import simulate
+    from maglev_numeric.simulate import simulate
 
     cfg = RunConfig.from_mapping(p.config).replace(mode="lockstep", record=True)
     run_dir = outcome.out / "verify" / p.key

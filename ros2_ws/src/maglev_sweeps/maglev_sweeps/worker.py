@@ -3,7 +3,7 @@ point (``probe_worker``).
 
 The task a worker gets is ``run_point(config_dict, key, options)``: a reference to this
 module's function, the resolved config as plain data and the options. The worker rebuilds
-the ``RunConfig``, runs the numeric loop (``maglev_bringup.simulate``, no ROS), checks for
+the ``RunConfig``, runs the numeric loop (``maglev_numeric.simulate``, no ROS), checks for
 divergence, computes the metrics (``maglev_sweeps.metrics``) and returns a record of
 scalars (a few kB); no arrays, plant or controller objects are pickled, nothing imports
 rclpy. A point that raises, stops early or diverges is a failed record, never an exception.
@@ -24,7 +24,8 @@ from maglev_bringup.graph_config import RunConfig
 #: the project's Python packages whose source the code fingerprint covers. They are located,
 #: not imported (maglev_studies depends on this package, not the other way round); the studies'
 #: worker-side analyses (Point.extra) run on the workers, so their code counts too.
-PACKAGES = ("maglev_sim", "maglev_control", "maglev_analysis", "maglev_bringup", "maglev_sweeps", "maglev_studies")
+PACKAGES = ("maglev_sim", "maglev_control", "maglev_analysis", "maglev_bringup", "maglev_numeric", "maglev_sweeps",
+            "maglev_studies")
 
 _FINGERPRINT: str | None = None
 
@@ -75,7 +76,7 @@ def run_point(config: dict[str, Any], key: str, options: dict[str, Any] | None =
     """
     import numpy as np
 
-    from maglev_bringup.simulate import simulate, simulate_run
+    from maglev_numeric.simulate import simulate, simulate_run
 
     from .metrics import instability, point_metrics
 
@@ -149,7 +150,7 @@ def probe_worker() -> dict[str, Any]:
     what a point needs, so that the first point does not pay for the imports."""
     try:
         import maglev_analysis.spectra  # noqa: F401
-        import maglev_bringup.simulate  # noqa: F401
+        import maglev_numeric.simulate  # noqa: F401
         import maglev_sim.ride_comfort  # noqa: F401
         import maglev_sweeps.metrics  # noqa: F401
 

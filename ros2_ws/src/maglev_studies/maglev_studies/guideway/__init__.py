@@ -1,6 +1,6 @@
 """Section 2.5 of Cai, Chen & Rote (1992), Figs. 3-17, recomputed with the plant.
 
-Every simulated curve comes from the numeric path (``maglev_bringup.simulate.simulate``: the
+Every simulated curve comes from the numeric path (``maglev_numeric.simulate.simulate``: the
 same plant, beams and loop as the graph, no DDS) on the ``crossing`` scenario; the study's
 statements are set beside the numbers, and independent checks (an ODE solution of the
 coupled 2-DOF moving oscillator, the uncoupled moving-force library, quasi-static influence

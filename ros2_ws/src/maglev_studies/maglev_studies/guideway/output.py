@@ -87,7 +87,7 @@ def _intro_lines(result: dict[str, Any], grid: StudyGrid, meta: dict[str, Any]) 
         f"now ({meta['points_run_time']:.0f} s of point compute, summed over the workers), {meta['reused']} reused "
         f"from `{Path(meta['sweep_dir']).name}/points.jsonl`.",
         "",
-        "Every simulated number comes from `maglev_bringup.simulate.simulate` (the plant, beams and loop of the "
+        "Every simulated number comes from `maglev_numeric.simulate.simulate` (the plant, beams and loop of the "
         "graph; scenario `crossing`, design `tr06_passive`). Speed sweeps and the Table 1 runs use a "
         f"{grid.sweep_rate:.0f} Hz control rate, the Figs. 3-4 time histories {grid.history_rate:.0f} Hz"
         + (" (rate check below)." if grid.rate_check else "."),

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from maglev_bringup.graph_config import RunConfig
-from maglev_bringup.simulate import simulate
+from maglev_numeric.simulate import simulate
 
 from .configs import SETTLE_AFTER_EXIT
 

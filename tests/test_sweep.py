@@ -1,4 +1,4 @@
-"""Parameter sweeps (maglev_bringup.sweep, scripts/sweep.py) on dask.distributed.
+"""Parameter sweeps (maglev_sweeps, scripts/sweep.py) on dask.distributed.
 
 Checked: axes and points parse as documented; a sweep's metrics equal single runs of its
 points (a gain and a speed axis, step and roughness); a LocalCluster of 2 workers gives
@@ -22,11 +22,11 @@ from pathlib import Path
 
 import pytest
 
-from maglev_bringup import sweep as sw
+import maglev_sweeps as sw
 from maglev_bringup.graph_config import RunConfig
 from maglev_numeric.simulate import simulate
-from maglev_bringup.sweep_metrics import METRICS, point_metrics
 from maglev_sim.ride_comfort import LimitCurve, example_limit_curve_path
+from maglev_sweeps.metrics import METRICS, point_metrics
 
 ROOT = Path(__file__).resolve().parent.parent
 STEP = {"scenario": "step", "duration": 0.5}
@@ -247,6 +247,21 @@ def test_a_record_cut_by_a_kill_is_dropped(tmp_path: Path) -> None:
     assert store.repair() > 0
     store.append({"key": "c", "status": "ok"})
     assert list(store.load()) == ["a", "c"]
+
+
+def test_a_second_sweep_on_the_same_directory_is_refused(tmp_path: Path) -> None:
+    from maglev_sweeps.store import OutputLock
+
+    points = sw.build_points({}, (), [dict(STEP)])
+    held = OutputLock(tmp_path)                       # another sweep writing there
+    try:
+        with pytest.raises(sw.SweepError, match="another sweep is writing there"):
+            sw.run_sweep(points, tmp_path, workers=0, progress=False, figures="none")
+        assert not (tmp_path / sw.RESULTS_FILE).exists()
+    finally:
+        held.release()
+    out = sw.run_sweep(points, tmp_path, workers=0, progress=False, figures="none")   # free again
+    assert out.ran == 1 and (tmp_path / ".lock").exists()
 
 
 # ------------------------------------------------------------- the bag and the graph

@@ -1,6 +1,6 @@
 """The metrics of one sweep point, from the in-memory arrays of a numeric run (no bag).
 
-``point_metrics(cfg, result)`` turns a :class:`~maglev_bringup.simulate.SimulationResult`
+``point_metrics(cfg, result)`` turns a :class:`~maglev_numeric.simulate.SimulationResult`
 into one flat row of scalars (every value a float, int, bool, str or None), with the
 project's own functions and the definitions the bag analysis (``maglev_analysis``) uses,
 so a sweep row and the report of the same run agree (tests/test_sweep.py checks it
@@ -39,10 +39,9 @@ from typing import Any
 
 import numpy as np
 
+from maglev_bringup.graph_config import NODE_NAMES, RunConfig
 from maglev_sim.constants import STANDARD_GRAVITY as G0
 from maglev_sim.step_metrics import step_metrics
-
-from .graph_config import NODE_NAMES, RunConfig
 
 #: an air-gap deviation |y_p - y_i| beyond this many nominal air gaps is a diverged run
 UNSTABLE_GAP_FACTOR = 10.0

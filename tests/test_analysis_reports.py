@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from maglev_analysis import analyze_run, read_bag, write_report
+from maglev_analysis import analyze_run
 from maglev_analysis.bag_writer import RunBagWriter, default_run_config, write_synthetic_run
 from maglev_analysis.spectra import h1_estimate, welch_psd
 

@@ -18,7 +18,6 @@ import dataclasses
 import hashlib
 import importlib.util
 import math
-import os
 import re
 import struct
 import subprocess

@@ -11,7 +11,6 @@ import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.serialization import serialize_message
 
 from maglev_bringup.graph_config import RunConfig
 from maglev_bringup.graph_runner import run_graph

@@ -12,7 +12,6 @@ tests/test_guideway_study.py.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest

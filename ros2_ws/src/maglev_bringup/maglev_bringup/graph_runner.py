@@ -22,7 +22,6 @@ from maglev_sim.parameters import ParameterError
 from maglev_sim.exit_codes import LOOP_STOPS, STOP_EVENTS, meaning
 
 from .graph_config import RunConfig, node_parameters, write_parameter_file, write_run_config
-from maglev_sim.topics import NODE_NAMES
 from .realtime_priority import fifo_prefix
 
 

@@ -8,12 +8,12 @@ arithmetic), ``read_points_csv`` an explicit list of points (docs/sweeps.md).
 """
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass
 from decimal import Decimal, InvalidOperation
 from pathlib import Path
 from typing import Any
 
+from maglev_sim.parameters import did_you_mean
 from maglev_bringup.graph_config import RunConfig
 
 from .errors import SweepError
@@ -37,8 +37,7 @@ def check_axis_name(name: str) -> str:
     kinds = _kinds()
     top, _, sub = name.partition(".")
     if top not in kinds:
-        hint = difflib.get_close_matches(top, list(kinds), n=1)
-        raise SweepError(f"axis {name!r}: not a run parameter" + (f" (did you mean {hint[0]!r}?)" if hint else "")
+        raise SweepError(f"axis {name!r}: not a run parameter" + did_you_mean(top, list(kinds))
                          + f"; valid: {', '.join(kinds)}")
     if sub and kinds[top] is not dict:
         raise SweepError(f"axis {name!r}: {top!r} is not a mapping, so it has no key {sub!r}")

@@ -133,11 +133,11 @@ def _run_extra(extra: dict[str, Any], cfg: RunConfig, result, rec: dict[str, Any
 
 def _exit_reason(result) -> str:
     """'the loop stopped: <exit code name> (code N)' with the last error event when there is one."""
-    from maglev_sim import loop
+    from maglev_sim.exit_codes import ExitCode
 
     code = int(result.exit_code)
-    names = [n[5:].lower().replace("_", " ") for n in dir(loop) if n.startswith("EXIT_") and getattr(loop, n) == code]
-    text = f"the loop stopped: {names[0] if names else 'exit code'} (code {code})"
+    name = ExitCode(code).name.lower().replace("_", " ") if code in ExitCode._value2member_map_ else "exit code"
+    text = f"the loop stopped: {name} (code {code})"
     events = [e for e in (result.summary.get("events") or []) if isinstance(e, dict) and e.get("level", 0) >= 2
               and e.get("code") != "run_finished"]
     if events:   # the first error is the cause

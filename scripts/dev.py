@@ -25,6 +25,7 @@ import hashlib
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -198,6 +199,41 @@ def ensure_environment() -> dict[str, str]:
     return runtime_env()
 
 
+FORWARDED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def run_child(cmd: list[str], env: dict[str, str], interactive: bool = False) -> int:
+    """Run ``cmd`` and return its exit code; a signal to this process reaches it once.
+
+    The child runs in a process group of its own (``interactive``: in ours, for a shell that
+    reads the terminal), and SIGINT, SIGTERM and SIGHUP sent to dev.py are passed on to that
+    group; dev.py then waits for the child to stop its own way (run_graph.py stops every node
+    and closes the bag) and exits with its code: 130 after Ctrl-C, 143 after SIGTERM. A child
+    ended by a signal it did not handle gives 128 + the signal's number, as a shell reports it.
+    """
+    proc = subprocess.Popen(cmd, env=env, cwd=ROOT, process_group=None if interactive else 0)
+
+    def forward(signum: int, _frame) -> None:
+        if interactive and signum == signal.SIGINT:
+            return                       # the shell in our group got it from the terminal itself
+        try:
+            os.killpg(proc.pid, signum) if not interactive else proc.send_signal(signum)
+        except ProcessLookupError:
+            pass
+    previous = {sig: signal.signal(sig, forward) for sig in FORWARDED}
+    try:
+        while True:
+            try:
+                code = proc.wait()
+                break
+            except KeyboardInterrupt:    # a handler raised elsewhere: keep waiting for the child
+                continue
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return 128 - code if code < 0 else code
+
+
 def main(argv: list[str]) -> int:
     if not argv or argv[0] in ("-h", "--help", "help"):
         print(__doc__)
@@ -212,22 +248,26 @@ def main(argv: list[str]) -> int:
     if command == "setup":
         return 0
     if command == "run":
-        return subprocess.call([py, str(ROOT / "scripts" / "run_graph.py"), *rest], env=env, cwd=ROOT)
+        return run_child([py, str(ROOT / "scripts" / "run_graph.py"), *rest], env)
     if command == "test":
-        return subprocess.call([py, "-m", "pytest", *rest], env=env, cwd=ROOT)
+        return run_child([py, "-m", "pytest", *rest], env)
     if command == "shell":
         shell = os.environ.get("SHELL", "/bin/bash")
         env["PS1"] = "(maglev) \\w$ "
         log(f"starting {shell} with the maglev environment (exit to leave)")
-        return subprocess.call([shell, "-i"] if not rest else rest, env=env, cwd=ROOT)
+        return run_child([shell, "-i"] if not rest else rest, env, interactive=True)
     if command == "exec":
         if not rest:
             print("[dev] exec needs a command", file=sys.stderr)
             return 2
-        return subprocess.call(rest, env=env, cwd=ROOT)
+        return run_child(rest, env, interactive=sys.stdin.isatty())
     print(f"[dev] unknown command {command!r}; expected run, test, shell, exec or setup", file=sys.stderr)
     return 2
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    try:
+        sys.exit(main(sys.argv[1:]))
+    except KeyboardInterrupt:          # Ctrl-C during the set-up (no child yet): nothing half done stays
+        print("[dev] interrupted", file=sys.stderr)
+        sys.exit(130)

@@ -49,11 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from maglev_bringup.cli import run_and_report
+    from maglev_bringup.scenario_runs import run_and_report, run_graph_one
 
-    from maglev_bringup.cli import run_graph_one as run_one
-
-    return run_and_report(args, "graph", run_one)
+    return run_and_report(args, "graph", run_graph_one)
 
 
 if __name__ == "__main__":

@@ -39,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from maglev_bringup.cli import run_and_report
+    from maglev_bringup.scenario_runs import run_and_report
 
     from maglev_numeric.simulate import run_one
 

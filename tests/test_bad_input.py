@@ -32,7 +32,7 @@ import numpy as np
 import pytest
 import yaml
 
-from maglev_bringup.cli import claim_run_root
+from maglev_bringup.scenario_runs import claim_run_root
 from maglev_bringup.graph_config import RunConfig, loop_poles, node_parameters, read_yaml_mapping
 from maglev_sim.parameters import ParameterError
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import re
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -30,9 +29,11 @@ import yaml
 from maglev_control.law_params import (LAW_PARAMS, LawRun, primary_node_parameters,
                                        secondary_node_parameters)
 from maglev_control.run_stability import check_loop_stability, loop_poles  # noqa: F401 (loop_poles: a run's poles)
-from maglev_sim.parameters import ParameterError, did_you_mean
+from maglev_sim.parameters import ParameterError, did_you_mean, short_repr
 from maglev_sim.run_params import PLANT_PARAMS, Param, PlantRun, plant_node_parameters
 from maglev_sim.topics import NODE_NAMES, RUN_CONFIG_FORMAT
+
+from .yaml_input import read_yaml_mapping
 
 ORCHESTRATION_PARAMS: tuple[Param, ...] = (
     Param("realtime_priority", 0, "SCHED_FIFO priority (1-99) of the plant and controller processes, via chrt; 0: "
@@ -40,6 +41,9 @@ ORCHESTRATION_PARAMS: tuple[Param, ...] = (
                                   "(docs/benchmarks.md)", minimum=0),
     Param("allow_unstable", False, "run even if the closed loop at the control rate is unstable (otherwise "
                                    "refused up front with its unstable poles named)"),
+    Param("allow_overrun", False, "real time: run even if the plant's cycle (timed over a warm-up before the run) "
+                                  "takes more than half the control period (otherwise refused up front with the "
+                                  "measured p99)"),
     Param("foxglove", False, "serve the run live to Foxglove: a WebSocket bridge on foxglove_host:foxglove_port "
                              "(docs/viewing-bags.md)"),
     Param("foxglove_port", 8765, "TCP port of the Foxglove bridge (0: any free port)", minimum=0),
@@ -67,7 +71,7 @@ class _RunConfigBase(PlantRun, LawRun):
             raise ParameterError(f"foxglove_port = {self.foxglove_port!r}: expected a TCP port 0..65535 "
                                  "(0: any free port)")
         if not self.foxglove_host.strip():
-            raise ParameterError(f"foxglove_host = {self.foxglove_host!r}: expected an address to listen on, "
+            raise ParameterError(f"foxglove_host = {short_repr(self.foxglove_host)}: expected an address to listen on, "
                                  "e.g. 127.0.0.1")
         if not self.allow_unstable:
             check_loop_stability(self)
@@ -88,7 +92,7 @@ class _RunConfigBase(PlantRun, LawRun):
         known = [f.name for f in dataclasses.fields(cls)]
         for key in values:
             if key not in known:
-                raise ParameterError(f"{where}: unknown key {key!r}" + did_you_mean(str(key), known)
+                raise ParameterError(f"{where}: unknown key {short_repr(key)}" + did_you_mean(str(key), known)
                                      + f"; valid keys: {', '.join(known)}")
 
     @classmethod
@@ -106,63 +110,6 @@ RunConfig = dataclasses.make_dataclass(
     "RunConfig", [p.dataclass_field() for p in RUN_PARAMS], bases=(_RunConfigBase,),
     namespace={"__module__": __name__, "__doc__": "One run. Units SI; rates in Hz. Fields: RUN_PARAMS (each "
                                                   "field's metadata: its declaration, maglev_sim.run_params.Param)."})
-
-
-class _RunYamlLoader(yaml.SafeLoader):
-    """SafeLoader for run settings: ``1e-3`` is a number (YAML 1.1 reads it as a string),
-    and a key given twice in one mapping is an error (SafeLoader keeps the last silently)."""
-
-    yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
-
-    def construct_mapping(self, node, deep=False):
-        if isinstance(node, yaml.MappingNode):
-            seen: dict[Any, int] = {}
-            for key_node, _ in node.value:
-                try:
-                    key = self.construct_object(key_node, deep=True)
-                    hash(key)
-                except (TypeError, yaml.YAMLError):
-                    continue  # SafeLoader reports an unhashable key itself
-                line = key_node.start_mark.line + 1
-                if key in seen:
-                    raise _DuplicateKey(f"key {key!r} appears twice (lines {seen[key]} and {line}): "
-                                        "expected each setting once")
-                seen[key] = line
-        return super().construct_mapping(node, deep=deep)
-
-
-class _DuplicateKey(Exception):
-    pass
-
-
-_RunYamlLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
-    list("-+0123456789"))
-
-
-def read_yaml_mapping(path: str | Path) -> dict[str, Any]:
-    """A YAML file of run settings as a mapping. Raises ParameterError naming the file and line."""
-    try:
-        with open(path, encoding="utf-8") as stream:
-            raw = yaml.load(stream, Loader=_RunYamlLoader)  # noqa: S506 - a SafeLoader subclass
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
-        raise ParameterError(f"{path}: not valid YAML{where}: {getattr(err, 'problem', err)}") from None
-    except _DuplicateKey as err:
-        raise ParameterError(f"{path}: {err}") from None
-    except UnicodeDecodeError as err:
-        raise ParameterError(f"{path}: not a text file (byte {err.start} is not UTF-8): expected a YAML "
-                             "mapping of run settings") from None
-    except OSError as err:
-        raise ParameterError(f"{path}: cannot read the run config: {err.strerror}") from None
-    if raw is None:
-        return {}
-    if not isinstance(raw, dict):
-        raise ParameterError(f"{path}: expected a YAML mapping of run settings (key: value), got "
-                             f"{type(raw).__name__}")
-    return raw
 
 
 def run_config_document(cfg: Any) -> dict[str, Any]:

@@ -161,154 +161,181 @@ def run_graph(cfg: RunConfig, run_dir: Path, single_process: bool = False, domai
               timeout: float | None = None, quiet: bool = False) -> RunResult:
     """Run the graph once into ``run_dir`` (created). Raises GraphRunError on failure.
 
-    Writes ``run_dir/params.yaml`` (resolved node parameters), ``run_dir/bag/`` (rosbag2
-    MCAP), ``run_dir/summary.json`` (plant loop statistics) and ``run_dir/logs/*.log``.
+    Writes ``run_dir/params.yaml`` (resolved node parameters), ``run_config.json``,
+    ``run_dir/bag/`` (rosbag2 MCAP), ``run_dir/summary.json`` (plant loop statistics),
+    ``restart_requests.jsonl`` (a restart fault's process restarts) and ``run_dir/logs/*.log``.
+    Nothing is written when the settings are refused. Ctrl-C / SIGTERM (a KeyboardInterrupt):
+    every node is stopped (the plant writes its summary, the recorder closes the bag), then
+    the interrupt goes on.
     """
     run_dir = Path(run_dir)
     if run_dir.exists() and any(run_dir.iterdir()):
         raise GraphRunError(f"{run_dir} holds an earlier run already: not overwriting (expected a new or empty "
                             "run directory)")
-    if cfg.foxglove:   # an address the bridge cannot listen on is refused before anything starts
-        from maglev_analysis.foxglove_bridge import BridgeError, probe_address
-        try:
-            probe_address(cfg.foxglove_host, cfg.foxglove_port)
-        except BridgeError as err:
-            raise GraphRunError(str(err)) from None
     try:
+        from .run_checks import check_graph_run
+        check_graph_run(cfg, single_process)
         fifo = fifo_prefix(cfg.realtime_priority)   # SCHED_FIFO for the loop's processes, if asked and allowed
     except ParameterError as err:
         raise GraphRunError(str(err)) from None
-    (run_dir / "logs").mkdir(parents=True, exist_ok=True)
-    bag = run_dir / "bag" if cfg.record else None
-    summary_path = run_dir / "summary.json"
-    foxglove_stats = run_dir / "foxglove_bridge.json"
-    params = node_parameters(cfg, bag_path=str(bag) if bag else "", summary_path=str(summary_path),
-                             expect_recorder=cfg.record, foxglove_stats_path=str(foxglove_stats) if cfg.foxglove else "",
-                             requests_path=str(run_dir / "restart_requests.jsonl"))
-    params_path = write_parameter_file(run_dir / "params.yaml", params)
-    write_run_config(run_dir / "run_config.json", cfg)
-    env = graph_env(domain_id)
-    echo = (lambda line: False) if quiet else _echo_progress
-    ros_args = ["--ros-args", "--params-file", str(params_path)]
-    result = RunResult(run_dir, bag, summary_path, params_path)
-    if timeout is None:
-        timeout = 120.0 + 20.0 * cfg.duration + (cfg.duration / cfg.control_period) / 200.0
-    procs: dict[str, _Process] = {}
-    recorder_drained = True
-    requests = _Requests(run_dir / "restart_requests.jsonl")
-    if cfg.faults and any(f.get("kind") in ("controller_restart", "recorder_restart") for f in cfg.faults) \
-            and single_process:
-        raise GraphRunError("a controller_restart or recorder_restart fault kills and restarts a node's process: "
-                            "expected one process per node (not --single-process)")
-    if cfg.faults and any(f.get("kind") == "recorder_restart" for f in cfg.faults) and not cfg.record:
-        raise GraphRunError("a recorder_restart fault needs the recorder (record: true)")
-
+    run = _GraphRun(cfg, run_dir, single_process, graph_env(domain_id), fifo, quiet)
     try:
-        if single_process:
-            extra = ([] if cfg.record else ["--no-recorder"]) + (["--foxglove"] if cfg.foxglove else [])
-            procs["graph"] = _Process("graph", [*fifo, sys.executable, "-m", "maglev_bringup.graph_host", *extra,
-                                                *ros_args], env, run_dir / "logs" / "graph.log", echo)
-            main = procs["graph"]
-        else:
-            for name in ("foxglove", "recorder", "primary", "secondary", "plant"):
-                if (name == "recorder" and not cfg.record) or (name == "foxglove" and not cfg.foxglove):
-                    continue
-                # the bridge is a viewer: below the loop's processes when they compete for the CPU
-                prefix = fifo if name in LOOP_PROCESSES else (["nice", "-n", str(BRIDGE_NICE)] if name == "foxglove"
-                                                              else [])
-                procs[name] = _Process(name, [*prefix, sys.executable, "-m", NODE_MODULES[name], *ros_args], env,
-                                       run_dir / "logs" / f"{name}.log", echo)
-            main = procs["plant"]
-        deadline = time.monotonic() + timeout
-        reported: set[str] = set()
-        killed: set[str] = set()
-        while main.poll() is None:
-            for action, name in requests.new():   # restart faults: the plant asks at the fault's steps
-                p = procs[name]
-                if action == "kill":
-                    killed.add(name)
-                    os.killpg(p.proc.pid, signal.SIGKILL)
-                    p.proc.wait(timeout=10.0)
-                    if not quiet:
-                        print(f"[run_graph] fault: killed the {name} (SIGKILL)", file=sys.stderr)
-                else:
-                    p.stop()
-                    cmd = p.cmd
-                    if name == "recorder":   # a second bag beside the first: bag_1/, bag_2/, ...
-                        n_bag = 1
-                        while (run_dir / f"bag_{n_bag}").exists():
-                            n_bag += 1
-                        cmd = [*p.cmd, "-p", f"bag_path:={run_dir / f'bag_{n_bag}'}", "-p", "joins_late:=true"]
-                    procs[name] = _Process(name, cmd, p.env, p.log_path, p.echo, append=True)
-                    killed.discard(name)
-                    result.exit_codes.pop(name, None)
-                    if not quiet:
-                        print(f"[run_graph] fault: restarted the {name}", file=sys.stderr)
-            for name, p in procs.items():
-                code = p.poll()
-                if p is main or code is None or name in reported or name in killed \
-                        or (name == "recorder" and code == 0):
-                    continue
-                if name == "foxglove":   # a viewer: the run goes on without it
-                    reported.add(name)
-                    result.exit_codes[name] = code
-                    if not quiet:
-                        print(f"[run_graph] the foxglove bridge exited with code {code} during the run; the run "
-                              f"continues without it; last log lines ({p.log_path}):\n{p.tail(5)}", file=sys.stderr)
-                    continue
-                if name in ("primary", "secondary"):
-                    # a dead controller is the plant's business: it falls back to passive
-                    # behaviour for that actuator, records the event and carries on
-                    reported.add(name)
-                    result.exit_codes[name] = code
-                    if not quiet:
-                        print(f"[run_graph] the {name} controller exited with code {code} during the run: "
-                              f"the plant continues with that actuator passive", file=sys.stderr)
-                    continue
-                raise GraphRunError(f"node '{name}' exited with code {code} during the run; "
-                                    f"last log lines ({p.log_path}):\n{p.tail()}")
-            if time.monotonic() > deadline:
-                raise GraphRunError(f"run did not finish within {timeout:.0f} s; plant log tail:\n{main.tail()}")
-            time.sleep(0.05)
-        result.exit_codes[main.name] = main.poll()
-        if "recorder" in procs:
-            rec = procs["recorder"]
-            try:  # the recorder exits by itself once it has every message the plant published
-                rec.proc.wait(timeout=40.0)
-            except subprocess.TimeoutExpired:
-                recorder_drained = False
+        run.start()
+        run.watch(timeout if timeout is not None
+                  else 120.0 + 20.0 * cfg.duration + (cfg.duration / cfg.control_period) / 200.0)
     except KeyboardInterrupt:
         if not quiet:
             print("\n[run_graph] interrupted: stopping the graph (the bag is closed cleanly)", file=sys.stderr)
         raise
     finally:
+        run.stop()
+    return run.outcome()
+
+
+class _GraphRun:
+    """The processes of one graph run: start, watch (restart requests, nodes that die), stop."""
+
+    def __init__(self, cfg: RunConfig, run_dir: Path, single_process: bool, env: dict[str, str], fifo: list[str],
+                 quiet: bool) -> None:
+        self.cfg, self.run_dir, self.single_process, self.env, self.fifo, self.quiet = (
+            cfg, run_dir, single_process, env, fifo, quiet)
+        (run_dir / "logs").mkdir(parents=True, exist_ok=True)
+        bag = run_dir / "bag" if cfg.record else None
+        self.foxglove_stats = run_dir / "foxglove_bridge.json"
+        requests_path = run_dir / "restart_requests.jsonl"
+        params = node_parameters(cfg, bag_path=str(bag) if bag else "", summary_path=str(run_dir / "summary.json"),
+                                 expect_recorder=cfg.record,
+                                 foxglove_stats_path=str(self.foxglove_stats) if cfg.foxglove else "",
+                                 requests_path=str(requests_path))
+        params_path = write_parameter_file(run_dir / "params.yaml", params)
+        write_run_config(run_dir / "run_config.json", cfg)
+        self.ros_args = ["--ros-args", "--params-file", str(params_path)]
+        self.result = RunResult(run_dir, bag, run_dir / "summary.json", params_path)
+        self.requests = _Requests(requests_path)
+        self.echo = (lambda line: False) if quiet else _echo_progress
+        self.procs: dict[str, _Process] = {}
+        self.main: _Process | None = None
+        self.recorder_drained = True
+
+    def _say(self, text: str) -> None:
+        if not self.quiet:
+            print(f"[run_graph] {text}", file=sys.stderr)
+
+    def start(self) -> None:
+        cfg, logs = self.cfg, self.run_dir / "logs"
+        if self.single_process:
+            extra = ([] if cfg.record else ["--no-recorder"]) + (["--foxglove"] if cfg.foxglove else [])
+            self.procs["graph"] = _Process("graph", [*self.fifo, sys.executable, "-m", "maglev_bringup.graph_host",
+                                                     *extra, *self.ros_args], self.env, logs / "graph.log", self.echo)
+            self.main = self.procs["graph"]
+            return
+        for name in ("foxglove", "recorder", "primary", "secondary", "plant"):
+            if (name == "recorder" and not cfg.record) or (name == "foxglove" and not cfg.foxglove):
+                continue
+            # the bridge is a viewer: below the loop's processes when they compete for the CPU
+            prefix = self.fifo if name in LOOP_PROCESSES else (["nice", "-n", str(BRIDGE_NICE)] if name == "foxglove"
+                                                               else [])
+            self.procs[name] = _Process(name, [*prefix, sys.executable, "-m", NODE_MODULES[name], *self.ros_args],
+                                        self.env, logs / f"{name}.log", self.echo)
+        self.main = self.procs["plant"]
+
+    def watch(self, timeout: float) -> None:
+        """Until the plant (or the one process) exits: act on restart requests, react to nodes that die."""
+        main = self.main
+        deadline = time.monotonic() + timeout
+        self.reported: set[str] = set()
+        self.killed: set[str] = set()
+        while main.poll() is None:
+            for action, name in self.requests.new():   # restart faults: the plant asks at the fault's steps
+                self._restart(action, name)
+            self._check_nodes()
+            if time.monotonic() > deadline:
+                raise GraphRunError(f"run did not finish within {timeout:.0f} s; plant log tail:\n{main.tail()}")
+            time.sleep(0.05)
+        self.result.exit_codes[main.name] = main.poll()
+        if "recorder" in self.procs:
+            try:  # the recorder exits by itself once it has every message the plant published
+                self.procs["recorder"].proc.wait(timeout=40.0)
+            except subprocess.TimeoutExpired:
+                self.recorder_drained = False
+
+    def _restart(self, action: str, name: str) -> None:
+        p = self.procs[name]
+        if action == "kill":
+            self.killed.add(name)
+            os.killpg(p.proc.pid, signal.SIGKILL)
+            p.proc.wait(timeout=10.0)
+            self._say(f"fault: killed the {name} (SIGKILL)")
+            return
+        p.stop()
+        cmd = p.cmd
+        if name == "recorder":   # a second bag beside the first: bag_1/, bag_2/, ...
+            n_bag = 1
+            while (self.run_dir / f"bag_{n_bag}").exists():
+                n_bag += 1
+            cmd = [*p.cmd, "-p", f"bag_path:={self.run_dir / f'bag_{n_bag}'}", "-p", "joins_late:=true"]
+        self.procs[name] = _Process(name, cmd, p.env, p.log_path, p.echo, append=True)
+        self.killed.discard(name)
+        self.result.exit_codes.pop(name, None)
+        self._say(f"fault: restarted the {name}")
+
+    def _check_nodes(self) -> None:
+        """A node other than the plant that exited: a viewer or a controller is the plant's
+        business (it goes on); anything else stops the run."""
+        for name, p in self.procs.items():
+            code = p.poll()
+            if p is self.main or code is None or name in self.reported or name in self.killed \
+                    or (name == "recorder" and code == 0):
+                continue
+            if name == "foxglove":   # a viewer: the run goes on without it
+                self.reported.add(name)
+                self.result.exit_codes[name] = code
+                self._say(f"the foxglove bridge exited with code {code} during the run; the run continues "
+                          f"without it; last log lines ({p.log_path}):\n{p.tail(5)}")
+                continue
+            if name in ("primary", "secondary"):
+                # a dead controller: the plant falls back to passive for that actuator and carries on
+                self.reported.add(name)
+                self.result.exit_codes[name] = code
+                self._say(f"the {name} controller exited with code {code} during the run: the plant continues "
+                          "with that actuator passive")
+                continue
+            raise GraphRunError(f"node '{name}' exited with code {code} during the run; "
+                                f"last log lines ({p.log_path}):\n{p.tail()}")
+
+    def stop(self) -> None:
+        """Stop every process (the plant first: it writes its summary), remove orphaned shared memory."""
         for name in ("plant", "graph", "primary", "secondary", "recorder", "foxglove"):
-            if name in procs:
-                code = procs[name].stop()
-                result.exit_codes.setdefault(name, code)
-    # a SIGKILLed participant cannot remove its Fast DDS shared-memory files, and a port's
-    # segment can outlive its last participant: remove what no live process holds
-    from .shm_cleanup import remove_orphans
-    result.removed_shm = remove_orphans()
-    if summary_path.exists():
-        result.summary = json.loads(summary_path.read_text(encoding="utf-8"))
-    if cfg.foxglove and foxglove_stats.exists():
-        result.foxglove = json.loads(foxglove_stats.read_text(encoding="utf-8"))
-    main_code = result.exit_codes.get("graph", result.exit_codes.get("plant"))
-    if main_code in LOOP_STOPS and result.summary:
-        events = [e for e in result.summary.get("events", []) if e.get("code") in STOP_EVENTS]
-        why = events[0]["detail"] if events else meaning(main_code)
-        raise GraphRunError(f"the loop stopped the run at step {result.summary.get('steps')}: {why} "
-                            f"(exit code {main_code}; the bag and summary are complete in {run_dir})",
-                            exit_code=main_code, result=result)
-    if main_code != 0:
-        logs = "\n".join(f"--- {n} ({p.log_path}) ---\n{p.tail()}" for n, p in procs.items())
-        raise GraphRunError(f"the run failed (exit codes {result.exit_codes}):\n{logs}")
-    if cfg.record and not recorder_drained:
-        raise GraphRunError(f"the recorder did not confirm the end of the run within 40 s: the bag "
-                            f"{bag} is closed but may lack the last messages; see "
-                            f"{run_dir / 'logs' / 'recorder.log'}")
-    if cfg.record and result.exit_codes.get("recorder", 0) not in (0, None):
-        raise GraphRunError(f"the recorder failed (code {result.exit_codes['recorder']}); "
-                            f"see {run_dir / 'logs' / 'recorder.log'}")
-    return result
+            if name in self.procs:
+                code = self.procs[name].stop()
+                self.result.exit_codes.setdefault(name, code)
+        # a SIGKILLed participant cannot remove its Fast DDS shared-memory files, and a port's
+        # segment can outlive its last participant: remove what no live process holds
+        from .shm_cleanup import remove_orphans
+        self.result.removed_shm = remove_orphans()
+
+    def outcome(self) -> RunResult:
+        """The result, or GraphRunError saying why the run did not complete."""
+        r, cfg, run_dir = self.result, self.cfg, self.run_dir
+        if r.summary_path.exists():
+            r.summary = json.loads(r.summary_path.read_text(encoding="utf-8"))
+        if cfg.foxglove and self.foxglove_stats.exists():
+            r.foxglove = json.loads(self.foxglove_stats.read_text(encoding="utf-8"))
+        main_code = r.exit_codes.get("graph", r.exit_codes.get("plant"))
+        if main_code in LOOP_STOPS and r.summary:
+            events = [e for e in r.summary.get("events", []) if e.get("code") in STOP_EVENTS]
+            why = events[0]["detail"] if events else meaning(main_code)
+            raise GraphRunError(f"the loop stopped the run at step {r.summary.get('steps')}: {why} "
+                                f"(exit code {main_code}; the bag and summary are complete in {run_dir})",
+                                exit_code=main_code, result=r)
+        if main_code != 0:
+            logs = "\n".join(f"--- {n} ({p.log_path}) ---\n{p.tail()}" for n, p in self.procs.items())
+            raise GraphRunError(f"the run failed (exit codes {r.exit_codes}; {meaning(main_code)}):\n{logs}")
+        if cfg.record and not self.recorder_drained:
+            raise GraphRunError(f"the recorder did not confirm the end of the run within 40 s: the bag "
+                                f"{r.bag_path} is closed but may lack the last messages; see "
+                                f"{run_dir / 'logs' / 'recorder.log'}")
+        if cfg.record and r.exit_codes.get("recorder", 0) not in (0, None):
+            raise GraphRunError(f"the recorder failed (code {r.exit_codes['recorder']}: "
+                                f"{meaning(r.exit_codes['recorder'])}); see {run_dir / 'logs' / 'recorder.log'}")
+        return r

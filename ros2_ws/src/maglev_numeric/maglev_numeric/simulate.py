@@ -26,6 +26,7 @@ from maglev_bringup.graph_config import RunConfig, node_parameters, write_parame
 from maglev_control.controller_setup import make_primary, make_secondary
 from maglev_sim import topics
 from maglev_sim.topics import NODE_NAMES
+from maglev_sim.exit_codes import ExitCode
 from maglev_sim.loop import write_summary
 from maglev_sim.loop_messages import LoopMessages
 from maglev_sim.pacing import Lockstep
@@ -122,17 +123,24 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
                         progress=progress, progress_every=max(1, n // 100))
     port.attach(runner)
     wall0 = time.monotonic()
+
+    def result() -> SimulationResult:
+        summary = loop.summary()
+        summary["wall_time"] = time.monotonic() - wall0
+        summary["steps_per_second"] = summary["steps"] / summary["wall_time"] if summary["wall_time"] > 0 else None
+        summary["runner"] = "simulate"
+        return SimulationResult(state.trimmed(), sensors.trimmed(), summary, params,
+                                bag_path=bag, exit_code=int(loop.exit_code or 0))
     try:
-        runner.begin()   # in process, lockstep: the whole run
+        runner.begin("numeric path, controllers in process")   # lockstep in process: the whole run
+    except KeyboardInterrupt as err:   # Ctrl-C / SIGTERM: run_finished into the bag, the run so far kept
+        runner.finish(ExitCode.INTERRUPTED)
+        err.result = result()
+        raise
     finally:
         if writer is not None:
             writer.close()
-    summary = loop.summary()
-    summary["wall_time"] = time.monotonic() - wall0
-    summary["steps_per_second"] = summary["steps"] / summary["wall_time"] if summary["wall_time"] > 0 else None
-    summary["runner"] = "simulate"
-    return SimulationResult(state.trimmed(), sensors.trimmed(), summary, params,
-                            bag_path=bag, exit_code=int(loop.exit_code or 0))
+    return result()
 
 
 def simulate_run(cfg: RunConfig, run_dir: Path, progress: Callable[[int, int], None] | None = None
@@ -149,7 +157,12 @@ def simulate_run(cfg: RunConfig, run_dir: Path, progress: Callable[[int, int], N
                              expect_recorder=False)
     write_parameter_file(run_dir / "params.yaml", params)
     write_run_config(run_dir / "run_config.json", cfg)
-    result = simulate(cfg, bag=bag, progress=progress, parameters=params)
+    try:
+        result = simulate(cfg, bag=bag, progress=progress, parameters=params)
+    except KeyboardInterrupt as err:   # the steps done so far are in the bag: their summary beside it
+        if getattr(err, "result", None) is not None:
+            write_summary(summary_path, err.result.summary)
+        raise
     write_summary(summary_path, result.summary)
     return result
 

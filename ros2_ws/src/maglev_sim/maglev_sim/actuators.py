@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .parameters import ParameterError
+from .parameters import ParameterError, short_repr
 
 ACTUATOR_MODELS = {"primary": ("ideal", "electrohydraulic"), "secondary": ("ideal", "er_damper")}
 
@@ -32,7 +32,7 @@ def _number(value: object) -> bool:
 
 def _positive(owner: str, name: str, value: float) -> None:
     if not _number(value) or value <= 0:
-        raise ParameterError(f"{owner}.{name} = {value!r}: expected a finite value > 0")
+        raise ParameterError(f"{owner}.{name} = {short_repr(value)}: expected a finite value > 0")
 
 
 @dataclass(frozen=True)
@@ -46,7 +46,7 @@ class PrimaryActuatorConfig:
 
     def __post_init__(self) -> None:
         if self.model not in ACTUATOR_MODELS["primary"]:
-            raise ParameterError(f"primary_actuator.model = {self.model!r}: expected one of "
+            raise ParameterError(f"primary_actuator.model = {short_repr(self.model)}: expected one of "
                                  f"{ACTUATOR_MODELS['primary']}")
         for name in ("bandwidth_hz", "force_limit", "stroke_limit"):
             _positive("primary_actuator", name, getattr(self, name))
@@ -66,12 +66,12 @@ class SecondaryActuatorConfig:
 
     def __post_init__(self) -> None:
         if self.model not in ACTUATOR_MODELS["secondary"]:
-            raise ParameterError(f"secondary_actuator.model = {self.model!r}: expected one of "
+            raise ParameterError(f"secondary_actuator.model = {short_repr(self.model)}: expected one of "
                                  f"{ACTUATOR_MODELS['secondary']}")
         for name in ("time_constant", "max_force"):
             _positive("secondary_actuator", name, getattr(self, name))
         if not _number(self.zero_field_damping) or self.zero_field_damping < 0:
-            raise ParameterError(f"secondary_actuator.zero_field_damping = {self.zero_field_damping!r}: "
+            raise ParameterError(f"secondary_actuator.zero_field_damping = {short_repr(self.zero_field_damping)}: "
                                  "expected a finite value >= 0")
 
     def as_dict(self) -> dict:

@@ -22,7 +22,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .parameters import ParameterError
+from .parameters import ParameterError, short_repr
 
 
 def default_magnet_positions(magnets_per_car: int, car_length: float) -> tuple[float, ...]:
@@ -55,14 +55,14 @@ class Consist:
         for name in ("n_cars", "magnets_per_car"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise ParameterError(f"consist.{name} = {value!r}: expected an integer >= 1")
+                raise ParameterError(f"consist.{name} = {short_repr(value)}: expected an integer >= 1")
         for name in ("car_length", "intercar_stiffness", "intercar_damping"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ParameterError(f"consist.{name} = {value!r}: expected a finite number")
+                raise ParameterError(f"consist.{name} = {short_repr(value)}: expected a finite number")
             object.__setattr__(self, name, float(value))
         if self.car_length <= 0:
-            raise ParameterError(f"consist.car_length = {self.car_length!r}: expected > 0 m")
+            raise ParameterError(f"consist.car_length = {short_repr(self.car_length)}: expected > 0 m")
         for name in ("intercar_stiffness", "intercar_damping"):
             if getattr(self, name) < 0:
                 raise ParameterError(f"consist.{name} = {getattr(self, name)!r}: expected >= 0")
@@ -72,7 +72,7 @@ class Consist:
         try:
             positions = tuple(float(p) for p in positions)
         except (TypeError, ValueError):
-            raise ParameterError(f"consist.magnet_positions = {self.magnet_positions!r}: "
+            raise ParameterError(f"consist.magnet_positions = {short_repr(self.magnet_positions)}: "
                                  "expected a list of numbers [m]") from None
         if len(positions) != self.magnets_per_car:
             raise ParameterError(f"consist.magnet_positions has {len(positions)} value(s) but "

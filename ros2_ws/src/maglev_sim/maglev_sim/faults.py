@@ -50,7 +50,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .parameters import ParameterError, did_you_mean
+from .parameters import ParameterError, did_you_mean, short_repr
 from .sensors import CHANNELS
 
 
@@ -126,20 +126,24 @@ def parse_faults(raw: Any, control_period: float, n_steps: int, n_magnets: int, 
     for i, entry in enumerate(raw):
         at = f"{where}[{i}]"
         if not isinstance(entry, Mapping):
-            raise ParameterError(f"{at}: expected a mapping with 'kind', got {entry!r}")
+            raise ParameterError(f"{at}: expected a mapping with 'kind', got {short_repr(entry)}")
         kind = entry.get("kind")
         if kind not in FAULT_KINDS:
-            raise ParameterError(f"{at}: kind = {kind!r}: expected one of {list(FAULT_KINDS)}"
+            raise ParameterError(f"{at}: kind = {short_repr(kind)}: expected one of {list(FAULT_KINDS)}"
                                  + _nearest(str(kind), FAULT_KINDS))
         allowed = _KEYS[kind]
         for key in entry:
             if key not in allowed and key not in _WINDOW:
-                raise ParameterError(f"{at} ({kind}): unknown key {key!r}" + _nearest(str(key), [*allowed, *_WINDOW])
+                raise ParameterError(f"{at} ({kind}): unknown key {short_repr(key)}" + _nearest(str(key), [*allowed, *_WINDOW])
                                      + f"; expected some of {sorted([*allowed, *_WINDOW])}")
         start = _step(entry, "start", "start_time", control_period, at, default=0)
         end = _step(entry, "end", "end_time", control_period, at, default=None)
         if end is not None and end <= start:
             raise ParameterError(f"{at} ({kind}): end step {end} <= start step {start}: expected a later end")
+        if n_steps > 0 and start >= n_steps:
+            raise ParameterError(f"{at} ({kind}): starts at step {start} (t = {start * control_period:g} s), after "
+                                 f"the run's last step {n_steps - 1} (t = {(n_steps - 1) * control_period:g} s): "
+                                 "expected a start within the run")
         params = {k: entry.get(k, d) for k, d in allowed.items()}
         for key in _REQUIRED & set(allowed):
             if params[key] is None:
@@ -155,12 +159,12 @@ def _step(entry: Mapping[str, Any], key: str, time_key: str, period: float, at: 
     if key in entry:
         v = entry[key]
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            raise ParameterError(f"{at}: {key} = {v!r}: expected a step index (integer >= 0)")
+            raise ParameterError(f"{at}: {key} = {short_repr(v)}: expected a step index (integer >= 0)")
         return v
     if time_key in entry:
         v = entry[time_key]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-            raise ParameterError(f"{at}: {time_key} = {v!r}: expected a time >= 0 s")
+            raise ParameterError(f"{at}: {time_key} = {short_repr(v)}: expected a time >= 0 s")
         return int(round(v / period))
     return default
 
@@ -168,31 +172,31 @@ def _step(entry: Mapping[str, Any], key: str, time_key: str, period: float, at: 
 def _check_params(kind: str, p: dict[str, Any], at: str, n_magnets: int, n_cars: int) -> None:
     if "channel" in p:
         if p["channel"] not in CHANNELS:
-            raise ParameterError(f"{at} ({kind}): channel = {p['channel']!r}: expected one of {list(CHANNELS)}"
+            raise ParameterError(f"{at} ({kind}): channel = {short_repr(p['channel'])}: expected one of {list(CHANNELS)}"
                                  + _nearest(str(p["channel"]), CHANNELS))
     if "actuator" in p and p["actuator"] not in ("primary", "secondary"):
-        raise ParameterError(f"{at} ({kind}): actuator = {p['actuator']!r}: expected 'primary' or 'secondary'")
+        raise ParameterError(f"{at} ({kind}): actuator = {short_repr(p['actuator'])}: expected 'primary' or 'secondary'")
     if "controller" in p and p["controller"] not in ("primary", "secondary"):
-        raise ParameterError(f"{at} ({kind}): controller = {p['controller']!r}: expected 'primary' or 'secondary'")
+        raise ParameterError(f"{at} ({kind}): controller = {short_repr(p['controller'])}: expected 'primary' or 'secondary'")
     if p.get("index") is not None:
         width = n_cars if p.get("channel") == "body_acceleration" else n_magnets
         idx = p["index"]
         if isinstance(idx, bool) or not isinstance(idx, int) or not 0 <= idx < width:
-            raise ParameterError(f"{at} ({kind}): index = {idx!r}: expected an integer in [0, {width - 1}]")
+            raise ParameterError(f"{at} ({kind}): index = {short_repr(idx)}: expected an integer in [0, {width - 1}]")
     for key in ("value", "rate", "std", "low", "high", "limit", "time_constant"):
         v = p.get(key)
         if v is None:
             continue
         if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
-            raise ParameterError(f"{at} ({kind}): {key} = {v!r}: expected a number")
+            raise ParameterError(f"{at} ({kind}): {key} = {short_repr(v)}: expected a number")
         if key in ("std", "limit", "time_constant") and not (v >= 0 if key == "std" else v > 0):
-            raise ParameterError(f"{at} ({kind}): {key} = {v!r}: expected a value {'>= 0' if key == 'std' else '> 0'}")
+            raise ParameterError(f"{at} ({kind}): {key} = {short_repr(v)}: expected a value {'>= 0' if key == 'std' else '> 0'}")
     if "steps" in p and (isinstance(p["steps"], bool) or not isinstance(p["steps"], int) or p["steps"] < 1):
-        raise ParameterError(f"{at} ({kind}): steps = {p['steps']!r}: expected an integer >= 1")
+        raise ParameterError(f"{at} ({kind}): steps = {short_repr(p['steps'])}: expected an integer >= 1")
     if kind == "sensor_dropout" and p["mode"] not in ("nan", "no_sample"):
-        raise ParameterError(f"{at} ({kind}): mode = {p['mode']!r}: expected 'nan' or 'no_sample'")
+        raise ParameterError(f"{at} ({kind}): mode = {short_repr(p['mode'])}: expected 'nan' or 'no_sample'")
     if kind == "command_corrupt" and p["mode"] not in ("nan", "length"):
-        raise ParameterError(f"{at} ({kind}): mode = {p['mode']!r}: expected 'nan' or 'length'")
+        raise ParameterError(f"{at} ({kind}): mode = {short_repr(p['mode'])}: expected 'nan' or 'length'")
     if kind == "sensor_saturation" and not p["low"] < p["high"]:
         raise ParameterError(f"{at} ({kind}): low = {p['low']} >= high = {p['high']}: expected low < high")
 

@@ -56,7 +56,7 @@ import scipy.linalg
 import scipy.optimize
 import yaml
 
-from .parameters import ParameterError, _Validated, study_file
+from .parameters import ParameterError, _Validated, study_file, short_repr
 
 Layout = Literal["single_span", "two_span"]
 Normalisation = Literal["unit_max", "study", "mass"]
@@ -85,11 +85,11 @@ class BeamParameters(_Validated):
         super().__post_init__()
         owner = type(self).__name__
         if self.modal_damping >= 1.0:
-            raise ParameterError(f"{owner}.modal_damping = {self.modal_damping!r}: expected a "
+            raise ParameterError(f"{owner}.modal_damping = {short_repr(self.modal_damping)}: expected a "
                                  "fraction of critical damping in [0, 1) (3 % is 0.03)")
         n = self.n_modes
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise ParameterError(f"{owner}.n_modes = {n!r}: expected an integer >= 1")
+            raise ParameterError(f"{owner}.n_modes = {short_repr(n)}: expected an integer >= 1")
         object.__setattr__(self, "n_modes", int(n))
 
     @property
@@ -136,13 +136,13 @@ def _load_beam_parameters(path: Path, mtime_ns: int) -> BeamParameters:
 
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:
     if value not in choices:
-        raise ParameterError(f"{name} = {value!r}: expected one of {list(choices)}")
+        raise ParameterError(f"{name} = {short_repr(value)}: expected one of {list(choices)}")
     return value
 
 
 def _check_positive_int(name: str, value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ParameterError(f"{name} = {value!r}: expected an integer >= 1")
+        raise ParameterError(f"{name} = {short_repr(value)}: expected an integer >= 1")
     return int(value)
 
 
@@ -150,9 +150,9 @@ def _check_positive_float(name: str, value: Any) -> float:
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise ParameterError(f"{name} = {value!r}: expected a number") from None
+        raise ParameterError(f"{name} = {short_repr(value)}: expected a number") from None
     if not math.isfinite(number) or number <= 0.0:
-        raise ParameterError(f"{name} = {value!r}: expected a finite value > 0")
+        raise ParameterError(f"{name} = {short_repr(value)}: expected a finite value > 0")
     return number
 
 
@@ -165,7 +165,7 @@ def _as_vector(name: str, value: Any, length: int | None = None) -> np.ndarray:
     if length is not None and array.shape[0] != length:
         raise ParameterError(f"{name}: expected {length} values (one per load), got {array.shape[0]}")
     if not math.isfinite(float(array.sum())) and not np.isfinite(array).all():  # sum: fast path
-        raise ParameterError(f"{name}: expected finite values, got {array!r}")
+        raise ParameterError(f"{name}: expected finite values, got {short_repr(array)}")
     return array
 
 
@@ -236,7 +236,7 @@ class BeamModes:
     def __init__(self, params: BeamParameters, layout: Layout = "single_span",
                  normalisation: Normalisation = "unit_max") -> None:
         if not isinstance(params, BeamParameters):
-            raise ParameterError(f"params = {params!r}: expected a BeamParameters")
+            raise ParameterError(f"params = {short_repr(params)}: expected a BeamParameters")
         self.params = params
         self.layout = _check_choice("layout", layout, LAYOUTS)
         self.normalisation = _check_choice("normalisation", normalisation, NORMALISATIONS)
@@ -413,7 +413,7 @@ class BeamModalState:
 
     def __init__(self, modes: BeamModes, n_spans: int) -> None:
         if not isinstance(modes, BeamModes):
-            raise ParameterError(f"modes = {modes!r}: expected a BeamModes")
+            raise ParameterError(f"modes = {short_repr(modes)}: expected a BeamModes")
         n_spans = _check_positive_int("n_spans", n_spans)
         if modes.layout == "two_span" and n_spans % 2:
             raise ParameterError(f"n_spans = {n_spans}: expected an even number of spans for "
@@ -653,7 +653,7 @@ def moving_force_response(params: BeamParameters, forces: Any, speed: float, *,
     speed = _check_positive_float("speed", speed)
     x0 = np.zeros_like(f) if start_positions is None else _as_vector("start_positions", start_positions, f.shape[0])
     if np.any(x0 > 0.0):
-        raise ParameterError(f"start_positions = {x0!r}: expected every load on the approach (x <= 0)")
+        raise ParameterError(f"start_positions = {short_repr(x0)}: expected every load on the approach (x <= 0)")
     modes = BeamModes(params, layout, normalisation)
     state = BeamModalState(modes, n_spans)
     if time_step is None:

@@ -174,10 +174,10 @@ class ControlLoop:
             self.on_event(ev)
         return ev
 
-    def start(self) -> None:
-        """Mark the start of the run (wall clock) with a run_started event."""
+    def start(self, how: str = "graph connected") -> None:
+        """Mark the start of the run (wall clock) with a run_started event (``how``: what started it)."""
         self._wall_start = self.clock()
-        self.event(INFO, "run_started", f"graph connected; {self.settings.n_steps} steps")
+        self.event(INFO, "run_started", f"{how}; {self.settings.n_steps} steps")
 
     # ------------------------------------------------------------------ read
     def read(self) -> SensorSample | None:

@@ -10,6 +10,7 @@ import dataclasses
 import difflib
 import functools
 import math
+import reprlib
 from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
@@ -29,24 +30,34 @@ def check_period(value: Any, name: str = "control_period") -> float:
     """A control period T [s]: finite and > 0 (the one check; every class that takes a period
     calls it). Returns it as a float; raises ParameterError naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
-        raise ParameterError(f"{name} = {value!r}: expected a finite value > 0 s")
+        raise ParameterError(f"{name} = {short_repr(value)}: expected a finite value > 0 s")
     return float(value)
+
+
+_SHORT = reprlib.Repr()
+_SHORT.maxlevel, _SHORT.maxlist, _SHORT.maxtuple, _SHORT.maxdict, _SHORT.maxstring, _SHORT.maxother = 3, 6, 6, 6, 60, 60
+
+
+def short_repr(value: Any) -> str:
+    """repr() of a value cut to a readable length (lists, mappings and strings shortened with
+    '...'): what error messages show of a bad value, however large it is."""
+    return _SHORT.repr(value)
 
 
 def did_you_mean(value: str, candidates: Iterable[str]) -> str:
     """`` (did you mean 'x'?)`` with the candidate nearest to a misspelt ``value``, or ''
     (every "unknown key / not a choice" message of the project ends with it)."""
     hint = difflib.get_close_matches(str(value), [str(c) for c in candidates], n=1)
-    return f" (did you mean {hint[0]!r}?)" if hint else ""
+    return f" (did you mean {short_repr(hint[0])}?)" if hint else ""
 
 
 def _check_positive(owner: str, name: str, value: Any) -> float:
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise ParameterError(f"{owner}.{name} = {value!r}: expected a number") from None
+        raise ParameterError(f"{owner}.{name} = {short_repr(value)}: expected a number") from None
     if not math.isfinite(number) or number <= 0.0:
-        raise ParameterError(f"{owner}.{name} = {value!r}: expected a finite value > 0")
+        raise ParameterError(f"{owner}.{name} = {short_repr(value)}: expected a finite value > 0")
     return number
 
 
@@ -54,9 +65,9 @@ def _check_non_negative(owner: str, name: str, value: Any) -> float:
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise ParameterError(f"{owner}.{name} = {value!r}: expected a number") from None
+        raise ParameterError(f"{owner}.{name} = {short_repr(value)}: expected a number") from None
     if not math.isfinite(number) or number < 0.0:
-        raise ParameterError(f"{owner}.{name} = {value!r}: expected a finite value >= 0")
+        raise ParameterError(f"{owner}.{name} = {short_repr(value)}: expected a finite value >= 0")
     return number
 
 
@@ -158,11 +169,11 @@ class VehicleSet:
 
     def __post_init__(self) -> None:
         if self.values_per not in ("car", "magnet"):
-            raise ParameterError(f"vehicle set {self.name!r}: values_per = {self.values_per!r}: "
+            raise ParameterError(f"vehicle set {short_repr(self.name)}: values_per = {short_repr(self.values_per)}: "
                                  "expected 'car' or 'magnet'")
         if not isinstance(self.reference_magnets, int) or self.reference_magnets < 1 \
                 or (self.values_per == "car" and self.reference_magnets != 1):
-            raise ParameterError(f"vehicle set {self.name!r}: reference_magnets = {self.reference_magnets!r}: "
+            raise ParameterError(f"vehicle set {short_repr(self.name)}: reference_magnets = {short_repr(self.reference_magnets)}: "
                                  "expected an integer >= 1 (1 for values per car)")
         object.__setattr__(self, "car_length", _check_positive(self.name, "car_length", self.car_length))
         for name in ("intercar_stiffness", "intercar_damping"):
@@ -249,7 +260,7 @@ def _load_study(path: Path) -> StudyParameters:
     for item in raw.get("passive_adjustment_poles", []) or []:
         if not (isinstance(item, (list, tuple)) and len(item) == 2):
             raise ParameterError(
-                f"{path}: passive_adjustment_poles entry {item!r}: expected [real, imag]")
+                f"{path}: passive_adjustment_poles entry {short_repr(item)}: expected [real, imag]")
         poles.append(complex(float(item[0]), float(item[1])))
     sets = {"table2": VehicleSet("table2", built["vehicle"], "car")}
     for name, raw_set in (raw.get("vehicle_sets") or {}).items():

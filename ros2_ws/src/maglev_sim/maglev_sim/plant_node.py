@@ -28,6 +28,7 @@ from maglev_msgs.msg import ActuatorCommand, RunEvent
 
 from . import topics
 from .cdr_wire import WireFormatError, read_command
+from .exit_codes import ExitCode
 from .loop import ERROR, WARN, Event, SensorSample, StepRecord, write_summary
 from .loop_messages import LoopMessages
 from .pacing import Lockstep, make_pacing
@@ -231,10 +232,16 @@ class PlantNode(Node):
     def summary(self) -> dict[str, Any]:
         return self.loop.summary()
 
+    def exit_code_pending(self) -> bool:
+        """The run started and has not finished (the process is being stopped mid-run)."""
+        return self.runner.exit_code is None
+
     def close(self) -> None:
         """Before the process leaves: wait until every subscriber (the recorder) acknowledged
         what we published, or a reliable message still in flight is lost with the process
         (seen: the last state, loop status and run_finished of a run)."""
+        if self.runner.started and self.exit_code_pending():   # stopped from outside (Ctrl-C, SIGTERM)
+            self.runner.finish(ExitCode.INTERRUPTED)
         self.pacing.stop()
         for pub in self._pubs.values():
             if pub.get_subscription_count() and pub.qos_profile.reliability.name == "RELIABLE" \

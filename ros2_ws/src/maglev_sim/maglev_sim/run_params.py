@@ -29,13 +29,14 @@ from .guideway_coupling import COUPLINGS, GUIDEWAY_KINDS
 from .guideway_inputs import SCENARIO_KINDS, ScenarioConfig
 from .loop import TOUCHDOWN_MODES
 from .pacing import MODES
-from .parameters import ParameterError, VehicleParameters, did_you_mean, load_study_parameters
+from .parameters import ParameterError, VehicleParameters, did_you_mean, load_study_parameters, short_repr
 from .sensors import SensorConfig
 from .step_batch import DEFAULT_BATCH_STEPS
 
 #: default duration [s] of each scenario (crossing: until the train has left the last span)
 DEFAULT_DURATION = {"step": 3.0, "sine": 5.0, "bump": 3.0, "roughness": 30.0}
 CROSSING_SETTLE = 0.5   # [s] simulated after the last magnet left the last span
+MAX_STEPS = 1e15        # steps a run may count (a step index is a uint64; 1e15 steps is 30 years at 1 kHz)
 EXECUTORS = ("events", "single")
 _KIND_WORDS = {float: "a number", int: "an integer", bool: "true or false", str: "a string", dict: "a mapping",
                list: "a list"}
@@ -99,11 +100,11 @@ class Param:
                                  "default)")
         value = _check_kind(name, kind, value, self.unit_text())
         if self.choices is not None and value not in self.choices:
-            raise ParameterError(f"{name} = {value!r}: expected one of {list(self.choices)}"
+            raise ParameterError(f"{name} = {short_repr(value)}: expected one of {list(self.choices)}"
                                  + did_you_mean(str(value), [str(c) for c in self.choices]))
         low = self.minimum
         if low is not None and (value < low or (self.exclusive and value == low)):
-            raise ParameterError(f"{name} = {value!r}: expected a value {'>' if self.exclusive else '>='} "
+            raise ParameterError(f"{name} = {short_repr(value)}: expected a value {'>' if self.exclusive else '>='} "
                                  f"{low}{self.unit_text()}")
         return value
 
@@ -111,25 +112,25 @@ class Param:
 def _check_kind(name: str, kind: type, value: Any, unit: str) -> Any:
     if kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ParameterError(f"{name} = {value!r}: expected a number{unit}")
+            raise ParameterError(f"{name} = {short_repr(value)}: expected a number{unit}")
         value = float(value)
         if not math.isfinite(value):
-            raise ParameterError(f"{name} = {value!r}: expected a finite number{unit}")
+            raise ParameterError(f"{name} = {short_repr(value)}: expected a finite number{unit}")
     elif kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ParameterError(f"{name} = {value!r}: expected an integer")
+            raise ParameterError(f"{name} = {short_repr(value)}: expected an integer")
     elif kind is bool:
         if not isinstance(value, bool):
-            raise ParameterError(f"{name} = {value!r}: expected true or false")
+            raise ParameterError(f"{name} = {short_repr(value)}: expected true or false")
     elif kind is str:
         if not isinstance(value, str):
-            raise ParameterError(f"{name} = {value!r}: expected a string")
+            raise ParameterError(f"{name} = {short_repr(value)}: expected a string")
     elif kind is dict:
         if not isinstance(value, dict):
-            raise ParameterError(f"{name} = {value!r}: expected a mapping")
+            raise ParameterError(f"{name} = {short_repr(value)}: expected a mapping")
     elif kind is list:
         if not isinstance(value, (list, tuple)):
-            raise ParameterError(f"{name} = {value!r}: expected a list")
+            raise ParameterError(f"{name} = {short_repr(value)}: expected a list")
         value = list(value)
     return value
 
@@ -140,12 +141,12 @@ def check_section(name: str, values: dict, cls: type) -> None:
     known = [f.name for f in dataclasses.fields(cls)]
     for key in values:
         if key not in known:
-            raise ParameterError(f"{name}: unknown key {key!r}" + did_you_mean(str(key), known)
+            raise ParameterError(f"{name}: unknown key {short_repr(key)}" + did_you_mean(str(key), known)
                                  + f"; expected some of {known}")
     try:
         cls(**values)
     except TypeError as err:  # e.g. a value the section's arithmetic cannot take
-        raise ParameterError(f"{name} = {values!r}: {err}") from None
+        raise ParameterError(f"{name} = {short_repr(values)}: {err}") from None
 
 
 _STUDY = load_study_parameters()
@@ -275,30 +276,39 @@ class PlantRun:
             raise ParameterError(f"spans = {self.spans} with guideway = 'two_span': expected an even number "
                                  "(each two-span beam has two spans)")
         self.beam()
-        if self.faults:
-            from .faults import parse_faults
-            c = self.consist()
-            parse_faults(self.faults, self.control_period, 0, c.n_magnets, c.n_cars)
         if self.vehicle_parameters:
             known = [f.name for f in dataclasses.fields(VehicleParameters)]
             for key in self.vehicle_parameters:
                 if key not in known:
-                    raise ParameterError(f"vehicle_parameters: unknown key {key!r}"
+                    raise ParameterError(f"vehicle_parameters: unknown key {short_repr(key)}"
                                          + did_you_mean(str(key), sorted(known))
                                          + f"; expected some of {sorted(known)}")
-            self.vehicle_set().vehicle.replace(**self.vehicle_parameters)  # validates the values
+            try:
+                self.vehicle_set().vehicle.replace(**self.vehicle_parameters)  # validates the values
+            except ParameterError as err:   # named as the run parameter that holds it
+                raise ParameterError(str(err).replace("VehicleParameters.", "vehicle_parameters.", 1)) from None
         if self.duration is None:
             self.duration = (self.crossing_duration() if self.scenario == "crossing"
                              else DEFAULT_DURATION[self.scenario])
+        if self.faults:
+            from .faults import parse_faults
+            c = self.consist()
+            steps = self.duration * self.control_rate
+            parse_faults(self.faults, self.control_period, int(round(steps)) if math.isfinite(steps) else 0,
+                         c.n_magnets, c.n_cars)
         for key, cls in (("primary_actuator", PrimaryActuatorConfig), ("secondary_actuator", SecondaryActuatorConfig),
                          ("sensors", SensorConfig)):
             check_section(key, getattr(self, key), cls)
         self.consist()
         if self.min_air_gap >= self.nominal_air_gap:
-            raise ParameterError(f"min_air_gap = {self.min_air_gap!r} m: expected less than nominal_air_gap = "
-                                 f"{self.nominal_air_gap!r} m (the safety limit lies below the air gap at rest)")
-        if round(self.duration * self.control_rate) < 1:
-            raise ParameterError(f"duration = {self.duration!r} s: expected at least one control period "
+            raise ParameterError(f"min_air_gap = {short_repr(self.min_air_gap)} m: expected less than nominal_air_gap = "
+                                 f"{short_repr(self.nominal_air_gap)} m (the safety limit lies below the air gap at rest)")
+        steps = self.duration * self.control_rate
+        if not math.isfinite(steps) or steps > MAX_STEPS:
+            raise ParameterError(f"duration = {self.duration:g} s at control_rate = {self.control_rate:g} Hz is "
+                                 f"{steps:.3g} steps: expected a run of at most {MAX_STEPS:.0e} steps")
+        if round(steps) < 1:
+            raise ParameterError(f"duration = {short_repr(self.duration)} s: expected at least one control period "
                                  f"({self.control_period:g} s at control_rate = {self.control_rate:g} Hz)")
 
 

@@ -114,11 +114,12 @@ class LoopRunner:
         return self._holding
 
     # ------------------------------------------------------------------ start and stop
-    def begin(self) -> None:
-        """The graph is connected: run_started, then step 0 (lockstep: the whole run, in process)."""
+    def begin(self, how: str = "graph connected") -> None:
+        """The controllers are there (``how``: what the run_started event says): step 0, and
+        (lockstep in process) the whole run."""
         with self.lock:
             self.started = True
-            self.loop.start()
+            self.loop.start(how)
             self.pacing.begin(self)
 
     def startup_failed(self, why: str) -> None:
@@ -206,13 +207,13 @@ class LoopRunner:
         or none goes out: then the step is marked unsent)."""
         loop = self.loop
         restart_due = False
-        if self._lockstep and loop.has_faults:
+        if loop.has_faults:
             for action, name in loop.faults.restarts(loop.step):
                 if action == RESTART_KILL:
                     self._restarting.add(name)
                     self.port.restart(action, name)
                 elif name in self._restarting:
-                    restart_due = True
+                    restart_due = self._lockstep   # real time does not wait for it: it rejoins when it answers
                     if self.port.restart(action, name):
                         self.on_node_ready(name)
         sample = loop.read()   # (emits fault_start / fault_end: a graph's orchestrator restarts the process)

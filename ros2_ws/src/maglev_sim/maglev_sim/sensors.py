@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .parameters import ParameterError
+from .parameters import ParameterError, short_repr
 
 CHANNELS = ("air_gap", "magnet_acceleration", "body_acceleration", "guideway_deflection")
 
@@ -40,15 +40,15 @@ class SensorConfig:
                 name = f"{ch}_{kind}"
                 v = getattr(self, name)
                 if not isinstance(v, (int, float)) or not math.isfinite(v) or (kind == "noise" and v < 0):
-                    raise ParameterError(f"sensors.{name} = {v!r}: expected a finite number"
+                    raise ParameterError(f"sensors.{name} = {short_repr(v)}: expected a finite number"
                                          + (" >= 0" if kind == "noise" else ""))
         if self.accelerometer not in ("mean", "instantaneous"):
-            raise ParameterError(f"sensors.accelerometer = {self.accelerometer!r}: expected 'mean' or "
+            raise ParameterError(f"sensors.accelerometer = {short_repr(self.accelerometer)}: expected 'mean' or "
                                  "'instantaneous'")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
-            raise ParameterError(f"sensors.seed = {self.seed!r}: expected an integer >= 0")
+            raise ParameterError(f"sensors.seed = {short_repr(self.seed)}: expected an integer >= 0")
         if not isinstance(self.delay_steps, int) or self.delay_steps < 0:
-            raise ParameterError(f"sensors.delay_steps = {self.delay_steps!r}: expected an integer >= 0")
+            raise ParameterError(f"sensors.delay_steps = {short_repr(self.delay_steps)}: expected an integer >= 0")
 
     @property
     def ideal(self) -> bool:

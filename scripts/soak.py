@@ -241,11 +241,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "soak")
     ap.add_argument("--domain-base", type=int, default=180)
     args = ap.parse_args(argv)
-    import signal
+    from maglev_bringup.interrupts import Interrupted, exit_code, signal_name, stop_on_signals
 
-    def _terminate(signum, frame):   # SIGTERM as Ctrl-C: run_graph stops every node it started
-        raise KeyboardInterrupt
-    signal.signal(signal.SIGTERM, _terminate)
+    with stop_on_signals():   # Ctrl-C / SIGTERM: run_graph stops every node, the soak writes what it has
+        try:
+            return soak(args)
+        except Interrupted as err:
+            print(f"[soak] stopped by {signal_name(err)}: every node of the run in progress stopped; "
+                  f"the runs so far are in {args.out / 'soak.json'}", file=sys.stderr)
+            return exit_code(err)
+
+
+def soak(args: argparse.Namespace) -> int:
+    """The soak itself (see the module docstring); writes soak.json also when interrupted."""
     from maglev_bringup.graph_config import RunConfig
     from maglev_bringup.graph_runner import GraphRunError, run_graph
 
@@ -255,6 +263,31 @@ def main(argv: list[str] | None = None) -> int:
     deadline = time.monotonic() + 60.0 * args.minutes
     progress = SoakProgress(60.0 * args.minutes)
     runs: list[dict] = []
+    interrupted = None
+    try:
+        _soak_runs(args, rng, runs_dir, deadline, progress, runs, RunConfig, GraphRunError, run_graph)
+    except KeyboardInterrupt as err:
+        interrupted = err
+    progress.close()
+    totals = {"runs": len(runs), "faults_injected": sum(len(r["faults"]) for r in runs),
+              "steps": sum(r["steps"] for r in runs),
+              "runs_with_problems": sum(1 for r in runs if r["problems"]),
+              "max_rss_growth_kb_per_run": max((max(r["rss_growth_kb"].values(), default=0) for r in runs), default=0),
+              "fault_kinds": sorted({f["kind"] for r in runs for f in r["faults"]}),
+              "minutes": args.minutes, "interrupted": getattr(interrupted, "args", [None])[0] if interrupted else None}
+    (args.out / "soak.json").write_text(json.dumps({"totals": totals, "runs": runs}, indent=1), encoding="utf-8")
+    if interrupted is not None:
+        raise interrupted
+    try:
+        soak_figure(runs, args.out / "soak.png")
+    except Exception as err:  # noqa: BLE001 - the figure is an aid
+        print(f"[soak] figure not written: {err!r}", file=sys.stderr)
+    print(json.dumps(totals, indent=1))
+    return 1 if totals["runs_with_problems"] else 0
+
+
+def _soak_runs(args, rng, runs_dir, deadline, progress, runs, RunConfig, GraphRunError, run_graph) -> None:
+    """Runs until the deadline, each appended to ``runs`` (a run in progress when interrupted is not)."""
     k = 0
     period = 1e-3
     n_steps = int(round(args.run_seconds / period))
@@ -295,20 +328,6 @@ def main(argv: list[str] | None = None) -> int:
         import shutil
         if not entry["problems"]:
             shutil.rmtree(run_dir, ignore_errors=True)   # keep only the runs that show a problem
-    progress.close()
-    totals = {"runs": len(runs), "faults_injected": sum(len(r["faults"]) for r in runs),
-              "steps": sum(r["steps"] for r in runs),
-              "runs_with_problems": sum(1 for r in runs if r["problems"]),
-              "max_rss_growth_kb_per_run": max((max(r["rss_growth_kb"].values(), default=0) for r in runs), default=0),
-              "fault_kinds": sorted({f["kind"] for r in runs for f in r["faults"]}),
-              "minutes": args.minutes}
-    (args.out / "soak.json").write_text(json.dumps({"totals": totals, "runs": runs}, indent=1), encoding="utf-8")
-    try:
-        soak_figure(runs, args.out / "soak.png")
-    except Exception as err:  # noqa: BLE001 - the figure is an aid
-        print(f"[soak] figure not written: {err!r}", file=sys.stderr)
-    print(json.dumps(totals, indent=1))
-    return 1 if totals["runs_with_problems"] else 0
 
 
 if __name__ == "__main__":

@@ -60,7 +60,7 @@ def run_and_report(args: argparse.Namespace, runner: str, run_one: RunOne) -> in
                 if code:
                     break
         except Interrupted as err:
-            print(f"[{runner}] stopped by {signal_name(err)}: every node stopped, the recording so far is in "
+            print(f"[{runner}] stopped by the user ({signal_name(err)}): every node stopped, the recording so far is in "
                   f"{root}", file=sys.stderr)
             results.append({"scenario": configs[len(results)].scenario, "run_dir": str(root / configs[len(results)].scenario),
                             "interrupted": signal_name(err), "exit_code": int(exit_code(err))})

@@ -32,12 +32,14 @@ class InProcessPort:
         state, sensors: the run's arrays.
         output: the bag's LoopOutput, or None.
         command_frames: the frame_id of each channel's commands (the controller node's name).
+        between_steps: called after each step's record (a safe point to stop the run).
     """
 
     synchronous = True
 
     def __init__(self, make_controller: Callable[[str], Any], state: StateArrays, sensors: SensorArrays,
-                 output: LoopOutput | None, command_frames: dict[str, str]) -> None:
+                 output: LoopOutput | None, command_frames: dict[str, str],
+                 between_steps: Callable[[], None] | None = None) -> None:
         self.make_controller = make_controller
         self.controllers = {name: make_controller(name) for name in CHANNELS}
         self._answers = [(name, c.answer) for name, c in self.controllers.items()]
@@ -45,6 +47,7 @@ class InProcessPort:
         self.sensors = sensors
         self.output = output
         self.command_frames = command_frames
+        self.between_steps = between_steps or (lambda: None)   # e.g. raise a noted Ctrl-C at a step boundary
         self.runner: LoopRunner | None = None
         self.exit_code: int | None = None
         self.summary: dict[str, Any] = {}
@@ -75,6 +78,7 @@ class InProcessPort:
         self.state.add(record)
         if self.output is not None:
             self.output.record(record)
+        self.between_steps()
 
     def send_event(self, event: Event) -> None:
         if self.output is not None:

@@ -22,6 +22,7 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 
+from maglev_bringup.interrupts import deferred_signals, raise_if_signalled
 from maglev_bringup.graph_config import RunConfig, node_parameters, write_parameter_file, write_run_config
 from maglev_control.controller_setup import make_primary, make_secondary
 from maglev_sim import topics
@@ -77,7 +78,7 @@ def simulate(cfg: RunConfig, bag: Path | None = None, progress: Callable[[int, i
 
     # the loop's linear algebra is on tiny matrices: BLAS threads only add synchronisation
     # (measured: 1.2x slower on an idle 2-core machine, up to 20x under load)
-    with threadpool_limits(limits=1, user_api="blas"), fewer_collections():
+    with threadpool_limits(limits=1, user_api="blas"), fewer_collections(), deferred_signals():
         return _simulate(cfg, bag, progress, parameters)
 
 
@@ -118,7 +119,8 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
                         period=plant.period)
     sensors = SensorArrays(n, plant.n_magnets, plant.n_cars)
     port = InProcessPort(make_controller, state, sensors, output,
-                         {name: NODE_NAMES[name] for name in ("primary", "secondary")})
+                         {name: NODE_NAMES[name] for name in ("primary", "secondary")},
+                         between_steps=raise_if_signalled)   # Ctrl-C stops the run between two steps
     runner = LoopRunner(loop, port, Lockstep(setup.values["command_timeout"], synchronous=True),
                         progress=progress, progress_every=max(1, n // 100))
     port.attach(runner)

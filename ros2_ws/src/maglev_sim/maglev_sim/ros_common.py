@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import threading
 import time
 from typing import Any, Callable, Iterable
 
@@ -106,33 +107,59 @@ def make_executor(kind: str = "events"):
     return rclpy.executors.SingleThreadedExecutor()
 
 
-def spin_until_done(executor, future, timeout_sec: float | None = None) -> bool:
-    """Spin until ``future`` is done (or ``timeout_sec``). Returns future.done().
+#: set by SIGINT / SIGTERM in a node process (init_without_signal_handlers): spinning stops
+STOP = threading.Event()
+SPIN_SLICE = 0.1   # [s] the longest a stop request waits for the executor to return
+
+
+def spin_until_done(executor, future, timeout_sec: float | None = None, stop_on_signal: bool = True) -> bool:
+    """Spin until ``future`` is done (or ``timeout_sec``, or a SIGINT / SIGTERM when
+    ``stop_on_signal``). Returns future.done().
 
     rclpy 9.1's EventsExecutor never returns from ``spin_until_future_complete`` without
     a timeout (measured here), so this spins in bounded slices.
     """
     deadline = None if timeout_sec is None else time.monotonic() + timeout_sec
-    while rclpy.ok() and not future.done():
-        remaining = 0.5 if deadline is None else min(0.5, deadline - time.monotonic())
+    while rclpy.ok() and not future.done() and not (stop_on_signal and STOP.is_set()):
+        remaining = SPIN_SLICE if deadline is None else min(SPIN_SLICE, deadline - time.monotonic())
         if remaining <= 0:
             break
         executor.spin_until_future_complete(future, timeout_sec=remaining)
     return future.done()
 
 
+def init_without_signal_handlers(args: list[str]) -> None:
+    """rclpy.init without rclpy's own SIGINT / SIGTERM handlers: those shut the context down
+    at once, so a node could no longer publish what it must on the way out (the plant's
+    run_finished and summary, messages not yet acknowledged). Here SIGINT and SIGTERM only
+    set ``STOP``: spinning returns within a slice, never in the middle of a callback (a
+    recorder interrupted inside a bag write would leave a corrupt chunk); ``run_node``
+    then closes the node (``close()``) while the context still works, and shuts rclpy down."""
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    STOP.clear()
+
+    def _stop(signum, _frame):
+        STOP.signum = signum
+        STOP.set()
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGTERM, _stop)
+
+
+def stopped_code() -> int:
+    """The exit code of a node stopped by a signal: 130 (SIGINT) or 143 (SIGTERM)."""
+    return ExitCode.TERMINATED if getattr(STOP, "signum", signal.SIGINT) == signal.SIGTERM else ExitCode.INTERRUPTED
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Entry point body of a node: returns the process exit code."""
     ensure_localhost_discovery()
-    rclpy.init(args=args if args is not None else sys.argv)
+    init_without_signal_handlers(args if args is not None else sys.argv)
     node = None
     executor = None
     code = 0
 
-    def _stop(signum, _frame):  # SIGTERM: leave spin, then clean up as on Ctrl-C
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, _stop)
     try:
         node = factory()
         executor = make_executor(getattr(node, "executor_kind", "events"))
@@ -143,6 +170,8 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         spin_until_done(executor, done)
         if done.done():
             code = int(done.result() or 0)
+        elif STOP.is_set():
+            code = stopped_code()
     except ParameterError as err:
         who = node.get_name() if node is not None else getattr(factory, "__name__", "node")
         print(f"[{who}] invalid parameter: {err}", file=sys.stderr)

@@ -125,9 +125,9 @@ def test_an_empty_out_is_refused_and_writes_nothing_here(capsys, tmp_path: Path,
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("text, words", [("step,step", ["given twice"]), ("", ["expected one or more of"]),
+@pytest.mark.parametrize("text, words", [("step,step", ["given twice"]), ("", ["expected at least one scenario"]),
                                          ("step,rougness", ["'rougness' is not a scenario", "roughness"]),
-                                         (" , ", ["expected one or more of"])])
+                                         (" , ", ["expected at least one scenario"])])
 def test_scenario_lists_are_checked_before_the_first_run(text: str, words: list[str], capsys, tmp_path: Path) -> None:
     refused("simulate", ["--scenario", text], capsys, tmp_path, "--scenario", *words)
 

@@ -29,12 +29,12 @@ def scenario_list(text: str) -> list[str]:
     """``--scenario a,b,...``: each a scenario kind, each once, at least one. Raises ParameterError."""
     names = [s.strip() for s in text.split(",")]
     if not any(names):
-        raise ParameterError(f"--scenario {text!r}: expected one or more of {', '.join(SCENARIO_KINDS)}, "
-                             "comma-separated")
+        raise ParameterError(f"--scenario {text!r}: expected at least one scenario, each one of "
+                             f"{', '.join(SCENARIO_KINDS)}, comma-separated")
     for name in names:
         if name not in SCENARIO_KINDS:
             raise ParameterError(f"--scenario {text!r}: {name!r} is not a scenario" + did_you_mean(name, SCENARIO_KINDS)
-                                 + f"; expected some of {', '.join(SCENARIO_KINDS)}, comma-separated")
+                                 + f"; expected one of {', '.join(SCENARIO_KINDS)} (a comma-separated list of them)")
     repeated = sorted({n for n in names if names.count(n) > 1})
     if repeated:
         raise ParameterError(f"--scenario {text!r}: {', '.join(repeated)} given twice: expected each scenario once "

@@ -66,10 +66,20 @@ def run_and_report(args: argparse.Namespace, runner: str, run_one: RunOne) -> in
                             "interrupted": signal_name(err), "exit_code": int(exit_code(err))})
             code = exit_code(err)
         finally:
-            (root / "runs.json").write_text(json.dumps(results, indent=2), encoding="utf-8")
+            _write_runs_index(runner, root / "runs.json", results)
         if code in (ExitCode.OK,) or code in (ExitCode.DIVERGED, ExitCode.TOUCHDOWN):
             print(f"[{runner}] all runs in {root}", file=sys.stderr)
         return code
+
+
+def _write_runs_index(runner: str, path: Path, results: list[dict[str, Any]]) -> None:
+    """runs.json: every run started and how it ended. A full disk costs the index, never the
+    runs (each run directory holds its own summary): said, not raised."""
+    try:
+        path.write_text(json.dumps(results, indent=2), encoding="utf-8")
+    except OSError as err:
+        print(f"[{runner}] could not write {path} ({err.strerror or err}); each run's summary.json is in its "
+              "own directory", file=sys.stderr)
 
 
 def _run_scenario(runner: str, run_one: RunOne, cfg: Any, run_dir: Path, which: str,

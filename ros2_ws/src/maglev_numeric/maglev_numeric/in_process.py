@@ -32,10 +32,12 @@ class InProcessPort:
         state, sensors: the run's arrays.
         output: the bag's LoopOutput, or None.
         command_frames: the frame_id of each channel's commands (the controller node's name).
-        between_steps: called after each step's record (a safe point to stop the run).
+        between_steps: called after every ``CHECK_EVERY``-th step's record (a safe point to
+            stop the run).
     """
 
     synchronous = True
+    CHECK_EVERY = 256   # steps between two calls of between_steps (a Ctrl-C stops within them)
 
     def __init__(self, make_controller: Callable[[str], Any], state: StateArrays, sensors: SensorArrays,
                  output: LoopOutput | None, command_frames: dict[str, str],
@@ -47,38 +49,49 @@ class InProcessPort:
         self.sensors = sensors
         self.output = output
         self.command_frames = command_frames
-        self.between_steps = between_steps or (lambda: None)   # e.g. raise a noted Ctrl-C at a step boundary
+        self.between_steps = between_steps   # e.g. raise a noted Ctrl-C at a step boundary
+        self._countdown = self.CHECK_EVERY
+        self._add_sample, self._add_record = sensors.add, state.add
         self.runner: LoopRunner | None = None
         self.exit_code: int | None = None
         self.summary: dict[str, Any] = {}
 
     def attach(self, runner: LoopRunner) -> None:
         self.runner = runner
+        self._offer = runner.loop.offer
 
     def send_sample(self, sample: SensorSample) -> None:
         # the runner holds its lock and pumps when this returns: the answers go straight to the loop
-        loop = self.runner.loop
-        self.sensors.add(sample)
+        self._add_sample(sample)
         out = self.output
         if out is not None:
             out.sample(sample)
+        step, offer = sample.step, self._offer
         for name, answer in self._answers:
             try:
                 force = answer(sample)
             except SensorSampleError as err:
-                loop.event(ERROR, "sensor_sample_rejected", f"{name}: sensor sample of step {sample.step} "
-                                                            f"unusable: {err}")
-                loop.hear(name, sample.step)
+                self._rejected(name, step, err)
                 continue
-            loop.offer(name, sample.step, force, math.nan)
+            offer(name, step, force, math.nan)
             if out is not None:
-                out.command(sample.step, sample.time, force, self.command_frames[name], topics.COMMAND_TOPICS[name])
+                out.command(step, sample.time, force, self.command_frames[name], topics.COMMAND_TOPICS[name])
+
+    def _rejected(self, name: str, step: int, err: Exception) -> None:
+        """A controller could not use the sample: an event, as the controller node publishes one."""
+        loop = self.runner.loop
+        loop.event(ERROR, "sensor_sample_rejected", f"{name}: sensor sample of step {step} unusable: {err}")
+        loop.hear(name, step)
 
     def send_record(self, record: StepRecord) -> None:
-        self.state.add(record)
+        self._add_record(record)
         if self.output is not None:
             self.output.record(record)
-        self.between_steps()
+        self._countdown -= 1
+        if not self._countdown:
+            self._countdown = self.CHECK_EVERY
+            if self.between_steps is not None:
+                self.between_steps()
 
     def send_event(self, event: Event) -> None:
         if self.output is not None:

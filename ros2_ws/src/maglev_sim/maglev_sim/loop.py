@@ -233,19 +233,24 @@ class ControlLoop:
 
     # ------------------------------------------------------------------ update
     def offer(self, channel: str, step: int, forces, arrival: float | None = None) -> str | None:
-        """A controller's answer for ``step``. Returns the rejection reason (also an event) or None."""
+        """A controller's answer for ``step`` (an int). Returns the rejection reason (also an event) or None."""
         if self.finished:
             return None
-        arrival = self.clock() if arrival is None else arrival
-        if not self.has_faults:
-            reason = self.channels[channel].offer(int(step), forces, self.plant.step_index, arrival)
-            if reason is not None:
-                self.event(WARN, "command_rejected", reason)
-            return reason
+        if arrival is None:
+            arrival = self.clock()
+        if self.has_faults:
+            return self._offer_faulted(channel, int(step), forces, arrival)
+        reason = self.channels[channel].offer(step, forces, self.plant.step_index, arrival)
+        if reason is not None:
+            self.event(WARN, "command_rejected", reason)
+        return reason
+
+    def _offer_faulted(self, channel: str, step: int, forces, arrival: float) -> str | None:
+        """An answer through the fault schedule (it may delay, drop, duplicate or corrupt it)."""
         reason = None
-        delivered = self.faults.commands(self.plant.step_index, channel, int(step), forces)
-        if int(step) == self.plant.step_index and not any(k == int(step) for k, _ in delivered):
-            self.channels[channel].hear(int(step))   # it answered; a fault took the answer away
+        delivered = self.faults.commands(self.plant.step_index, channel, step, forces)
+        if step == self.plant.step_index and not any(k == step for k, _ in delivered):
+            self.channels[channel].hear(step)   # it answered; a fault took the answer away
         for k, f in delivered:
             reason = self._offer_now(channel, k, f, arrival) or reason
         return reason
@@ -296,8 +301,17 @@ class ControlLoop:
         plant = self.plant
         k = plant.step_index
         ch_p, ch_s = self._pair
-        f_p, st_p, trip_p = self._take(ch_p, k, hold_last, timed_out, timeout_text)
-        f_s, st_s, trip_s = self._take(ch_s, k, hold_last, timed_out, timeout_text)
+        sent = self._sent
+        f_p, st_p, arrival, text = ch_p.take(k, hold_last, sent, timed_out)
+        if text or st_p or self._timed:   # (an accepted command in process: no event, no round trip)
+            trip_p = self._taken(ch_p, k, st_p, arrival, text, timed_out, timeout_text)
+        else:
+            trip_p = math.nan
+        f_s, st_s, arrival, text = ch_s.take(k, hold_last, sent, timed_out)
+        if text or st_s or self._timed:
+            trip_s = self._taken(ch_s, k, st_s, arrival, text, timed_out, timeout_text)
+        else:
+            trip_s = math.nan
         a_p, a_s = f_p, f_s
         if self.has_faults:
             a_p, a_s = self.faults.actuators(k, f_p, f_s, (plant.f_p, plant.f_s))
@@ -318,10 +332,10 @@ class ControlLoop:
         return _new(StepRecord, (k, (st_p, st_s), (trip_p, trip_s), wall, missed, plant.truth(), f_p, f_s,
                                  plant.guideway_snapshot() if self._flexible else None))
 
-    def _take(self, channel: CommandChannel, k: int, hold_last: bool, timed_out: bool,
-              timeout_text: str) -> tuple[Any, int, float]:
-        """(force, status, round trip [s]) of one channel at step k, with its events."""
-        f, status, arrival, text = channel.take(k, hold_last, self._sent, timed_out)
+    def _taken(self, channel: CommandChannel, k: int, status: int, arrival: float, text: str | None,
+               timed_out: bool, timeout_text: str) -> float:
+        """The events of one channel's take at step k; its command's round trip [s] (NaN
+        when none was applied, or no wall clock)."""
         if text:
             self.event(ERROR if channel.dead else INFO,
                        "fallback_passive" if channel.dead else "controller_recovered", text)
@@ -329,11 +343,11 @@ class ControlLoop:
             self.event(WARN, "command_late", f"no valid {channel.name} command for step {k} within "
                                              f"{timeout_text}: passive for this step")
         if status != STATUS_OK:
-            return f, status, math.nan
+            return math.nan
         trip = arrival - self._t_read
         if trip == trip and trip not in (math.inf, -math.inf):
             self._round_trips[channel.name].append(trip)
-        return f, status, trip
+        return trip
 
     def _diverged(self) -> bool:
         """Stop a loop that has left the linear range far behind (before it becomes NaN),

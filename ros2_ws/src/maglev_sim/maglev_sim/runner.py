@@ -226,7 +226,9 @@ class LoopRunner:
         self._send(sample)
 
     def _send(self, sample: SensorSample) -> None:
-        self.pacing.sample_sent()
+        pacing = self.pacing
+        if not pacing.synchronous:   # (in process the answers are in at once: no wait to time)
+            pacing.sample_sent()
         self.port.send_sample(sample)
 
     def pump(self) -> None:

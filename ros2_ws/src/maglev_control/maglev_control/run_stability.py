@@ -97,7 +97,7 @@ def _sampled_loop_poles(vehicle, primary, secondary, period: float, discretisati
     cc_m = np.array(cc).T.reshape(2, nc)
     nq = 2 * delay
     big = np.zeros((n + nc + nq, n + nc + nq))
-    ix, ic, iq = slice(0, n), slice(n, n + nc), slice(n + nc, n + nc + nq)
+    ix, ic = slice(0, n), slice(n, n + nc)
     f_x, f_c = dc @ sel, cc_m                     # the force computed from sample k
     big[ic, ix], big[ic, ic] = bc_m @ sel, ac_m
     if delay == 0:

@@ -27,6 +27,7 @@ cutoff; its variance is then A v / (2 pi) (1/f_min - 1/f_max).
 """
 from __future__ import annotations
 
+import functools
 import math
 
 from typing import TYPE_CHECKING
@@ -39,6 +40,8 @@ if TYPE_CHECKING:  # python-control is imported where it is used: it costs secon
 from .parameters import ParameterError, RoughnessParameters
 
 from .constants import STANDARD_GRAVITY as G0  # [m/s^2]
+
+_UNIT = RoughnessParameters(amplitude=1.0, speed=1.0)   # A v = 1 m^2/s: the profile's shape
 
 DEFAULT_F_MIN_HZ = 0.1   # 1 km wavelength at 100 m/s: below the body mode (0.8 Hz) by 8x
 DEFAULT_F_MAX_HZ = 50.0  # above the primary modes (7-17 Hz); W_k is < 0.25 there
@@ -129,11 +132,22 @@ def roughness_profile(duration_s: float, dt_s: float, roughness: RoughnessParame
     if f_min_hz < df:
         raise ParameterError(
             f"roughness_profile: f_min_hz = {f_min_hz} is below the resolution 1/duration = {df} Hz")
+    y1, dy1 = _unit_profile(n, float(dt_s), int(seed), float(f_min_hz), float(f_max_hz))
+    scale = math.sqrt(roughness.amplitude * roughness.speed)   # S_f is A v times the unit spectrum
+    t = np.arange(n) * dt_s
+    return t, scale * y1, scale * dy1
+
+
+@functools.lru_cache(maxsize=4)
+def _unit_profile(n: int, dt_s: float, seed: int, f_min_hz: float, f_max_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """(y, dy/dt) of the multisine for A v = 1 m^2/s (read-only; cached: the points of a sweep
+    that differ in speed, amplitude or anything but the record share its two inverse FFTs)."""
+    df = 1.0 / (n * dt_s)
     k = np.arange(n // 2 + 1)
     f = k * df
     in_band = (f >= f_min_hz) & (f <= f_max_hz)
     amp = np.zeros_like(f)
-    amp[in_band] = np.sqrt(2.0 * roughness_psd_hz(f[in_band], roughness) * df)
+    amp[in_band] = np.sqrt(2.0 * roughness_psd_hz(f[in_band], _UNIT) * df)
     rng = np.random.default_rng(seed)
     phase = rng.uniform(0.0, 2.0 * math.pi, size=f.size)
     # irfft(X)[m] = (1/n) sum X_k e^{j 2 pi k m / n} (+ conj): X_k = n/2 * a_k e^{j phi_k}
@@ -141,8 +155,8 @@ def roughness_profile(duration_s: float, dt_s: float, roughness: RoughnessParame
     # scipy.fft: the same pocketfft, about 2x faster than numpy.fft for lengths with large prime factors
     y = scipy.fft.irfft(spec, n=n)
     dy = scipy.fft.irfft(spec * (1j * 2.0 * math.pi * f), n=n)
-    t = np.arange(n) * dt_s
-    return t, y, dy
+    y.flags.writeable = dy.flags.writeable = False
+    return y, dy
 
 
 def profile_variance(roughness: RoughnessParameters, f_min_hz: float, f_max_hz: float) -> float:

@@ -33,7 +33,8 @@ from maglev_sim.exit_codes import ExitCode  # noqa: E402
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("bag", type=Path, help="rosbag2 run directory or .mcap file")
+    p.add_argument("bag", type=Path, metavar="RUN_DIR_OR_BAG",
+                   help="a run directory (its bag/), a rosbag2 directory (metadata.yaml + *.mcap) or an .mcap file")
     p.add_argument("--rate", type=float, default=1.0, help="time scale of the playback (default 1.0)")
     p.add_argument("--fast", action="store_true", help="publish as fast as reliable delivery allows")
     p.add_argument("--topics", help="comma-separated topics to play (default: all of the project's)")

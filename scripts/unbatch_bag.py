@@ -28,15 +28,15 @@ from maglev_sim.exit_codes import ExitCode  # noqa: E402
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("bag", type=Path, help="run directory, its bag/, a rosbag2 directory or an .mcap file")
+    ap.add_argument("bag", type=Path, metavar="RUN_DIR_OR_BAG",
+                    help="a run directory (its bag/), a rosbag2 directory (metadata.yaml + *.mcap) or an .mcap file")
     ap.add_argument("out", type=Path, help="new rosbag2 directory to write (must not exist)")
     args = ap.parse_args(argv)
     from maglev_analysis.errors import BagError
     from maglev_analysis.step_rows import unbatch_bag
 
-    src = args.bag / "bag" if (args.bag / "bag").is_dir() else args.bag
-    try:
-        counts, warnings = unbatch_bag(src, args.out)
+    try:     # the bag resolved by the one resolver of the bag tools (bag_reader.resolve_bag)
+        counts, warnings = unbatch_bag(args.bag, args.out)
     except (BagError, FileExistsError, ValueError) as err:
         print(f"unbatch_bag: {err}", file=sys.stderr)
         return ExitCode.BAD_INPUT

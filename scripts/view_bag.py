@@ -31,7 +31,8 @@ from maglev_sim.exit_codes import ExitCode  # noqa: E402
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("bag", type=Path, help="run directory's bag/, a rosbag2 directory or an .mcap file")
+    ap.add_argument("bag", type=Path, metavar="RUN_DIR_OR_BAG",
+                    help="a run directory (its bag/), a rosbag2 directory (metadata.yaml + *.mcap) or an .mcap file")
     ap.add_argument("--rate", type=float, default=1.0, help="playback speed, 1 = as recorded (default 1)")
     ap.add_argument("--loop", action="store_true", help="start over at the end until Ctrl-C")
     ap.add_argument("--port", type=int, default=8765, help="TCP port (default 8765; 0: any free port)")
@@ -39,11 +40,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--wait", type=float, default=0.0, help="wait up to this many seconds for a client to "
                                                             "subscribe before playing (default 0)")
     args = ap.parse_args(argv)
+    from maglev_analysis.bag_reader import resolve_bag
     from maglev_analysis.errors import BagError
     from maglev_analysis.foxglove_bridge import BridgeError, bag_messages, play_bag, probe_address
 
-    bag = args.bag / "bag" if (args.bag / "bag").is_dir() else args.bag
     try:
+        bag = resolve_bag(args.bag)          # the one resolver of the bag tools
         probe_address(args.host, args.port)
         schemas, msgs, warnings = bag_messages(bag)
     except (BridgeError, BagError) as err:

@@ -31,6 +31,7 @@ from maglev_sim.topics import READABLE_TOPIC_TYPES as TOPIC_TYPES  # noqa: E402 
 
 from maglev_sim.topics import GUIDEWAY as GUIDEWAY_TOPIC, STATE as STATE_TOPIC  # noqa: E402
 from maglev_sim.topics import CLOCK as CLOCK_TOPIC, EVENTS as EVENTS_TOPIC  # noqa: E402
+from maglev_sim.topics import SENSORS as SENSORS_TOPIC  # noqa: E402
 
 #: topics whose messages carry free text, so their layout varies message to message
 VARIABLE_LAYOUT_TOPICS = frozenset({EVENTS_TOPIC, RUN_CONFIG_TOPIC})
@@ -91,19 +92,58 @@ class Bag:
         return self.topics.get(name)
 
 
-def _bag_files(path: Path) -> tuple[list[Path], dict[str, int], list[str]]:
-    """MCAP files of a run, expected message counts from metadata.yaml, warnings."""
-    warnings: list[str] = []
-    counts: dict[str, int] = {}
+def resolve_bag(path: str | Path) -> Path:
+    """The bag a tool reads for ``path`` (one resolver for every bag tool: analyze_bag.py,
+    replay_bag.py, view_bag.py, unbatch_bag.py): a run directory of run_graph.py /
+    simulate.py (params.yaml, summary.json, ``bag/``) gives its ``bag/``; a rosbag2 directory
+    (metadata.yaml + *.mcap) and a bare .mcap file are themselves; a bag's metadata.yaml gives
+    its directory. Raises BagError for a path that does not exist."""
+    path = Path(path)
     if not path.exists():
-        raise BagError(f"{path}: no such file or directory (expected a rosbag2 run directory "
+        raise BagError(f"{path}: no such file or directory (expected a run directory, a rosbag2 directory "
                        f"or an .mcap file)")
     if path.is_file() and path.name == "metadata.yaml":
-        path = path.parent
+        return path.parent
+    if path.is_dir() and not (path / "metadata.yaml").exists() and (path / "bag").is_dir() \
+            and not any(path.glob("*.mcap")):
+        return path / "bag"   # a run directory: params.yaml, summary.json, bag/
+    return path
+
+
+def _bag_files(path: str | Path) -> tuple[list[Path], dict[str, int], list[str]]:
+    """MCAP files of a bag (``path`` as :func:`resolve_bag` takes it), expected message
+    counts from metadata.yaml, warnings; files that hold the same messages are refused
+    (:func:`_check_duplicates`, which scans them when there are several)."""
+    bag = resolve_bag(path)
+    files, counts, warnings, listed = _listed_files(bag)
+    if len(files) > 1:
+        _check_duplicates(bag, [scan_mcap(f) for f in files], listed)
+    return files, counts, warnings
+
+
+def _bag_scan(path: str | Path) -> tuple[Path, list[Path], list[McapScan], dict[str, int], list[str]]:
+    """(the resolved bag, its files, their scans, the counts of metadata.yaml, warnings): the
+    files of :func:`_bag_files`, each scanned once, the duplicates among them refused."""
+    bag = resolve_bag(path)
+    files, counts, warnings, listed = _listed_files(bag)
+    scans = [scan_mcap(f) for f in files]
+    _check_duplicates(bag, scans, listed)
+    return bag, files, scans, counts, warnings
+
+
+def _listed_files(path: Path) -> tuple[list[Path], dict[str, int], list[str], bool]:
+    """The files of the bag at ``path`` (resolved), the counts and warnings, and whether
+    metadata.yaml listed the files. A rosbag2 directory is the files its metadata.yaml lists
+    (as rosbag2 reads it: an .mcap file beside them that it does not list is not part of the
+    bag, and is named in a warning); without metadata.yaml (a recorder that did not finish)
+    it is every .mcap file in the directory."""
+    warnings: list[str] = []
+    counts: dict[str, int] = {}
     if path.is_file():
-        return [path], counts, warnings
+        return [path], counts, warnings, False
     meta_path = path / "metadata.yaml"
     files: list[Path] = []
+    listed: list[str] = []
     if meta_path.exists():
         try:
             meta = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
@@ -115,7 +155,8 @@ def _bag_files(path: Path) -> tuple[list[Path], dict[str, int], list[str]]:
         if storage and storage != "mcap":
             raise BagError(f"{path}: storage '{storage}' — this analyser reads MCAP bags "
                            f"(record with --storage mcap, or convert with 'ros2 bag convert')")
-        for rel in info.get("relative_file_paths", []) or []:
+        listed = info.get("relative_file_paths", []) or []
+        for rel in listed:
             f = path / rel
             if f.exists():
                 files.append(f)
@@ -126,15 +167,84 @@ def _bag_files(path: Path) -> tuple[list[Path], dict[str, int], list[str]]:
                 counts[item["topic_metadata"]["name"]] = int(item["message_count"])
             except (KeyError, TypeError, ValueError):
                 pass
+        if listed:
+            known = {(path / rel).resolve() for rel in listed}
+            extra = [f.name for f in sorted(path.glob("*.mcap")) if f.resolve() not in known]
+            if extra:
+                warnings.append(f"{path}: {', '.join(extra)} not listed in metadata.yaml: not part of this bag "
+                                f"(a rosbag2 directory is the files its metadata.yaml lists); not read")
     else:
         warnings.append(f"{path}: no metadata.yaml (the recorder did not finish); reading the "
                         f".mcap files found in the directory")
     if not files:
         files = sorted(path.glob("*.mcap"))
     if not files:
-        raise BagError(f"{path}: no .mcap file in the directory (expected a rosbag2 run "
-                       f"directory with metadata.yaml and <name>_0.mcap)")
-    return files, counts, warnings
+        raise BagError(f"{path}: no .mcap file in the directory (expected a run directory with bag/, a "
+                       f"rosbag2 directory with metadata.yaml and <name>_0.mcap, or an .mcap file)")
+    return files, counts, warnings, bool(files) and meta_path.exists() and bool(listed)
+
+
+def _check_duplicates(path: Path, scans: list[McapScan], listed: bool) -> None:
+    """Refuse files of one bag that hold the same messages: the same topic at the same log
+    time with the same bytes (so the same step and stamp) in two files is one recording
+    copied, and reading both would count every step twice; the same topic at the same log
+    time with other bytes in two files without metadata.yaml is two recordings in one
+    directory (files a metadata.yaml lists are only refused for the first: a bag split by
+    size never holds a message twice, but two of its messages may share a log time). Raises
+    BagError naming the files."""
+    for a in range(len(scans)):
+        for b in range(a + 1, len(scans)):
+            same, other = _shared_messages(scans[a], scans[b])
+            if not same and (listed or not other):
+                continue
+            names = f"{scans[a].path.name} and {scans[b].path.name}"
+            where = ("metadata.yaml lists both" if listed else
+                     "there is no metadata.yaml to say which files are the bag")
+            if same:
+                n = sum(same.values())
+                raise BagError(f"{path}: {names} hold the same {n} message(s) ({_per_topic(same)}; same topic, log "
+                               f"time and bytes, i.e. the same steps): two copies of one recording, and {where}; "
+                               f"expected one bag: keep one copy of the file (a rosbag2 directory is the files its "
+                               f"metadata.yaml lists)")
+            n = sum(other.values())
+            raise BagError(f"{path}: {names} hold {n} different message(s) at the same log times on the same "
+                           f"topics ({_per_topic(other)}): two recordings in one directory, and {where}; expected "
+                           f"one bag per directory")
+
+
+def _per_topic(counts: dict[str, int]) -> str:
+    """'on 8 topics, /maglev/sensors 1000 of them': the topic with the most of them named."""
+    top = max(sorted(counts), key=lambda t: (counts[t], t == SENSORS_TOPIC))
+    return f"on {len(counts)} topic(s), {top} {counts[top]} of them"
+
+
+def _shared_messages(a: McapScan, b: McapScan) -> tuple[dict[str, int], dict[str, int]]:
+    """Per topic: how many messages of ``b`` have a message of ``a`` at the same log time
+    with the same bytes, and how many have one there with other bytes only."""
+    def by_topic(scan: McapScan) -> dict[str, list[int]]:
+        out: dict[str, list[int]] = {}
+        for cid, ch in scan.channels.items():
+            if len(scan.positions.get(cid, ())):
+                out.setdefault(ch.topic, []).append(cid)
+        return out
+
+    same: dict[str, int] = {}
+    other: dict[str, int] = {}
+    ta, tb = by_topic(a), by_topic(b)
+    for topic in ta.keys() & tb.keys():
+        for ca in ta[topic]:
+            for cb in tb[topic]:
+                common = np.intersect1d(a.log_times[ca], b.log_times[cb])
+                if not len(common):
+                    continue
+                payloads: dict[int, set[bytes]] = {}
+                for i in np.flatnonzero(np.isin(a.log_times[ca], common)):
+                    payloads.setdefault(int(a.log_times[ca][i]), set()).add(bytes(a.payload(ca, int(i))))
+                for i in np.flatnonzero(np.isin(b.log_times[cb], common)):
+                    hit = bytes(b.payload(cb, int(i))) in payloads[int(b.log_times[cb][i])]
+                    counter = same if hit else other
+                    counter[topic] = counter.get(topic, 0) + 1
+    return same, other
 
 
 def _typestore(scans: list[McapScan]):
@@ -169,11 +279,7 @@ def read_bag(path: str | Path, topics: list[str] | None = None, bulk: bool = Tru
     Raises:
         BagError: not an MCAP bag, not CDR, or none of this project's topics in it.
     """
-    path = Path(path)
-    if path.is_dir() and (path / "bag").is_dir() and not any(path.glob("*.mcap")):
-        path = path / "bag"   # a run directory: params.yaml, summary.json, bag/
-    files, counts, warnings = _bag_files(path)
-    scans = [scan_mcap(f) for f in files]
+    path, files, scans, counts, warnings = _bag_scan(path)
     for scan in scans:
         warnings.extend(scan.warnings)
     found_topics = {ch.topic for s in scans for ch in s.channels.values()}
@@ -337,12 +443,10 @@ def raw_messages(path: str | Path, topics: list[str] | None = None) -> tuple[lis
     Returns the messages and the warnings (truncated file, missing metadata.yaml).
     Raises BagError for a path that is not a bag of this project.
     """
-    path = Path(path)
-    files, _, warnings = _bag_files(path)
+    path, files, scans, _, warnings = _bag_scan(path)
     out: list[RawMessage] = []
     wrong: list[str] = []
-    for f in files:
-        scan = scan_mcap(f)
+    for f, scan in zip(files, scans):
         warnings.extend(scan.warnings)
         if not scan.complete and not scan.positions:
             wrong.append(f"{f} was cut short after {f.stat().st_size} bytes, before any message was "

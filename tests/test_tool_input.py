@@ -1,0 +1,208 @@
+"""Bad input to the bag tools and the sweep (issue 19), tested row by row of docs/bad-input.md.
+
+The bag tools (analyze_bag.py, replay_bag.py, view_bag.py, unbatch_bag.py) on real run
+directories written by simulate.py: an --out that is a file or holds another bag's report,
+a directory holding two copies of a bag, a run directory given to each tool, a copy written
+inside the bag it copies. The sweep (scripts/sweep.py): a points CSV with a column given
+twice or a bad cell (named by file:line), a misspelt nested axis, --foxglove, and SIGINT /
+SIGTERM sent to a real sweep's process group (client, cluster and workers) once its first
+point is recorded. Each refusal: exit 2, one line naming the input and what was expected, no
+traceback, nothing written.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from maglev_analysis import BagError, read_bag
+from maglev_analysis.bag_reader import raw_messages
+from maglev_sim import topics
+from maglev_sim.exit_codes import ExitCode
+
+ROOT = Path(__file__).resolve().parent.parent
+STEPS = 200          # a run of 0.2 s at 1 kHz
+
+
+# ------------------------------------------------------------------ helpers
+def _script(name: str):
+    """scripts/<name>.py as a module (its ``main(argv)`` returns the exit code)."""
+    spec = importlib.util.spec_from_file_location(f"_tool_input_{name}", ROOT / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def run_script(name: str, argv: list[str], capsys) -> tuple[int, str]:
+    """(exit code, stderr) of scripts/<name>.py main(argv), run in this process."""
+    try:
+        code = _script(name).main(argv)
+    except SystemExit as exc:          # argparse: exit 2 with its usage message
+        code = exc.code
+    return code, capsys.readouterr().err
+
+
+def _digest(path: Path) -> dict[str, str]:
+    """Every file under ``path`` (or the file itself) and its sha256."""
+    files = [path] if path.is_file() else sorted(f for f in path.rglob("*") if f.is_file())
+    return {str(f.relative_to(path.parent)): hashlib.sha256(f.read_bytes()).hexdigest() for f in files}
+
+
+def _refused(code: int, err: str, *words: str) -> None:
+    """Exit 2, one error line holding ``words``, no traceback."""
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert code == ExitCode.BAD_INPUT, err
+    assert "Traceback" not in err, err
+    assert len(lines) == 1, err
+    for w in words:
+        assert w in lines[0], (w, err)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory) -> tuple[Path, Path]:
+    """Two run directories of different runs (gains), each with bag/ (metadata.yaml, bag_0.mcap)."""
+    root = tmp_path_factory.mktemp("runs")
+    made = []
+    for name, gain in (("a", "2.7e8"), ("b", "3.7e8")):
+        code = _script("simulate").main(["--scenario", "step", "--duration", "0.2", "--no-report",
+                                          "--primary-gain", gain, "--out", str(root / name)])
+        assert code == 0
+        (run,) = (root / name).glob("*/step")
+        made.append(run)
+    return made[0], made[1]
+
+
+@pytest.fixture
+def run_a(runs, tmp_path: Path) -> Path:
+    """A fresh copy of run a (tests write next to it)."""
+    dst = tmp_path / "run_a"
+    shutil.copytree(runs[0], dst)
+    return dst
+
+
+# ============================================================ one resolver for every tool
+def test_every_bag_tool_takes_a_run_directory_a_bag_directory_and_an_mcap(run_a: Path, tmp_path: Path,
+                                                                         capsys) -> None:
+    from maglev_analysis.bag_reader import resolve_bag     # the one resolver the tools share
+
+    forms = {"run": run_a, "bagdir": run_a / "bag", "mcap": run_a / "bag" / "bag_0.mcap"}
+    assert {k: resolve_bag(p) for k, p in forms.items()} == {"run": run_a / "bag", "bagdir": run_a / "bag",
+                                                             "mcap": forms["mcap"]}
+    assert resolve_bag(run_a / "bag" / "metadata.yaml") == run_a / "bag"
+    for name, path in forms.items():
+        code, err = run_script("analyze_bag", [str(path), "--out", str(tmp_path / f"report_{name}")], capsys)
+        assert code == 0, (name, err)
+        code, err = run_script("unbatch_bag", [str(path), str(tmp_path / f"per_step_{name}")], capsys)
+        assert code == 0, (name, err)
+        assert len(read_bag(tmp_path / f"per_step_{name}").topics[topics.STATE]) == STEPS
+        code, err = run_script("view_bag", [str(path), "--port", "0", "--rate", "100"], capsys)
+        assert code == 0 and "view_bag: sent" in err, (name, err)
+
+
+def test_replay_bag_plays_a_run_directory(run_a: Path, ros_domain: int, capsys) -> None:
+    """replay_bag.py RUN_DIR (it used to say 'no .mcap file in the directory'): the run's
+    recorded /maglev/run_config arrives, byte for byte, at a listener."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+
+    from maglev_sim.ros_common import qos_for
+
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("tool_input_listener", context=context)
+    got: list[bytes] = []
+    arrived = threading.Event()
+
+    def on_message(m) -> None:
+        got.append(bytes(m))
+        arrived.set()
+    node.create_subscription(String, topics.RUN_CONFIG, on_message, qos_for(topics.RUN_CONFIG), raw=True)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        code, err = run_script("replay_bag", [str(run_a), "--fast", "--topics", topics.RUN_CONFIG,
+                                              "--domain-id", str(ros_domain)], capsys)
+        assert code == 0, err
+        arrived.wait()           # the condition; the test's timeout is the bound
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    assert got == [m.data for m in raw_messages(run_a / "bag", [topics.RUN_CONFIG])[0]]
+
+
+# ============================================================ duplicate steps in a directory
+def test_two_copies_of_a_bag_in_one_directory_are_refused_naming_both(run_a: Path, tmp_path: Path,
+                                                                      capsys) -> None:
+    twice = tmp_path / "twice"
+    twice.mkdir()
+    shutil.copy(run_a / "bag" / "bag_0.mcap", twice / "bag_0.mcap")
+    shutil.copy(run_a / "bag" / "bag_0.mcap", twice / "copy_of_bag_0.mcap")
+    words = ("bag_0.mcap and copy_of_bag_0.mcap hold the same", "/maglev/sensors", "two copies of one recording",
+             "no metadata.yaml")
+    with pytest.raises(BagError) as exc:
+        read_bag(twice)
+    assert all(w in str(exc.value) for w in words), exc.value
+    with pytest.raises(BagError, match="two copies of one recording"):
+        raw_messages(twice)
+    out = tmp_path / "report"
+    code, err = run_script("analyze_bag", [str(twice), "--out", str(out)], capsys)
+    _refused(code, err, *words)
+    assert not out.exists()
+    code, err = run_script("unbatch_bag", [str(twice), str(tmp_path / "per_step")], capsys)
+    _refused(code, err, *words)
+    assert not (tmp_path / "per_step").exists()
+    code, err = run_script("view_bag", [str(twice), "--port", "0"], capsys)
+    _refused(code, err, *words)
+
+
+def test_metadata_listing_two_copies_is_refused(run_a: Path, capsys) -> None:
+    bag = run_a / "bag"
+    shutil.copy(bag / "bag_0.mcap", bag / "bag_1.mcap")
+    meta = bag / "metadata.yaml"
+    meta.write_text(meta.read_text().replace("  relative_file_paths:\n  - bag_0.mcap\n",
+                                             "  relative_file_paths:\n  - bag_0.mcap\n  - bag_1.mcap\n"))
+    with pytest.raises(BagError, match="bag_0.mcap and bag_1.mcap hold the same .* metadata.yaml lists both"):
+        read_bag(bag)
+
+
+def test_a_file_not_listed_in_metadata_is_not_part_of_the_bag(run_a: Path) -> None:
+    bag = run_a / "bag"
+    shutil.copy(bag / "bag_0.mcap", bag / "bag_0 (copy).mcap")
+    b = read_bag(run_a)
+    assert len(b.topics[topics.SENSORS]) == STEPS               # each step once
+    assert len(b.topics[topics.STATE]) == STEPS
+    assert [f.name for f in b.files] == ["bag_0.mcap"]
+    assert any("bag_0 (copy).mcap not listed in metadata.yaml: not part of this bag" in w for w in b.warnings)
+
+
+def test_a_bag_split_in_two_files_is_still_one_bag(run_a: Path, tmp_path: Path) -> None:
+    """Two files with the two halves of a recording (no message in both) read as one bag."""
+    from maglev_analysis.bag_writer import RunBagWriter
+
+    msgs, _ = raw_messages(run_a)
+    half = msgs[len(msgs) // 2].log_time
+    split = tmp_path / "split"
+    split.mkdir()
+    for i, part in enumerate(([m for m in msgs if m.log_time < half], [m for m in msgs if m.log_time >= half])):
+        with RunBagWriter(tmp_path / f"part{i}", topics=sorted({m.topic for m in msgs})) as w:
+            for m in part:
+                w.write_raw(m.topic, m.data, m.log_time)
+        shutil.move(next((tmp_path / f"part{i}").glob("*.mcap")), split / f"part_{i}.mcap")
+    b = read_bag(split)
+    assert len(b.files) == 2
+    assert len(b.topics[topics.SENSORS]) == STEPS and len(b.topics[topics.STATE]) == STEPS

@@ -206,3 +206,72 @@ def test_a_bag_split_in_two_files_is_still_one_bag(run_a: Path, tmp_path: Path) 
     b = read_bag(split)
     assert len(b.files) == 2
     assert len(b.topics[topics.SENSORS]) == STEPS and len(b.topics[topics.STATE]) == STEPS
+
+
+# ============================================================ analyze_bag.py --out
+def test_analyze_bag_out_is_a_file_exit_2(run_a: Path, tmp_path: Path, capsys) -> None:
+    afile = tmp_path / "a_file"
+    afile.write_text("x\n")
+    before = _digest(tmp_path)
+    code, err = run_script("analyze_bag", [str(run_a), "--out", str(afile)], capsys)
+    _refused(code, err, f"--out {afile}", "a file, expected a directory")
+    code, err = run_script("analyze_bag", [str(run_a), "--out", str(afile / "report")], capsys)
+    _refused(code, err, f"--out {afile / 'report'}", f"{afile} is a file")
+    assert _digest(tmp_path) == before          # nothing written
+
+
+def test_analyze_bag_refuses_another_bags_report_unless_force(runs, run_a: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "report"
+    code, err = run_script("analyze_bag", [str(run_a), "--out", str(out)], capsys)
+    assert code == 0, err
+    marker = json.loads((out / "analysed_bag.json").read_text(encoding="utf-8"))
+    assert Path(marker["bag"]) == (run_a / "bag").resolve()
+    # this bag's own report again: written again
+    code, err = run_script("analyze_bag", [str(run_a), "--out", str(out)], capsys)
+    assert code == 0, err
+    # ... also when the run directory and its report move together (the marker's relative path)
+    moved = tmp_path / "moved"
+    moved.mkdir()
+    shutil.move(run_a, moved / "run_a")
+    shutil.move(out, moved / "report")
+    code, err = run_script("analyze_bag", [str(moved / "run_a"), "--out", str(moved / "report")], capsys)
+    assert code == 0, err
+    out = moved / "report"
+    # another bag into it: refused, the report unchanged byte for byte
+    other = runs[1]
+    before = _digest(out)
+    code, err = run_script("analyze_bag", [str(other), "--out", str(out)], capsys)
+    _refused(code, err, f"--out {out}", "holds the report of another bag", str((moved / "run_a" / "bag").resolve()),
+             "--force")
+    assert _digest(out) == before
+    # --force writes it there, and the marker names the new bag
+    code, err = run_script("analyze_bag", [str(other), "--out", str(out), "--force"], capsys)
+    assert code == 0, err
+    assert Path(json.loads((out / "analysed_bag.json").read_text())["bag"]) == (other / "bag").resolve()
+
+
+def test_analyze_bag_refuses_a_directory_of_other_files(run_a: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "notes"
+    out.mkdir()
+    (out / "report.md").write_text("my own notes\n")
+    before = _digest(out)
+    code, err = run_script("analyze_bag", [str(run_a), "--out", str(out)], capsys)
+    _refused(code, err, f"--out {out}", "holds no report of this bag", "analysed_bag.json")
+    assert _digest(out) == before
+    # an empty directory is fine
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    code, err = run_script("analyze_bag", [str(run_a), "--out", str(empty)], capsys)
+    assert code == 0 and (empty / "report.md").exists(), err
+
+
+def test_analyze_bag_rewrites_the_runs_own_report_in_its_default_place(tmp_path: Path, capsys) -> None:
+    """simulate.py writes <run>/analysis (no marker): the run's own report, rewritten."""
+    code, err = run_script("simulate", ["--scenario", "step", "--duration", "0.2", "--out", str(tmp_path)], capsys)
+    assert code == 0, err
+    (run,) = tmp_path.glob("*/step")
+    assert (run / "analysis" / "report.md").exists() and not (run / "analysis" / "analysed_bag.json").exists()
+    code, err = run_script("analyze_bag", [str(run)], capsys)
+    assert code == 0, err
+    code, err = run_script("analyze_bag", [str(run), "--out", str(run / "analysis")], capsys)
+    assert code == 0, err

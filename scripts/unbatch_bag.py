@@ -10,7 +10,8 @@ and view_bag.py give the rows back as per-step /maglev/state and /maglev/loop_st
 a tool that opens the file itself (PlotJuggler with viewers/plotjuggler_layout.xml,
 ros2 bag play into per-step consumers) needs this copy: a rosbag2/MCAP directory with
 every other topic's bytes unchanged and the rows as PlantState / LoopStatus messages at
-their own times. Exit codes: 0 done, 2 not a readable bag or OUT_DIR exists.
+their own times. Exit codes: 0 done, 2 not a readable bag, or OUT_DIR exists, is the source
+or lies inside it (nothing is written then).
 """
 from __future__ import annotations
 
@@ -30,7 +31,8 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("bag", type=Path, metavar="RUN_DIR_OR_BAG",
                     help="a run directory (its bag/), a rosbag2 directory (metadata.yaml + *.mcap) or an .mcap file")
-    ap.add_argument("out", type=Path, help="new rosbag2 directory to write (must not exist)")
+    ap.add_argument("out", type=Path, metavar="OUT_DIR",
+                    help="new rosbag2 directory to write (must not exist, and not lie inside the source)")
     args = ap.parse_args(argv)
     from maglev_analysis.errors import BagError
     from maglev_analysis.step_rows import unbatch_bag

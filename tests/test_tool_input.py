@@ -275,3 +275,27 @@ def test_analyze_bag_rewrites_the_runs_own_report_in_its_default_place(tmp_path:
     assert code == 0, err
     code, err = run_script("analyze_bag", [str(run), "--out", str(run / "analysis")], capsys)
     assert code == 0, err
+
+
+# ============================================================ unbatch_bag.py into its source
+def test_unbatch_refuses_a_destination_inside_the_source(run_a: Path, tmp_path: Path, capsys) -> None:
+    bag = run_a / "bag"
+    before = _digest(run_a)
+    cases = [
+        ([str(bag), str(bag / "inner")], f"OUT_DIR {bag / 'inner'} lies inside the source {bag}"),
+        ([str(bag), str(bag)], f"OUT_DIR {bag} is the source"),
+        ([str(run_a), str(bag / "inner")], f"lies inside the source"),
+        ([str(run_a), str(run_a / "per_step")], f"OUT_DIR {run_a / 'per_step'} lies inside the source {run_a}"),
+        ([str(bag / "bag_0.mcap"), str(bag / "inner")], f"lies inside the source {bag}"),
+        ([str(bag), str(bag / "x" / ".." / "inner")], "lies inside the source"),
+    ]
+    for argv, words in cases:
+        code, err = run_script("unbatch_bag", argv, capsys)
+        _refused(code, err, words, "expected a new directory outside the bag it copies")
+    link = tmp_path / "link_into_bag"
+    link.symlink_to(bag, target_is_directory=True)
+    code, err = run_script("unbatch_bag", [str(bag), str(link / "inner")], capsys)
+    _refused(code, err, "lies inside the source")
+    assert _digest(run_a) == before              # nothing written into the source
+    code, err = run_script("unbatch_bag", [str(bag), str(tmp_path / "per_step")], capsys)
+    assert code == 0, err

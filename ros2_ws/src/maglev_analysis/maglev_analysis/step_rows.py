@@ -57,18 +57,22 @@ class StepRows:
 
 def unbatch_bag(src: str | Path, dst: str | Path, progress: Callable[[int, int], None] | None = None
                 ) -> tuple[dict[str, int], list[str]]:
-    """Copy bag ``src`` to the new rosbag2 directory ``dst`` with every batch replaced by its
-    per-step messages (same CDR bytes for every other topic, same log times). Returns the
-    message count per topic written and the warnings of reading ``src`` (a cut file).
+    """Copy bag ``src`` (a run directory, a rosbag2 directory or an .mcap file:
+    ``bag_reader.resolve_bag``) to the new rosbag2 directory ``dst`` with every batch replaced
+    by its per-step messages (same CDR bytes for every other topic, same log times). Returns
+    the message count per topic written and the warnings of reading ``src`` (a cut file).
     Raises BagError (not a bag of this project), FileExistsError (``dst`` exists) or
-    ValueError (a batch whose lengths do not fit its rows)."""
-    from .bag_reader import raw_messages
+    ValueError (``dst`` is the source or inside it, checked before anything is read or
+    written; a batch whose lengths do not fit its rows)."""
+    from .bag_reader import raw_messages, resolve_bag
     from .bag_writer import RunBagWriter
 
     dst = Path(dst)
+    bag = resolve_bag(src)
+    _check_outside(Path(src), bag, dst)
     if dst.exists():
         raise FileExistsError(f"{dst} exists already: not overwriting (expected a new directory)")
-    msgs, warnings = raw_messages(src)
+    msgs, warnings = raw_messages(bag)
     rows = StepRows()
     present = {m.topic for m in msgs}
     out_topics = [t for t in topics.READABLE_TOPIC_TYPES
@@ -90,3 +94,21 @@ def unbatch_bag(src: str | Path, dst: str | Path, progress: Callable[[int, int],
             w.write_raw(topic, data, t)
             counts[topic] += 1
     return counts, warnings
+
+
+def _check_outside(given: Path, bag: Path, dst: Path) -> None:
+    """ValueError if ``dst`` is the source or lies inside it: the path given (a run directory
+    or a bag directory), the bag it resolves to, or, for an .mcap file, the rosbag2 directory
+    (with metadata.yaml) that holds it. A copy written there would become part of what it
+    copies."""
+    import os
+
+    target = Path(os.path.realpath(dst))
+    sources = [given, bag] if given.is_dir() else [bag]
+    if bag.is_file() and (bag.parent / "metadata.yaml").exists():
+        sources.append(bag.parent)
+    for source in sources:
+        root = Path(os.path.realpath(source))
+        if target == root or root in target.parents:
+            what = "is the source" if target == root else f"lies inside the source {source}"
+            raise ValueError(f"OUT_DIR {dst} {what}: expected a new directory outside the bag it copies")

@@ -25,9 +25,10 @@ points that are missing. A point that raises or diverges is recorded as failed.
 Writes under --out (default out/sweep): results.parquet and results.csv (one row per
 point: every axis, status, error, every metric), fig_<metric>.png, summary.md,
 sweep.json, points.jsonl; runs/<key>/ with --keep-bags; verify/ and verify.json with
---verify N. Exit codes: 0 done (failed points included), 1 --verify found a difference,
-2 bad settings, 130 interrupted. docs/sweeps.md has the metrics, the resume design and
-multi-machine clusters.
+--verify N. --foxglove is refused: the points run the numeric loop, there is no live graph
+to serve (keep the bags with --keep-bags and view one with view_bag.py). Exit codes: 0 done
+(failed points included), 1 --verify found a difference, 2 bad settings, 130 interrupted.
+docs/sweeps.md has the metrics, the resume design and multi-machine clusters.
 """
 from __future__ import annotations
 
@@ -39,6 +40,8 @@ from pathlib import Path
 if str(Path(__file__).resolve().parent) not in sys.path:   # a test loading this file by its path
     sys.path.append(str(Path(__file__).resolve().parent))
 import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: scripts/_checkout.py)
+
+from maglev_sim.exit_codes import ExitCode  # noqa: E402
 
 ROOT = _checkout.ROOT
 
@@ -94,6 +97,10 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         configs = configs_from_args(args)
+        if any(c.foxglove for c in configs):
+            raise sw.SweepError("--foxglove (foxglove = true): the live Foxglove bridge watches a node graph, and a "
+                                "sweep has none: its points run the numeric loop without DDS; expected no --foxglove "
+                                "(keep the bags with --keep-bags and view one with scripts/view_bag.py)")
         explicit = args.duration is not None or (args.config is not None and "duration" in read_yaml_mapping(args.config))
         base = sw.base_mapping(configs[0], explicit)
         axes = [sw.parse_axis(spec) for spec in args.grid]
@@ -111,6 +118,9 @@ def main(argv: list[str] | None = None) -> int:
         if not axes and not rows:
             raise sw.SweepError("nothing to sweep: give --grid NAME=VALUES or --points FILE.csv")
         points = sw.build_points(base, axes, rows)
+        if any(p.config and p.config.get("foxglove") for p in points):
+            raise sw.SweepError("axis foxglove = true: a sweep has no live graph for the Foxglove bridge to serve (its "
+                                "points run the numeric loop without DDS)")
         limit = _limit_spec(args.limit_curve)
         figures = args.figures if args.figures in ("headline", "all", "none") else \
             [m.strip() for m in args.figures.split(",") if m.strip()]
@@ -119,11 +129,11 @@ def main(argv: list[str] | None = None) -> int:
             raise sw.SweepError(f"--figures: unknown metric(s) {unknown}; known: {', '.join(sw.METRICS)}")
     except (ParameterError, sw.SweepError, ValueError) as err:
         print(f"sweep: invalid sweep: {err}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     if args.list:
         for p in points:
             print(f"{p.index:5d}  {p.key}  {p.values}" + (f"  INVALID: {p.error}" if p.error else ""))
-        return 0
+        return ExitCode.OK
 
     def terminate(signum, frame):  # SIGTERM: stop like Ctrl-C (records kept, outputs written)
         raise KeyboardInterrupt

@@ -299,3 +299,60 @@ def test_unbatch_refuses_a_destination_inside_the_source(run_a: Path, tmp_path: 
     assert _digest(run_a) == before              # nothing written into the source
     code, err = run_script("unbatch_bag", [str(bag), str(tmp_path / "per_step")], capsys)
     assert code == 0, err
+
+
+# ============================================================ sweep input
+def _sweep_refused(argv: list[str], out: Path, capsys, *words: str) -> None:
+    code, err = run_script("sweep", [*argv, "--out", str(out), "--workers", "0", "--quiet"], capsys)
+    _refused(code, err, *words)
+    assert not out.exists(), "a refused sweep wrote its output directory"
+
+
+def test_points_csv_with_a_column_twice_is_refused_naming_it(tmp_path: Path, capsys) -> None:
+    csv = tmp_path / "points.csv"
+    csv.write_text("# speeds\nspeed,cars,speed\n50,1,60\n", encoding="utf-8")
+    _sweep_refused(["--scenario", "step", "--points", str(csv)], tmp_path / "out", capsys,
+                   f"--points {csv}:2: column 'speed' is given twice (columns 1 and 3)")
+    csv.write_text("primary-gain,primary_gain\n2.7e8,3.7e8\n", encoding="utf-8")     # one axis, two spellings
+    _sweep_refused(["--scenario", "step", "--points", str(csv)], tmp_path / "out", capsys,
+                   f"--points {csv}:1: column 'primary_gain' is given twice")
+
+
+def test_points_csv_errors_name_the_file_and_line(tmp_path: Path, capsys) -> None:
+    csv = tmp_path / "points.csv"
+    csv.write_text("# a sweep\n\nspeed,cars\n50,1\n# skipped\n60,two\n", encoding="utf-8")
+    _sweep_refused(["--scenario", "step", "--points", str(csv)], tmp_path / "out", capsys,
+                   f"--points {csv}:6: axis 'cars': 'two' is not a int")
+    csv.write_text("speed,cars\n50,1\n60,2,3\n", encoding="utf-8")
+    _sweep_refused(["--scenario", "step", "--points", str(csv)], tmp_path / "out", capsys,
+                   f"--points {csv}:3: 3 cell(s), the header ({csv}:1) has 2")
+    csv.write_text("speed,sped\n50,1\n", encoding="utf-8")
+    _sweep_refused(["--scenario", "step", "--points", str(csv)], tmp_path / "out", capsys,
+                   f"--points {csv}:1: column 2: axis 'sped': not a run parameter (did you mean 'speed'?)")
+
+
+@pytest.mark.parametrize("axis, words", [
+    ("primary_actuator.modle=ideal", "'primary_actuator' has no key 'modle' (did you mean 'model'?)"),
+    ("secondary_actuator.max_forse=4e4", "'secondary_actuator' has no key 'max_forse' (did you mean 'max_force'?)"),
+    ("sensors.air_gap_nois=1e-6", "'sensors' has no key 'air_gap_nois' (did you mean 'air_gap_noise'?)"),
+    ("vehicle_parameters.secondary_dampin=4e4",
+     "'vehicle_parameters' has no key 'secondary_dampin' (did you mean 'secondary_damping'?)"),
+])
+def test_a_misspelt_nested_axis_is_refused_before_anything_runs(axis: str, words: str, tmp_path: Path,
+                                                                 capsys) -> None:
+    _sweep_refused(["--scenario", "step", "--duration", "0.1", "--grid", axis], tmp_path / "grid", capsys, words)
+    csv = tmp_path / "points.csv"
+    csv.write_text(axis.replace("=", "\n") + "\n", encoding="utf-8")
+    _sweep_refused(["--scenario", "step", "--duration", "0.1", "--points", str(csv)], tmp_path / "csv", capsys,
+                   f"--points {csv}:1: column 1", words)
+
+
+def test_sweep_refuses_foxglove(tmp_path: Path, capsys) -> None:
+    base = ["--scenario", "step", "--duration", "0.1", "--grid", "primary_gain=2.7e8,3.7e8"]
+    _sweep_refused([*base, "--foxglove"], tmp_path / "flag", capsys, "--foxglove", "a sweep has none",
+                   "numeric loop without DDS")
+    yaml_file = tmp_path / "base.yaml"
+    yaml_file.write_text("foxglove: true\n", encoding="utf-8")
+    _sweep_refused([*base, "--config", str(yaml_file)], tmp_path / "yaml", capsys, "foxglove = true")
+    _sweep_refused(["--scenario", "step", "--duration", "0.1", "--grid", "foxglove=true,false"], tmp_path / "axis",
+                   capsys, "axis foxglove = true", "no live graph")

@@ -13,7 +13,9 @@ from decimal import Decimal, InvalidOperation
 from pathlib import Path
 from typing import Any
 
-from maglev_sim.parameters import did_you_mean
+from maglev_sim.actuators import PrimaryActuatorConfig, SecondaryActuatorConfig
+from maglev_sim.parameters import VehicleParameters, did_you_mean
+from maglev_sim.sensors import SensorConfig
 from maglev_bringup.graph_config import RunConfig
 
 from .errors import SweepError
@@ -27,12 +29,28 @@ class Axis:
     values: tuple
 
 
+#: the keys of each mapping field, from the dataclass the run config checks the section with
+#: (maglev_sim.run_params: ``check_section`` for the actuators and sensors, VehicleParameters for
+#: ``vehicle_parameters``), so a misspelt nested axis is refused before any point is built
+SECTIONS: dict[str, type] = {"primary_actuator": PrimaryActuatorConfig, "secondary_actuator": SecondaryActuatorConfig,
+                             "sensors": SensorConfig, "vehicle_parameters": VehicleParameters}
+
+
 def _kinds() -> dict[str, type]:
     return {f.name: f.metadata["kind"] for f in RunConfig.fields_declared()}
 
 
+def section_keys(field: str) -> list[str] | None:
+    """The keys a mapping field takes (None: a mapping whose keys are not declared)."""
+    import dataclasses
+
+    cls = SECTIONS.get(field)
+    return [f.name for f in dataclasses.fields(cls)] if cls is not None else None
+
+
 def check_axis_name(name: str) -> str:
-    """The canonical axis name ('-' read as '_'); raises SweepError naming the nearest field."""
+    """The canonical axis name ('-' read as '_'); raises SweepError naming the nearest field
+    (or, for ``FIELD.KEY``, the nearest key of that section)."""
     name = name.strip().replace("-", "_")
     kinds = _kinds()
     top, _, sub = name.partition(".")
@@ -43,6 +61,10 @@ def check_axis_name(name: str) -> str:
         raise SweepError(f"axis {name!r}: {top!r} is not a mapping, so it has no key {sub!r}")
     if not sub and kinds[top] is dict:
         raise SweepError(f"axis {name!r}: {top!r} is a mapping: sweep one of its keys, e.g. {top}.KEY")
+    keys = section_keys(top) if sub else None
+    if keys is not None and sub not in keys:
+        raise SweepError(f"axis {name!r}: {top!r} has no key {sub!r}" + did_you_mean(sub, keys)
+                         + f"; valid: {', '.join(keys)}")
     return name
 
 
@@ -138,7 +160,8 @@ def parse_axis(spec: str) -> Axis:
 
 def read_points_csv(path: str | Path) -> tuple[list[str], list[dict[str, Any]]]:
     """(axis names, one {axis: value} per row) of a CSV whose header names the axes; an
-    empty cell keeps the base value."""
+    empty cell keeps the base value; blank lines and ``#`` lines are skipped. Every error
+    names the file and its line (``FILE:LINE``), the header's included."""
     import csv
 
     path = Path(path)
@@ -146,20 +169,35 @@ def read_points_csv(path: str | Path) -> tuple[list[str], list[dict[str, Any]]]:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise SweepError(f"--points {path}: {err.strerror}") from None
-    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
-    reader = csv.reader(lines)
-    try:
-        header = next(reader)
-    except StopIteration:
-        raise SweepError(f"--points {path}: empty") from None
-    names = [check_axis_name(h) for h in header]
+    except UnicodeDecodeError as err:
+        raise SweepError(f"--points {path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
+    lines = [(n, ln) for n, ln in enumerate(text.splitlines(), 1) if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise SweepError(f"--points {path}: empty (expected a header of axis names and one point per row)")
+    (head_no, head), rows_text = lines[0], lines[1:]
+    header = next(csv.reader([head]))
+    names: list[str] = []
+    for col, h in enumerate(header, 1):
+        try:
+            name = check_axis_name(h)
+        except SweepError as err:
+            raise SweepError(f"--points {path}:{head_no}: column {col}: {err}") from None
+        if name in names:
+            raise SweepError(f"--points {path}:{head_no}: column {name!r} is given twice (columns "
+                             f"{names.index(name) + 1} and {col}): expected each axis once")
+        names.append(name)
     rows = []
-    for i, cells in enumerate(reader, 2):
+    for line_no, line in rows_text:
+        cells = next(csv.reader([line]))
         if len(cells) != len(names):
-            raise SweepError(f"--points {path}: row {i} has {len(cells)} cells, the header {len(names)}")
-        rows.append({n: parse_value(n, c) for n, c in zip(names, cells) if c.strip()})
+            raise SweepError(f"--points {path}:{line_no}: {len(cells)} cell(s), the header ({path}:{head_no}) has "
+                             f"{len(names)}")
+        try:
+            rows.append({n: parse_value(n, c) for n, c in zip(names, cells) if c.strip()})
+        except SweepError as err:
+            raise SweepError(f"--points {path}:{line_no}: {err}") from None
     if not rows:
-        raise SweepError(f"--points {path}: no rows")
+        raise SweepError(f"--points {path}: no rows (a header at line {head_no}, expected one point per row after it)")
     return names, rows
 
 

@@ -25,10 +25,14 @@ points that are missing. A point that raises or diverges is recorded as failed.
 Writes under --out (default out/sweep): results.parquet and results.csv (one row per
 point: every axis, status, error, every metric), fig_<metric>.png, summary.md,
 sweep.json, points.jsonl; runs/<key>/ with --keep-bags; verify/ and verify.json with
---verify N. --foxglove is refused: the points run the numeric loop, there is no live graph
-to serve (keep the bags with --keep-bags and view one with view_bag.py). Exit codes: 0 done
-(failed points included), 1 --verify found a difference, 2 bad settings, 130 interrupted.
-docs/sweeps.md has the metrics, the resume design and multi-machine clusters.
+--verify N. Ctrl-C (SIGINT) or SIGTERM stops the sweep: nothing more is submitted, the
+points in flight are cancelled, the table, figures and summary.md of the points done so
+far are written (marked interrupted; the same command runs the rest), the cluster is shut
+down. --foxglove is refused: the points run the numeric loop, there is no live graph to
+serve (keep the bags with --keep-bags and view one with view_bag.py). Exit codes: 0 done
+(failed points included), 1 --verify found a difference, 2 bad settings, 130 interrupted
+(SIGINT), 143 terminated (SIGTERM). docs/sweeps.md has the metrics, the resume design and
+multi-machine clusters.
 """
 from __future__ import annotations
 
@@ -44,6 +48,17 @@ import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: 
 from maglev_sim.exit_codes import ExitCode  # noqa: E402
 
 ROOT = _checkout.ROOT
+#: the exit code of a sweep stopped by a signal
+SIGNAL_EXIT = {signal.SIGINT: ExitCode.INTERRUPTED, signal.SIGTERM: ExitCode.TERMINATED}
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM outside the sweep's own handling (the imports, the --verify graph runs):
+    stopped like Ctrl-C, exit 143."""
+
+
+def _terminate(signum, frame):
+    raise Terminated
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -135,27 +150,30 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{p.index:5d}  {p.key}  {p.values}" + (f"  INVALID: {p.error}" if p.error else ""))
         return ExitCode.OK
 
-    def terminate(signum, frame):  # SIGTERM: stop like Ctrl-C (records kept, outputs written)
-        raise KeyboardInterrupt
-    signal.signal(signal.SIGTERM, terminate)
-    try:
+    try:     # run_sweep handles SIGINT / SIGTERM itself while it runs (maglev_sweeps.execution.StopSignals)
         outcome = sw.run_sweep(points, args.out, workers=args.workers, scheduler=args.scheduler,
                                keep_bags=args.keep_bags, retry_failed=args.retry_failed, limit_curve=limit,
                                progress=not args.quiet, axes=axes, base=base, figures=figures)
+    except sw.SweepInterrupted as stopped:
+        return SIGNAL_EXIT.get(stopped.signum, ExitCode.INTERRUPTED)
     except KeyboardInterrupt:
-        return 130
+        return ExitCode.INTERRUPTED
     except sw.SweepError as err:
         print(f"sweep: {err}", file=sys.stderr)
-        return 2
-    code = 0
+        return ExitCode.BAD_INPUT
+    code = ExitCode.OK
     if args.verify:
-        v = sw.verify_points(outcome, args.verify, seed=args.verify_seed, single_process=args.verify_single_process,
-                             domain_base=args.verify_domain)
+        try:
+            v = sw.verify_points(outcome, args.verify, seed=args.verify_seed,
+                                 single_process=args.verify_single_process, domain_base=args.verify_domain)
+        except KeyboardInterrupt as stopped:
+            print("[sweep] --verify interrupted; the sweep's table and summary are written", file=sys.stderr)
+            return ExitCode.TERMINATED if isinstance(stopped, Terminated) else ExitCode.INTERRUPTED
         sw.write_summary(outcome, sw.axis_names(outcome.points, axes), base,
                          [f for k, f in outcome.files.items() if k.startswith("fig_")], limit)
         print(f"[sweep] verify: {len(v['points'])} point(s) through the graph, largest |difference| of the state "
               f"arrays {v['max_abs_difference']:.3g}: {'PASS' if v['passed'] else 'FAIL'}", file=sys.stderr)
-        code = 0 if v["passed"] else 1
+        code = ExitCode.OK if v["passed"] else ExitCode.FAILED
     n_failed = len(outcome.failed)
     print(f"[sweep] {len(outcome.rows)} point(s) in the table ({n_failed} failed) -> {outcome.files['summary']}",
           file=sys.stderr)
@@ -163,4 +181,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # a signal before or after the sweep itself (the imports, --verify): exit 130 / 143 without a
+    # traceback; while the points run, run_sweep handles both (maglev_sweeps.execution.StopSignals)
+    signal.signal(signal.SIGTERM, _terminate)
+    try:
+        sys.exit(main())
+    except Terminated:
+        sys.exit(ExitCode.TERMINATED)
+    except KeyboardInterrupt:
+        sys.exit(ExitCode.INTERRUPTED)

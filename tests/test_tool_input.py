@@ -356,3 +356,79 @@ def test_sweep_refuses_foxglove(tmp_path: Path, capsys) -> None:
     _sweep_refused([*base, "--config", str(yaml_file)], tmp_path / "yaml", capsys, "foxglove = true")
     _sweep_refused(["--scenario", "step", "--duration", "0.1", "--grid", "foxglove=true,false"], tmp_path / "axis",
                    capsys, "axis foxglove = true", "no live graph")
+
+
+# ============================================================ SIGINT / SIGTERM mid-sweep
+SWEEP_ARGS = ["--scenario", "roughness", "--duration", "5", "--grid", "speed=20:300:10", "--figures", "none"]
+N_POINTS = 29
+
+
+def _alive(pid: int) -> bool:
+    """The process exists and is not a zombie (a zombie has exited; nothing reaps orphans
+    in some containers)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def _group_members(pgid: int) -> list[int]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[2]) == pgid and fields[0] != "Z":
+                out.append(int(d.name))
+    return out
+
+
+@pytest.mark.parametrize("sig, workers", [(signal.SIGINT, 2), (signal.SIGTERM, 2), (signal.SIGTERM, 0)],
+                         ids=["sigint-2-workers", "sigterm-2-workers", "sigterm-in-process"])
+def test_a_signal_mid_sweep_writes_what_is_done_and_stops_every_worker(sig: int, workers: int, tmp_path: Path,
+                                                                       capsys) -> None:
+    out = tmp_path / "sweep"
+    store = out / "points.jsonl"
+    # the environment this test runs in is scripts/dev.py's (venv, ros2_ws, OPENBLAS_NUM_THREADS)
+    proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "sweep.py"), *SWEEP_ARGS, "--out", str(out),
+                             "--workers", str(workers)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env=dict(os.environ), start_new_session=True)
+    try:
+        while proc.poll() is None and not (store.exists() and store.read_text(encoding="utf-8").count("\n") >= 1):
+            time.sleep(0.02)             # the condition: the first point is recorded
+        assert proc.poll() is None, proc.communicate()
+        os.killpg(proc.pid, sig)         # as a terminal's Ctrl-C: client, cluster and workers alike
+        stdout, stderr = proc.communicate()
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    err = stderr.decode()
+    assert proc.returncode == {signal.SIGINT: 130, signal.SIGTERM: 143}[sig], err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    records = [json.loads(ln) for ln in store.read_text(encoding="utf-8").splitlines()]
+    assert 1 <= len(records) < N_POINTS, "the signal came too late to be mid-sweep"
+    # the table and the summary of the points done so far, marked interrupted
+    import maglev_sweeps as sw
+    table = sw.read_table(out / "results.parquet")
+    assert sorted(r["key"] for r in table) == sorted(r["key"] for r in records)
+    assert (out / "results.csv").read_text(encoding="utf-8").count("\n") == len(records) + 1
+    summary = (out / "summary.md").read_text(encoding="utf-8")
+    name = signal.Signals(sig).name
+    assert f"**Interrupted** by {name}: {len(records)} of {N_POINTS} point(s) done" in summary, summary
+    assert f"interrupted ({name})" in err
+    # no worker (nor any other process of the sweep's group) is left
+    worker_pids = {int(r["worker"].rsplit(":", 1)[1]) for r in records}
+    if workers:
+        assert proc.pid not in worker_pids and not any(_alive(p) for p in worker_pids)
+    while _group_members(proc.pid):      # e.g. multiprocessing's resource tracker, ending on its own
+        time.sleep(0.02)
+    # the rest is resumable: the same sweep again runs only the points not recorded
+    code, err = run_script("sweep", [*SWEEP_ARGS, "--out", str(out), "--workers", "0"], capsys)
+    assert code == 0, err
+    assert f"{len(records)} already in" in err and f"{N_POINTS - len(records)} to run" in err
+    assert len(sw.read_table(out / "results.parquet")) == N_POINTS
+    assert "Interrupted" not in (out / "summary.md").read_text(encoding="utf-8")

@@ -24,7 +24,7 @@ execution flags), ``errors``.
 """
 from .axes import Axis, check_axis_name, parse_axis, parse_value, read_points_csv
 from .cli_args import add_execution_arguments
-from .errors import SweepError
+from .errors import SweepError, SweepInterrupted
 from .execution import SweepOutcome, local_cluster, run_sweep, sweep
 from .metrics import HEADLINE, METRICS, point_metrics
 from .points import SWEEP_FORMAT, Point, base_mapping, build_points, config_key, config_point
@@ -35,7 +35,7 @@ from .verify import STATE_FIELDS, verify_points
 from .worker import code_fingerprint, probe_worker, run_point
 
 __all__ = ["HEADLINE", "METRICS", "RESULTS_FILE", "STATE_FIELDS", "SWEEP_FORMAT", "TIMING_COLUMNS", "Axis", "Point",
-           "ResultStore", "SweepError", "SweepOutcome", "add_execution_arguments", "axis_names", "base_mapping",
-           "build_points", "check_axis_name", "code_fingerprint", "config_key", "config_point", "load_arrays",
-           "local_cluster", "parse_axis", "parse_value", "point_metrics", "probe_worker", "read_points_csv",
+           "ResultStore", "SweepError", "SweepInterrupted", "SweepOutcome", "add_execution_arguments", "axis_names",
+           "base_mapping", "build_points", "check_axis_name", "code_fingerprint", "config_key", "config_point",
+           "load_arrays", "local_cluster", "parse_axis", "parse_value", "point_metrics", "probe_worker", "read_points_csv",
            "read_table", "run_point", "run_sweep", "sweep", "verify_points", "write_summary"]

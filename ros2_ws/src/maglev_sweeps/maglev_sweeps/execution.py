@@ -5,8 +5,14 @@ invalid points at once, runs the rest through a window of twice the worker threa
 that many are queued or running: what a SIGKILL of the client loses), appends each record
 the moment it comes back, and writes the table, figures and summary from the store and the
 point list in sweep order (so a resumed sweep writes the table of an unbroken one).
-Ctrl-C / SIGTERM cancel the futures, close the cluster, write the outputs of what finished
-and re-raise KeyboardInterrupt.
+SIGINT (Ctrl-C) and SIGTERM (``StopSignals``, installed while a sweep runs in the main
+thread): the first one stops the submitting, cancels the points in flight, writes the table,
+figures and summary of what finished (marked interrupted; the rest runs on the same command
+again), shuts the cluster down and raises ``SweepInterrupted`` naming the signal; a second
+one is ignored while that happens. The LocalCluster's worker processes are started with both
+signals blocked (``local_cluster``): a Ctrl-C reaches the terminal's whole process group, and
+the client alone decides what the workers do, so no worker dies mid-point or prints a
+traceback; the cluster's shutdown stops them.
 
 Where the points run: a LocalCluster (``local_cluster``: one worker process per core, one
 thread each, scheduler, workers and dashboard on 127.0.0.1 only), an existing cluster
@@ -16,16 +22,19 @@ sweep with its error, one whose code fingerprint differs gives a warning.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence, TextIO
+from typing import Any, Callable, Iterable, Iterator, Sequence, TextIO
 
 from .axes import Axis, check_axis_name
-from .errors import SweepError
+from .errors import SweepError, SweepInterrupted
 from .points import SWEEP_FORMAT, Point, build_points
 from .progress import SweepProgress
 from .store import RESULTS_FILE, OutputLock, ResultStore, save_arrays
@@ -48,6 +57,8 @@ class SweepOutcome:
     backend: str
     interrupted: bool = False
     files: dict[str, Path] = field(default_factory=dict)
+    #: the signal that interrupted the sweep (signal.SIGINT / SIGTERM), if one did
+    signum: int | None = None
     verify: dict[str, Any] | None = None
 
     @property
@@ -55,18 +66,97 @@ class SweepOutcome:
         return [r for r in self.rows if r["status"] != "ok"]
 
 
+#: the signals a sweep stops on
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: [s] how often the client looks at the stop flag while it waits for points
+POLL_INTERVAL = 0.05
+
+
+class StopSignals:
+    """SIGINT / SIGTERM while a sweep runs: the first one is recorded (``signum``) and the
+    sweep's loops stop at their next look; a second one is ignored (the first is being
+    handled: the outputs are being written, the cluster shut down). The handler only sets a
+    flag, so it never lands inside Dask's code; only while a point runs in this process
+    (``workers=0``, ``interruptible``) does it raise KeyboardInterrupt, to stop that point at
+    once (it is not recorded: the rerun runs it). Installed only from the main thread (where
+    Python runs signal handlers); elsewhere a sweep keeps the caller's handlers."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._interruptible = False
+
+    @property
+    def requested(self) -> bool:
+        return self.signum is not None
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.signum is not None:
+            return
+        self.signum = signum
+        if self._interruptible:
+            raise KeyboardInterrupt
+
+    @contextlib.contextmanager
+    def installed(self) -> Iterator["StopSignals"]:
+        if threading.current_thread() is not threading.main_thread():
+            yield self
+            return
+        old = {s: signal.signal(s, self._handle) for s in STOP_SIGNALS}
+        try:
+            yield self
+        finally:
+            for s, handler in old.items():
+                signal.signal(s, handler)
+
+    @contextlib.contextmanager
+    def interruptible(self) -> Iterator[None]:
+        """A point runs in this process: the first signal raises KeyboardInterrupt in it."""
+        if self.requested:
+            raise KeyboardInterrupt
+        self._interruptible = True
+        try:
+            yield
+        finally:
+            self._interruptible = False
+
+
+@contextlib.contextmanager
+def stop_signals_blocked() -> Iterator[None]:
+    """SIGINT and SIGTERM blocked in this thread meanwhile. A thread started and a process
+    spawned meanwhile inherit the blocked mask (POSIX: across fork and exec), so a
+    LocalCluster made here has its IO-loop thread and its worker processes deaf to the
+    signals of the process group (the workers are stopped by the cluster's shutdown, through
+    the nanny's stop queue, or SIGKILL); a signal sent to this process meanwhile stays
+    pending and is handled when the block ends (not lost).
+
+    multiprocessing's resource tracker is started first: starting it unblocks both signals
+    in the thread that starts it (``resource_tracker.ensure_running`` blocks, spawns, then
+    unblocks rather than restoring the mask), which would be the cluster's IO-loop thread."""
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def local_cluster(workers: int | None = None, quiet: bool = True):
-    """A LocalCluster for sweeps: one process per worker, one thread each, all on 127.0.0.1."""
+    """A LocalCluster for sweeps: one process per worker, one thread each, all on 127.0.0.1;
+    its worker processes do not take SIGINT / SIGTERM from the process group
+    (``stop_signals_blocked``): the client shuts them down."""
     import logging
 
     from distributed import LocalCluster
 
     n = workers or os.cpu_count() or 1
     env = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
-    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                        dashboard_address="127.0.0.1:0", worker_dashboard_address=None,
-                        silence_logs=logging.ERROR if quiet else logging.WARNING, env=env,
-                        death_timeout=30)
+    with stop_signals_blocked():
+        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                            dashboard_address="127.0.0.1:0", worker_dashboard_address=None,
+                            silence_logs=logging.ERROR if quiet else logging.WARNING, env=env,
+                            death_timeout=30)
 
 
 def run_sweep(points: Sequence[Point], out: str | Path, *, workers: int | None = None, scheduler: str | None = None,
@@ -84,12 +174,28 @@ def run_sweep(points: Sequence[Point], out: str | Path, *, workers: int | None =
         limit_curve: {'example': True} (the shipped example curve), the curve's points, or None.
         figures: 'headline', 'all', 'none' or metric names.
     Raises:
-        KeyboardInterrupt: after recording what finished and writing the outputs.
+        SweepInterrupted (a KeyboardInterrupt): SIGINT / SIGTERM (or Ctrl-C) stopped the
+            sweep, after recording what finished and writing the outputs; ``signum`` and
+            ``outcome`` say which signal and what was written.
         SweepError: the output directory is in use, or the workers cannot run the project.
     """
-    out = Path(out)
+    stop = StopSignals()
+    with stop.installed():
+        outcome = _run_sweep(points, Path(out), stop, workers=workers, scheduler=scheduler, keep_bags=keep_bags,
+                             retry_failed=retry_failed, limit_curve=limit_curve, progress=progress,
+                             stream=stream or sys.stderr, axes=axes, base=base, figures=figures, on_record=on_record)
+    if outcome.interrupted or stop.requested:
+        raise SweepInterrupted(outcome.signum or stop.signum or signal.SIGINT, outcome)
+    return outcome
+
+
+def _run_sweep(points: Sequence[Point], out: Path, stop: StopSignals, *, workers: int | None, scheduler: str | None,
+               keep_bags: bool, retry_failed: bool, limit_curve: dict[str, Any] | None, progress: bool,
+               stream: TextIO, axes: Sequence[Axis], base: dict[str, Any] | None, figures: str | Sequence[str],
+               on_record: Callable[[Point, dict[str, Any]], None] | None) -> SweepOutcome:
+    """run_sweep's body, with the stop flag ``stop`` (set by the first signal) looked at
+    between points; the cluster (if one is started) is shut down after the outputs are written."""
     out.mkdir(parents=True, exist_ok=True)
-    stream = stream or sys.stderr
     lock = OutputLock(out)
     store = ResultStore(out / RESULTS_FILE)
     t0 = time.monotonic()
@@ -121,27 +227,39 @@ def run_sweep(points: Sequence[Point], out: str | Path, *, workers: int | None =
             print(f"[sweep] {len(points)} point(s), {distinct} distinct, {skipped} already in {store.path}, "
                   + (f"{invalid} invalid (recorded as failed), " if invalid else "") + f"{len(todo)} to run",
                   file=stream, flush=True)
-        try:
-            if todo and workers == 0 and scheduler is None:
-                bar.start()
-                for p in todo:
-                    finished(p, run_point(p.config, p.key, _point_options(options, p)))
-            elif todo:
-                backend = _run_on_dask(todo, options, finished, workers, scheduler, stream, progress, bar.start)
-        except KeyboardInterrupt:
-            interrupted = True
-        finally:
-            bar.close()
-        outcome = SweepOutcome(out, list(points), records, table_rows(points, records, axes), ran, skipped,
-                               time.monotonic() - t0, backend, interrupted)
-        outcome.files = write_outputs(outcome, axes, base, figures, limit_curve)
+        with contextlib.ExitStack() as cluster_scope:     # closed after the outputs are written
+            try:
+                if todo and workers == 0 and scheduler is None:
+                    bar.start()
+                    for p in todo:
+                        if stop.requested:
+                            break
+                        with stop.interruptible():
+                            rec = run_point(p.config, p.key, _point_options(options, p))
+                        finished(p, rec)
+                elif todo and not stop.requested:
+                    client, cluster, backend = cluster_scope.enter_context(_dask_client(workers, scheduler))
+                    if not stop.requested:
+                        threads = _probe_workers(client, cluster, backend, t0, stream, progress)
+                        bar.start()
+                        _submit_window(client, todo, options, finished, 2 * threads, stop)
+            except KeyboardInterrupt:     # a point in this process stopped, or a Ctrl-C without our handler
+                interrupted = True
+            finally:
+                bar.close()
+            interrupted = interrupted or stop.requested
+            outcome = SweepOutcome(out, list(points), records, table_rows(points, records, axes), ran, skipped,
+                                   time.monotonic() - t0, backend, interrupted,
+                                   signum=stop.signum or (signal.SIGINT if interrupted else None))
+            outcome.files = write_outputs(outcome, axes, base, figures, limit_curve)
+            if interrupted and progress:
+                left = distinct - len(outcome.rows)
+                print(f"[sweep] interrupted ({signal.Signals(outcome.signum).name}): {len(outcome.rows)} of {distinct} "
+                      f"point(s) recorded in {store.path}, the table and {outcome.files['summary'].name} written; run "
+                      f"the same command again to run the other {left}"
+                      + ("; shutting the cluster down" if backend != "in-process" else ""), file=stream, flush=True)
     finally:
         lock.release()
-    if interrupted:
-        if progress:
-            print(f"[sweep] interrupted: {len(outcome.rows)} of {distinct} point(s) recorded in {store.path}; "
-                  f"run the same command again to finish", file=stream, flush=True)
-        raise KeyboardInterrupt
     return outcome
 
 
@@ -181,33 +299,28 @@ def _plan(points: Sequence[Point], records: dict[str, dict[str, Any]], store: Re
     return todo, len(seen), invalid
 
 
-def _run_on_dask(todo: list[Point], options: dict[str, Any], finished, workers: int | None, scheduler: str | None,
-                 stream: TextIO, progress: bool, ready: Callable[[], None]) -> str:
-    """The points on a Dask cluster (started here unless ``scheduler``); returns the backend's description."""
+@contextlib.contextmanager
+def _dask_client(workers: int | None, scheduler: str | None) -> Iterator[tuple[Any, Any, str]]:
+    """(client, the LocalCluster started here or None, the backend's description); on exit
+    the client is closed and the cluster shut down (its workers stopped and joined)."""
     from distributed import Client
 
-    t0 = time.monotonic()
-    cluster = None
-    if scheduler:
-        client = Client(scheduler, timeout="30s")
-        backend = f"Dask scheduler {scheduler}"
-    else:
-        cluster = local_cluster(workers)
-        client = Client(cluster)
-        backend = (f"LocalCluster, {len(cluster.workers)} worker(s) x 1 thread, scheduler {cluster.scheduler_address}, "
-                   f"dashboard {cluster.dashboard_link}")
-    futures: dict[Any, Point] = {}
+    cluster = client = None
     try:
-        threads = _probe_workers(client, cluster, backend, t0, stream, progress)
-        ready()
-        _submit_window(client, todo, options, finished, futures, 2 * threads)
+        if scheduler:
+            client = Client(scheduler, timeout="30s")
+            backend = f"Dask scheduler {scheduler}"
+        else:
+            cluster = local_cluster(workers)
+            client = Client(cluster)
+            backend = (f"LocalCluster, {len(cluster.workers)} worker(s) x 1 thread, scheduler "
+                       f"{cluster.scheduler_address}, dashboard {cluster.dashboard_link}")
+        yield client, cluster, backend
     finally:
-        for f in list(futures):
-            f.cancel()
-        client.close()
+        if client is not None:
+            client.close()
         if cluster is not None:
             cluster.close()
-    return backend
 
 
 def _probe_workers(client, cluster, backend: str, t0: float, stream: TextIO, progress: bool) -> int:
@@ -234,14 +347,17 @@ def _probe_workers(client, cluster, backend: str, t0: float, stream: TextIO, pro
     return threads
 
 
-def _submit_window(client, todo: list[Point], options: dict[str, Any], finished, futures: dict[Any, Point],
-                   window: int) -> None:
+def _submit_window(client, todo: list[Point], options: dict[str, Any], finished, window: int,
+                   stop: StopSignals | None = None) -> None:
     """Submit the points through a window of ``window`` futures (queued points are not "in
     flight"), hand each record to ``finished`` as it completes. A future that raises (e.g.
-    KilledWorker: the worker process died) is the point's failed record."""
+    KilledWorker: the worker process died) is the point's failed record. When ``stop`` is
+    requested nothing more is submitted and the futures in flight are cancelled (their
+    points are not recorded: the rerun runs them)."""
     from distributed import as_completed
 
     pending = iter(todo)
+    futures: dict[Any, Point] = {}
     ac = as_completed()
 
     def submit() -> bool:
@@ -254,19 +370,30 @@ def _submit_window(client, todo: list[Point], options: dict[str, Any], finished,
         ac.add(f)
         return True
 
-    for _ in range(window):
-        if not submit():
-            break
-    for f in ac:
-        p = futures.pop(f)
-        try:
-            rec = f.result()
-        except Exception as err:  # noqa: BLE001 - e.g. KilledWorker: the worker process died
-            rec = {"key": p.key, "status": "failed", "error": f"{type(err).__name__}: {err}", "metrics": {},
-                   "wall_time_s": None, "worker": None}
-        f.release()
-        finished(p, rec)
-        submit()
+    try:
+        for _ in range(window):
+            if not submit():
+                break
+        while futures:
+            batch = ac.next_batch(block=False)
+            for f in batch:                  # what finished is recorded, also once a stop is asked for
+                p = futures.pop(f)
+                try:
+                    rec = f.result()
+                except Exception as err:  # noqa: BLE001 - e.g. KilledWorker: the worker process died
+                    rec = {"key": p.key, "status": "failed", "error": f"{type(err).__name__}: {err}", "metrics": {},
+                           "wall_time_s": None, "worker": None}
+                f.release()
+                finished(p, rec)
+                if not (stop and stop.requested):
+                    submit()
+            if stop and stop.requested:
+                break
+            if not batch:
+                time.sleep(POLL_INTERVAL)
+    finally:
+        if futures:
+            client.cancel(list(futures))
 
 
 def _point_options(options: dict[str, Any], p: Point) -> dict[str, Any]:

@@ -48,6 +48,7 @@ def write_summary(outcome: SweepOutcome, axis_names: list[str], base: dict[str, 
     rows = outcome.rows
     ok = [r for r in rows if r["status"] == "ok"]
     lines = [f"# Sweep `{outcome.out}`", ""]
+    lines += _interrupted_lines(outcome)
     lines += _definition_lines(outcome, axis_names, base, limit_curve)
     lines += _failed_lines(rows, axis_names)
     shown = [m for m in METRICS if any(is_number(r.get(m)) for r in ok)]
@@ -64,6 +65,21 @@ def write_summary(outcome: SweepOutcome, axis_names: list[str], base: dict[str, 
     path = outcome.out / "summary.md"
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
+
+
+def _interrupted_lines(outcome: SweepOutcome) -> list[str]:
+    """The mark of an interrupted sweep: which signal, how many points are done and that the
+    rest is resumable."""
+    if not outcome.interrupted:
+        return []
+    import signal
+
+    distinct = len({p.key for p in outcome.points})
+    done = len({r["key"] for r in outcome.rows})
+    how = signal.Signals(outcome.signum).name if outcome.signum else "an interrupt"
+    return [f"**Interrupted** by {how}: {done} of {distinct} point(s) done, the table and this summary hold those; "
+            f"the other {distinct - done} are not run yet: run the same command again (same `--out`) to run them "
+            f"(the points recorded in `{RESULTS_FILE}` are skipped).", ""]
 
 
 def _definition_lines(outcome: SweepOutcome, axis_names: list[str], base: dict[str, Any] | None,

@@ -84,17 +84,20 @@ def main(argv: list[str] | None = None) -> int:
     from maglev_sim.parameters import ParameterError
     from maglev_sweeps.errors import SweepError
 
+    from maglev_bringup.interrupts import exit_code, stop_on_signals
+
     t0 = time.monotonic()
     try:
-        _, text, paths = run(args.out, speed=args.speed, amplitude=args.roughness,
-                             limit_curve=args.limit_curve, study_file=args.study, figures=not args.no_figures,
-                             sections=() if args.no_time_domain else (time_domain_section(args),))
+        with stop_on_signals():   # SIGINT / SIGTERM: the sweep keeps what is recorded (130 / 143)
+            _, text, paths = run(args.out, speed=args.speed, amplitude=args.roughness,
+                                 limit_curve=args.limit_curve, study_file=args.study, figures=not args.no_figures,
+                                 sections=() if args.no_time_domain else (time_domain_section(args),))
     except (ParameterError, ValueError, FileNotFoundError, SweepError) as exc:
         print(f"design.py: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as err:
         print("design.py: interrupted; rerun with the same --out to reuse the recorded sweep points", file=sys.stderr)
-        return 130
+        return exit_code(err)
     print(text)
     print()
     print(f"wrote ({time.monotonic() - t0:.1f} s): " + ", ".join(str(p) for p in paths))

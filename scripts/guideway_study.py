@@ -34,7 +34,6 @@ Run inside the project environment:
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 from pathlib import Path
@@ -63,20 +62,20 @@ def main(argv: list[str] | None = None) -> int:
     from maglev_studies.guideway import run_study
     from maglev_sweeps.errors import SweepError
 
-    def terminate(signum, frame):  # SIGTERM: stop like Ctrl-C (recorded points kept)
-        raise KeyboardInterrupt
-    signal.signal(signal.SIGTERM, terminate)
+    from maglev_bringup.interrupts import exit_code, stop_on_signals
+
     t0 = time.monotonic()
     try:
-        _, paths = run_study(args.out, quick=args.quick, figures=not args.no_figures, progress=not args.quiet,
-                             workers=args.workers, scheduler=args.scheduler, retry_failed=args.retry_failed)
+        with stop_on_signals():   # SIGINT / SIGTERM: the sweeps keep what is recorded (130 / 143)
+            _, paths = run_study(args.out, quick=args.quick, figures=not args.no_figures, progress=not args.quiet,
+                                 workers=args.workers, scheduler=args.scheduler, retry_failed=args.retry_failed)
     except (ParameterError, ValueError, RuntimeError, SweepError) as exc:
         print(f"guideway_study.py: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as err:
         print("guideway_study.py: interrupted; rerun with the same --out to finish (recorded points are reused)",
               file=sys.stderr)
-        return 130
+        return exit_code(err)
     print(f"[guideway_study] done in {time.monotonic() - t0:.1f} s; wrote: " + ", ".join(str(p) for p in paths))
     return 0
 

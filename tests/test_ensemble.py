@@ -99,3 +99,37 @@ def test_lanes_of_different_lengths_are_different_ensembles() -> None:
     for r, c in zip(simulate_ensemble(cfgs), cfgs):
         assert r.summary["steps"] == round(c.duration * c.control_rate)
         assert math.isfinite(r.summary["air_gap"]["min"])
+
+
+def test_a_sweep_runs_its_points_as_lanes_and_records_their_single_run_metrics(tmp_path) -> None:
+    """run_sweep (in process) groups the points of one structure into ensemble tasks; every
+    record's metrics are those of ``run_point`` (the point alone)."""
+    from maglev_sweeps.axes import Axis
+    from maglev_sweeps.execution import run_sweep, tasks
+    from maglev_sweeps.points import build_points
+    from maglev_sweeps.worker import run_point
+
+    base = {"scenario": "roughness", "duration": 1.0}
+    points = build_points(base, [Axis("speed", (60.0, 80.0, 100.0, 120.0, 140.0)),
+                                 Axis("primary_gain", (1.5e5, 2.5e5))])
+    assert [len(t) for t in tasks(points, 1)] == [5, 5]
+    out = run_sweep(points, tmp_path / "sweep", workers=0, progress=False, figures="none")
+    assert len(out.rows) == 10 and not out.failed
+    for p in points[::3]:
+        alone = run_point(p.config, p.key)
+        rec = out.records[p.key]
+        assert rec["ensemble_lanes"] == 5 and "ensemble_lanes" not in alone
+        assert rec["metrics"] == alone["metrics"]
+
+
+def test_a_lane_that_touches_down_runs_alone_and_the_others_stay_an_ensemble() -> None:
+    cfgs = [RunConfig(scenario="step", duration=0.5, design="tr06_passive", amplitude=a) for a in
+            (0.001, 0.002, 0.02, 0.003, 0.004)]   # 20 mm: more than the air gap
+    singles = [simulate(c) for c in cfgs]
+    assert [s.exit_code != 0 for s in singles] == [False, False, True, False, False]
+    results = simulate_ensemble(cfgs)
+    for k, (r, s) in enumerate(zip(results, singles)):
+        _same(r, s)
+        assert ("ensemble" in r.summary) == (k != 2)
+        if k != 2:
+            assert r.summary["ensemble"]["lanes"] == 4

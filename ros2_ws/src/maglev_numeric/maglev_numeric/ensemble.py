@@ -38,7 +38,7 @@ import numpy as np
 from maglev_bringup.graph_config import RunConfig, node_parameters
 from maglev_control.controller_setup import make_primary, make_secondary
 from maglev_control.controllers import ScalarPrimaryController, ScalarSecondaryController, SensorSampleError
-from maglev_sim.loop import ControlLoop, LoopSettings
+from maglev_sim.loop import DIVERGED_GAPS, ControlLoop, LoopSettings
 from maglev_sim.pacing import Lockstep
 from maglev_sim.plant import BLOCK_STEPS, PlantTruth, SensorSample
 from maglev_sim.plant_scalar import ScalarPlant
@@ -255,6 +255,12 @@ def group_lanes(lanes: Sequence[Lane]) -> tuple[list[list[int]], list[int]]:
 
 def run_lanes(lanes: Sequence[Lane]) -> list[SimulationResult] | None:
     """Lanes of one structure through the one loop; None when the ensemble was not clean."""
+    return run_lanes_or_culprits(lanes)[0]
+
+
+def run_lanes_or_culprits(lanes: Sequence[Lane]) -> tuple[list[SimulationResult] | None, list[int]]:
+    """(the lanes' results, []) of a clean ensemble; else (None, the lanes whose own numbers
+    show why: not finite, beyond the divergence bound or below a zero air gap; may be empty)."""
     from threadpoolctl import threadpool_limits
 
     l0 = lanes[0]
@@ -277,10 +283,24 @@ def run_lanes(lanes: Sequence[Lane]) -> list[SimulationResult] | None:
         runner.begin("numeric path, an ensemble of lanes")
     wall = time.monotonic() - wall0
     summary = loop.summary()
-    if not _clean(summary):
-        return None
     st, se = state.trimmed(), sensors.trimmed()
-    return [_lane_result(lane, i, n, st, se, summary, wall) for i, lane in enumerate(lanes)]
+    if not _clean(summary):
+        return None, _culprits(st, se, DIVERGED_GAPS * plant.nominal_air_gap, plant.nominal_air_gap)
+    return [_lane_result(lane, i, n, st, se, summary, wall) for i, lane in enumerate(lanes)], []
+
+
+def _culprits(state: dict[str, np.ndarray], sensors: dict[str, np.ndarray], bound: float,
+              nominal_air_gap: float) -> list[int]:
+    """Lanes with a non-finite value, a displacement beyond ``bound`` [m] or a negative air
+    gap (in a sample, or in the state after a step: the sample of a touchdown is not sent)."""
+    y_p, y_i = state["primary_displacement"], state["guideway_displacement"]
+    bad = np.zeros(y_p.shape[1], dtype=bool)
+    with np.errstate(all="ignore"):
+        for a in (y_p, state["secondary_displacement"]):
+            bad |= ~np.isfinite(a).all(axis=0) | (np.abs(np.nan_to_num(a)) > bound).any(axis=0)
+        for gap in (sensors["air_gap"], nominal_air_gap + y_p - y_i):
+            bad |= ~np.isfinite(gap).all(axis=0) | (np.nan_to_num(gap, nan=1.0) < 0.0).any(axis=0)
+    return [int(j) for j in np.flatnonzero(bad)]
 
 
 def _clean(summary: dict[str, Any]) -> bool:
@@ -326,15 +346,31 @@ def simulate_ensemble(cfgs: Sequence[RunConfig], max_lanes: int = 256) -> list[S
         lanes = [build_lane(cfg) for cfg in cfgs]
     results: list[SimulationResult | None] = [None] * len(cfgs)
     groups, alone = group_lanes(lanes)
+
+    def run_group(part: list[int]) -> None:
+        """An ensemble of ``part``; not clean: without its culprits, else in halves, else alone."""
+        out, culprits = run_lanes_or_culprits([lanes[j] for j in part])
+        if out is not None:
+            for j, r in zip(part, out):
+                results[j] = r
+            return
+        rest = [j for k, j in enumerate(part) if k not in set(culprits)]
+        if culprits and len(rest) > 1:
+            alone.extend(part[k] for k in culprits)
+            run_group(rest)
+        elif len(part) >= 4:
+            run_group(part[:len(part) // 2])
+            run_group(part[len(part) // 2:])
+        else:
+            alone.extend(part)
+
     for group in groups:
         for start in range(0, len(group), max_lanes):
             part = group[start:start + max_lanes]
-            out = run_lanes([lanes[j] for j in part]) if len(part) > 1 else None
-            if out is None:
-                alone += part
+            if len(part) > 1:
+                run_group(part)
             else:
-                for j, r in zip(part, out):
-                    results[j] = r
+                alone.extend(part)
     for j in alone:
         results[j] = simulate(cfgs[j], parameters=lanes[j].params)
     return results  # type: ignore[return-value]

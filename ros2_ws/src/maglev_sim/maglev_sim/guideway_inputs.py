@@ -127,6 +127,9 @@ class GuidewayInput:
                     np.where(on, 0.5 * c.amplitude * w * np.sin(w * tau), 0.0))
         assert self._profile is not None
         t_p, y_p, dy_p = self._profile
+        first = float(np.min(tau)) if np.size(tau) else 0.0
+        if first >= c.fade_in and first >= 0.0:   # all past the start and the fade-in: w = 1, dw = 0 exactly
+            return np.interp(tau, t_p, y_p) - y_p[0], np.interp(tau, t_p, dy_p)
         tq = np.maximum(tau, 0.0)
         on = tau >= 0.0
         r = np.interp(tq, t_p, y_p) - y_p[0]

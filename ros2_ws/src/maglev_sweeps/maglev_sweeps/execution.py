@@ -40,7 +40,7 @@ from .progress import SweepProgress
 from .store import RESULTS_FILE, OutputLock, ResultStore, save_arrays
 from .summary import write_outputs
 from .table import table_rows
-from .worker import code_fingerprint, probe_worker, run_point
+from .worker import code_fingerprint, probe_worker, run_point, run_points
 
 
 @dataclass
@@ -65,6 +65,14 @@ class SweepOutcome:
     def failed(self) -> list[dict[str, Any]]:
         return [r for r in self.rows if r["status"] != "ok"]
 
+
+#: points of one structure per task: at least this many (fewer run one by one) ...
+MIN_LANES = 4
+#: ... and at most this many (a task cancelled by Ctrl-C loses at most these)
+MAX_LANES = 64
+#: the config keys that put two points in one ensemble task (the worker checks the rest:
+#: maglev_numeric.ensemble.Lane.structure)
+STRUCTURE_KEYS = ("duration", "control_rate", "cars", "magnets_per_car", "guideway", "coupling", "mode")
 
 #: the signals a sweep stops on
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -231,18 +239,19 @@ def _run_sweep(points: Sequence[Point], out: Path, stop: StopSignals, *, workers
             try:
                 if todo and workers == 0 and scheduler is None:
                     bar.start()
-                    for p in todo:
+                    for task in tasks(todo, 1):
                         if stop.requested:
                             break
                         with stop.interruptible():
-                            rec = run_point(p.config, p.key, _point_options(options, p))
-                        finished(p, rec)
+                            recs = _run_task(task, options)
+                        for p, rec in zip(task, recs):
+                            finished(p, rec)
                 elif todo and not stop.requested:
                     client, cluster, backend = cluster_scope.enter_context(_dask_client(workers, scheduler))
                     if not stop.requested:
                         threads = _probe_workers(client, cluster, backend, t0, stream, progress)
                         bar.start()
-                        _submit_window(client, todo, options, finished, 2 * threads, stop)
+                        _submit_window(client, tasks(todo, threads), options, finished, 2 * threads, stop)
             except KeyboardInterrupt:     # a point in this process stopped, or a Ctrl-C without our handler
                 interrupted = True
             finally:
@@ -347,26 +356,58 @@ def _probe_workers(client, cluster, backend: str, t0: float, stream: TextIO, pro
     return threads
 
 
-def _submit_window(client, todo: list[Point], options: dict[str, Any], finished, window: int,
+def tasks(todo: Sequence[Point], threads: int) -> list[list[Point]]:
+    """The points as tasks: those of one structure (``STRUCTURE_KEYS``) in tasks of
+    MIN_LANES..MAX_LANES points (about two per thread, so every worker gets work), run as
+    the lanes of an ensemble (``worker.run_points``); a point with a worker-side analysis,
+    or one of too few of its structure, is a task of its own. In sweep order within a task."""
+    groups: dict[tuple, list[Point]] = {}
+    out: list[list[Point]] = []
+    for p in todo:
+        if p.extra or p.config is None:
+            out.append([p])
+        else:
+            groups.setdefault(tuple(repr(p.config.get(k)) for k in STRUCTURE_KEYS), []).append(p)
+    for group in groups.values():
+        size = min(MAX_LANES, max(MIN_LANES, -(-len(group) // (2 * max(1, threads)))))
+        if len(group) < MIN_LANES:
+            out += [[p] for p in group]
+            continue
+        out += [group[i:i + size] for i in range(0, len(group), size)]
+    return out
+
+
+def _run_task(task: list[Point], options: dict[str, Any]) -> list[dict[str, Any]]:
+    if len(task) == 1:
+        return [run_point(task[0].config, task[0].key, _point_options(options, task[0]))]
+    return run_points([(p.config, p.key) for p in task], options)
+
+
+def _submit_window(client, todo: list[list[Point]], options: dict[str, Any], finished, window: int,
                    stop: StopSignals | None = None) -> None:
-    """Submit the points through a window of ``window`` futures (queued points are not "in
-    flight"), hand each record to ``finished`` as it completes. A future that raises (e.g.
-    KilledWorker: the worker process died) is the point's failed record. When ``stop`` is
-    requested nothing more is submitted and the futures in flight are cancelled (their
-    points are not recorded: the rerun runs them)."""
+    """Submit the tasks (lists of points, ``tasks``) through a window of ``window`` futures
+    (queued tasks are not "in flight"), hand each point's record to ``finished`` as its task
+    completes. A future that raises (e.g. KilledWorker: the worker process died) gives each
+    of its points a failed record. When ``stop`` is requested nothing more is submitted and
+    the futures in flight are cancelled (their points are not recorded: the rerun runs them)."""
     from distributed import as_completed
 
     pending = iter(todo)
-    futures: dict[Any, Point] = {}
+    futures: dict[Any, list[Point]] = {}
     ac = as_completed()
 
     def submit() -> bool:
-        p = next(pending, None)
-        if p is None:
+        task = next(pending, None)
+        if task is None:
             return False
-        f = client.submit(run_point, p.config, p.key, _point_options(options, p), pure=False,
-                          key=f"maglev-point-{p.key}-{os.urandom(3).hex()}")
-        futures[f] = p
+        if len(task) == 1:
+            p = task[0]
+            f = client.submit(run_point, p.config, p.key, _point_options(options, p), pure=False,
+                              key=f"maglev-point-{p.key}-{os.urandom(3).hex()}")
+        else:
+            f = client.submit(run_points, [(p.config, p.key) for p in task], options, pure=False,
+                              key=f"maglev-points-{task[0].key}-{len(task)}-{os.urandom(3).hex()}")
+        futures[f] = task
         ac.add(f)
         return True
 
@@ -377,14 +418,16 @@ def _submit_window(client, todo: list[Point], options: dict[str, Any], finished,
         while futures:
             batch = ac.next_batch(block=False)
             for f in batch:                  # what finished is recorded, also once a stop is asked for
-                p = futures.pop(f)
+                task = futures.pop(f)
                 try:
-                    rec = f.result()
+                    result = f.result()
+                    recs = [result] if len(task) == 1 else result
                 except Exception as err:  # noqa: BLE001 - e.g. KilledWorker: the worker process died
-                    rec = {"key": p.key, "status": "failed", "error": f"{type(err).__name__}: {err}", "metrics": {},
-                           "wall_time_s": None, "worker": None}
+                    recs = [{"key": p.key, "status": "failed", "error": f"{type(err).__name__}: {err}",
+                             "metrics": {}, "wall_time_s": None, "worker": None} for p in task]
                 f.release()
-                finished(p, rec)
+                for p, rec in zip(task, recs):
+                    finished(p, rec)
                 if not (stop and stop.requested):
                     submit()
             if stop and stop.requested:

@@ -1,12 +1,15 @@
-"""What runs on a Dask worker: one point (``run_point``) and the probe before the first
-point (``probe_worker``).
+"""What runs on a Dask worker: one point (``run_point``), several (``run_points``) and the
+probe before the first point (``probe_worker``).
 
-The task a worker gets is ``run_point(config_dict, key, options)``: a reference to this
-module's function, the resolved config as plain data and the options. The worker rebuilds
-the ``RunConfig``, runs the numeric loop (``maglev_numeric.simulate``, no ROS), checks for
-divergence, computes the metrics (``maglev_sweeps.metrics``) and returns a record of
-scalars (a few kB); no arrays, plant or controller objects are pickled, nothing imports
-rclpy. A point that raises, stops early or diverges is a failed record, never an exception.
+The task a worker gets is ``run_point(config_dict, key, options)`` or ``run_points([(config_dict,
+key), ...], options)``: a reference to this module's function, the resolved configs as plain
+data and the options. The worker rebuilds each ``RunConfig``, runs the numeric loop
+(``maglev_numeric.simulate``, no ROS; the points of one structure of a ``run_points`` task as
+the lanes of one ensemble, ``maglev_numeric.ensemble``, which gives each its single run's
+numbers), checks for divergence, computes the metrics (``maglev_sweeps.metrics``) and returns
+a record of scalars (a few kB) per point; no arrays, plant or controller objects are pickled,
+nothing imports rclpy. A point that raises, stops early or diverges is a failed record, never
+an exception.
 """
 from __future__ import annotations
 
@@ -78,14 +81,10 @@ def run_point(config: dict[str, Any], key: str, options: dict[str, Any] | None =
 
     from maglev_numeric.simulate import simulate, simulate_run
 
-    from .metrics import instability, point_metrics
-
     options = options or {}
     t0 = time.monotonic()
-    rec: dict[str, Any] = {"key": key, "status": "ok", "error": None, "metrics": {},
-                           "worker": f"{socket.gethostname()}:{os.getpid()}"}
+    rec = _new_record(key)
     try:
-        rec["code"] = code_fingerprint()
         cfg = RunConfig.from_mapping(config, where="sweep point")
         with np.errstate(over="ignore", invalid="ignore"):   # a diverging point is reported below
             if options.get("bag_dir"):
@@ -95,25 +94,82 @@ def run_point(config: dict[str, Any], key: str, options: dict[str, Any] | None =
                 result = simulate_run(cfg.replace(record=True), run_dir)
             else:
                 result = simulate(cfg)
-            why = instability(cfg, result)
-            try:
-                rec["metrics"] = point_metrics(cfg, result, limit=_limit_curve(options.get("limit_curve")))
-            except (ValueError, FloatingPointError) as err:
-                if why is None:
-                    raise
-                rec["metrics_error"] = f"{type(err).__name__}: {err}"
-            if options.get("extra") and why is None and not result.exit_code:
-                _run_extra(options["extra"], cfg, result, rec)
-        if why is not None:
-            rec["status"], rec["error"] = "failed", why
-        elif result.exit_code:
-            rec["status"], rec["error"] = "failed", _exit_reason(result)
+            _judge(cfg, result, options, rec)
     except Exception as err:  # noqa: BLE001 - a failing point is a result, not the end of the sweep
-        rec["status"] = "failed"
-        rec["error"] = f"{type(err).__name__}: {err}"
-        rec["traceback"] = "".join(traceback.format_exception(err)[-4:])
+        _failed(rec, err)
     rec["wall_time_s"] = time.monotonic() - t0
     return rec
+
+
+def run_points(items: list[tuple[dict[str, Any], str]], options: dict[str, Any] | None = None
+               ) -> list[dict[str, Any]]:
+    """Run several points (on a worker), those of one structure as the lanes of an ensemble
+    (maglev_numeric.ensemble: each lane's numbers are its single run's); the records of
+    ``run_point``, in the order given. Never raises. Points with a bag or a worker-side
+    analysis run one by one."""
+    import numpy as np
+
+    from maglev_numeric.ensemble import simulate_ensemble
+
+    options = options or {}
+    if options.get("bag_dir") or options.get("extra") or len(items) == 1:
+        return [run_point(config, key, options) for config, key in items]
+    t0 = time.monotonic()
+    records = [_new_record(key) for _, key in items]
+    cfgs: list[tuple[int, RunConfig]] = []
+    for i, (config, _) in enumerate(items):
+        try:
+            cfgs.append((i, RunConfig.from_mapping(config, where="sweep point")))
+        except Exception as err:  # noqa: BLE001
+            _failed(records[i], err)
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):
+            results = simulate_ensemble([cfg for _, cfg in cfgs])
+    except Exception:  # noqa: BLE001 - one point's error must not cost the others: each alone
+        return [records[i] if records[i]["status"] == "failed" else run_point(items[i][0], items[i][1], options)
+                for i in range(len(items))]
+    wall = (time.monotonic() - t0) / max(1, len(items))
+    for (i, cfg), result in zip(cfgs, results):
+        rec = records[i]
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):
+                _judge(cfg, result, options, rec)
+        except Exception as err:  # noqa: BLE001
+            _failed(rec, err)
+        rec["wall_time_s"] = wall
+        if "ensemble" in result.summary:
+            rec["ensemble_lanes"] = result.summary["ensemble"]["lanes"]
+    return records
+
+
+def _new_record(key: str) -> dict[str, Any]:
+    return {"key": key, "status": "ok", "error": None, "metrics": {}, "worker": f"{socket.gethostname()}:{os.getpid()}",
+            "code": code_fingerprint()}
+
+
+def _failed(rec: dict[str, Any], err: BaseException) -> None:
+    rec["status"] = "failed"
+    rec["error"] = f"{type(err).__name__}: {err}"
+    rec["traceback"] = "".join(traceback.format_exception(err)[-4:])
+
+
+def _judge(cfg: RunConfig, result, options: dict[str, Any], rec: dict[str, Any]) -> None:
+    """The point's metrics, its worker-side analysis and its status from its numeric run."""
+    from .metrics import instability, point_metrics
+
+    why = instability(cfg, result)
+    try:
+        rec["metrics"] = point_metrics(cfg, result, limit=_limit_curve(options.get("limit_curve")))
+    except (ValueError, FloatingPointError) as err:
+        if why is None:
+            raise
+        rec["metrics_error"] = f"{type(err).__name__}: {err}"
+    if options.get("extra") and why is None and not result.exit_code:
+        _run_extra(options["extra"], cfg, result, rec)
+    if why is not None:
+        rec["status"], rec["error"] = "failed", why
+    elif result.exit_code:
+        rec["status"], rec["error"] = "failed", _exit_reason(result)
 
 
 def _run_extra(extra: dict[str, Any], cfg: RunConfig, result, rec: dict[str, Any]) -> None:

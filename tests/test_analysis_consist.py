@@ -4,15 +4,16 @@ Runs of the numeric path (maglev_bringup.simulate: the graph's loop without DDS,
 in the graph's bag layout) with a known answer:
 
 - a 1 x 4 car with every magnet at one position moves as the 2-DOF car of Section 3: every
-  magnet's step metrics equal magnet 0's, and all of them match the 2-DOF model built from
-  ``vehicle_per_car`` within the tolerances of tests/test_graph_end_to_end.py (overshoot
-  0.5 percentage points, 5 % settling time 1 %); a model built from the per-magnet
-  ``vehicle`` with the car-level laws would miss them;
+  magnet's step metrics equal magnet 0's, and all of them match the run's model within the
+  tolerances of tests/test_graph_end_to_end.py (overshoot 0.5 percentage points, 5 %
+  settling time 1 %); that model (the plant's per-magnet ``vehicle`` on the 1 x 4 consist,
+  K/N per magnet) is the 2-DOF closed loop of ``vehicle_per_car``, while the per-magnet
+  values taken for a whole car would be another loop;
 - a 2 x 4 consist with distributed magnets: 8 magnet and 2 car channels, each magnet's
   y_p meets the step at start_time + offset_j / speed (within one control period), the
-  car bodies follow the superposition of their magnets' delayed 2-DOF responses, the
-  2-DOF model alone is reported as a reference; on roughness one PSD / ride-comfort entry
-  per car and H1 of the first and last magnet and car.
+  car bodies follow the run's 2 x 4 model with its magnets' delayed inputs; on roughness
+  one PSD / ride-comfort entry per car (each against that model's PSD) and H1 of the
+  first and last magnet and car.
 """
 from __future__ import annotations
 
@@ -81,17 +82,30 @@ def test_one_position_car_every_magnet_is_the_2dof_car(one_position: Path) -> No
 
 
 def test_model_is_built_from_the_car_level_vehicle(one_position: Path) -> None:
-    """With the per-magnet ``vehicle`` (m_p/4, k_p/4, ...) under the car-level laws the
-    prediction would be another loop: the recorded car does not match it."""
+    """The run's model (the plant's per-magnet ``vehicle`` on the 1 x 4 consist, K/N per
+    magnet, c_sky per car) has the 2-DOF closed loop of the car-level values
+    (maglev_control.designs.closed_loop of ``vehicle_per_car``) as its y_s response; the
+    per-magnet values (m_p/4, k_p/4, ...) taken for a whole car would be another loop."""
+    import control
     from maglev_analysis import model
+    from maglev_control.designs import closed_loop
+    from maglev_sim.parameters import (PrimaryControlParameters, SecondaryControlParameters,
+                                       VehicleParameters)
 
     config = read_bag(one_position / "bag").run_config
     assert config["vehicle"] != config["vehicle_per_car"]
     t_end = 1.9
-    _, car, _ = model.unit_step_prediction(config, t_end)
-    wrong = {k: v for k, v in config.items() if k != "vehicle_per_car"}
-    _, per_magnet, _ = model.unit_step_prediction(wrong, t_end)
-    assert np.max(np.abs(car["y_s"] - per_magnet["y_s"][: len(car["y_s"])])) > 0.05
+    laws = (PrimaryControlParameters(**config["primary_control"]),
+            SecondaryControlParameters(**config["secondary_control"]))
+    t = np.linspace(0.0, t_end, 4001)
+    car = control.step_response(closed_loop(VehicleParameters(**config["vehicle_per_car"]), *laws)["y_s", "y_i"],
+                                T=t).outputs.squeeze()
+    lm = model.loop_model(config)
+    tm, y = lm.step_response([0.0] * 4, t_end)
+    assert np.max(np.abs(np.interp(t, tm, y["y_s"][:, 0]) - car)) < 1e-6
+    per_magnet = control.step_response(closed_loop(VehicleParameters(**config["vehicle"]), *laws)["y_s", "y_i"],
+                                       T=t).outputs.squeeze()
+    assert np.max(np.abs(car - per_magnet)) > 0.05
 
 
 def test_distributed_consist_channels_arrivals_and_report(distributed_step: Path) -> None:
@@ -103,7 +117,7 @@ def test_distributed_consist_channels_arrivals_and_report(distributed_step: Path
     result = analyze_run(distributed_step / "bag")
     s = result.numbers["step_response"]
     assert len(s["magnets"]) == 8 and len(s["cars"]) == 2
-    assert s["model_exact"] is False
+    assert s["model_exact"] is True    # the run's 2 x 4 model with the magnets' delays
     # measured arrival: first sample where |y_p| exceeds 1 % of the step
     state = bag.topic("/maglev/state")
     t, yp = state.stamp, state["primary_displacement"]
@@ -118,16 +132,14 @@ def test_distributed_consist_channels_arrivals_and_report(distributed_step: Path
         a, b = s["magnets"][n]["channels"]["y_p"]["measured"], s["magnets"][4 + n]["channels"]["y_p"]["measured"]
         assert b["peak_time"] == pytest.approx(a["peak_time"], abs=PERIOD)
         assert b["overshoot"] == pytest.approx(a["overshoot"], abs=0.01)
-    # the car body follows the 2-DOF model driven by the mean of its magnets' delayed inputs;
-    # the 2-DOF step response itself is only a reference
+    # the car body follows the run's 2 x 4 model driven by its magnets' delayed inputs
     for c in s["cars"]:
         dev = c["channels"]["y_s"]["deviation"]
-        assert dev["superposed_response_max_abs"] < 2e-3, c
-        assert dev["response_max_abs"] > 0.1, c
+        assert dev["response_max_abs"] < 2e-3, c
     assert s["cars"][1]["arrival_s"] == pytest.approx(START + offsets[4] / speed)
     out = write_report(result, distributed_step / "analysis")
     report = out.read_text()
-    assert "reference, not an exact prediction" in report
+    assert "Model: the run's loop, 2 x 4 vehicle" in report
     assert "#### Car 1" in report and "#### Car 2" in report
     assert report.count("| y_p car 2 magnet") == 4 and report.count("| y_s car") == 2
     for fig in ("fig_step_response.png", "fig_step_metrics_per_channel.png"):
@@ -158,10 +170,9 @@ def test_distributed_roughness_psd_and_h1_per_car(tmp_path: Path) -> None:
     for e in per_car:
         assert e["ride_comfort"]["a_w"] > 0 and len(e["psd_g2_hz"]) == len(e["f_hz"])
         b = e["band_rms"]
-        # magnets spread over 18.75 m filter the roughness: the 2-DOF PSD is a reference
-        # (too high), the PSD with the car's magnet delays is the prediction
-        assert b["ratio"] < 0.8
-        assert b["ratio_superposed"] == pytest.approx(1.0, abs=0.12)
+        # magnets spread over 18.75 m filter the roughness: the model's PSD has the car's
+        # magnet delays in it (the 2-DOF PSD alone was 25 % too high here)
+        assert b["ratio"] == pytest.approx(1.0, abs=0.12)
     assert per_car[0]["rms_g"] != per_car[1]["rms_g"]
     fr = n["frequency_response_channels"]
     assert [(e["channel"], e["index"]) for e in fr] == [("y_p", 0), ("y_p", 7), ("y_s", 0), ("y_s", 1)]

@@ -1,91 +1,346 @@
-"""The model library's predictions for a recorded run's parameters.
+"""The LTI model of what a recorded run simulated, and what the analysis compares with it.
 
-Builds the closed loop of ``maglev_control.designs.closed_loop`` (input y_i; outputs
-y_p, y_s, v_p, v_s, a_p, a_s, f_p, f_s) from the run config's vehicle and control
-parameters, and derives from it what the analysis compares the recording with. Imported
-lazily so that reading bags needs only numpy and rosbags.
+The model is built from the run config the plant publishes on ``/maglev/run_config``
+(``maglev_sim.plant_setup.PlantSetup.run_config_fields`` over
+``maglev_bringup.graph_config.run_config_document``), i.e. from what the plant and the
+controllers of this run used, for every vehicle set and consist:
 
-The model is the 2-DOF car of Section 3: the car-level vehicle values
-(``vehicle_per_car`` of the run config when present, else ``vehicle``: for M = N = 1
-both are the same) with the car-level laws (``primary_control``, ``secondary_control``).
-For a car whose N magnets sit at one position it is exact for every magnet and the car
-body (the N magnets move as one); with distributed magnets each magnet meets the input at
-its own time and the 2-DOF response is a reference, not an exact prediction
-(:func:`exactness`).
+- the vehicle: ``vehicle``, the plant's per-magnet / per-link values (the set already
+  shared out over the N magnets by ``VehicleSet.per_magnet``; for Table 1 on a 1 x 1 car
+  the car's m_p 8128 kg, k_p 1.16e8 N/m, not the per-magnet values of an 8-magnet car);
+- the consist: ``consist`` (M cars, N magnets per car, the intercar k_v, c_v), assembled
+  by ``maglev_sim.vehicle.vehicle_matrices`` (Eqs. 1-4, 11); every magnet j has its own
+  input y_i[j], which meets the scenario's input ``offset_j / speed`` after the front
+  magnet (the caller passes these delays);
+- the primary law: ``primary_control`` is the car's lag-lead K (s + a)/(s + b); each
+  magnet runs it with K / N on its own y_p (``maglev_control.law_params``: the
+  controller node's gain);
+- the secondary law: ``secondary_control`` is the car's skyhook c_sky on its body
+  velocity; each of the car's N links carries 1/N of the force (docs/conventions.md);
+- an electro-hydraulic primary actuator (``primary_actuator.model``): its first-order lag
+  of ``bandwidth_hz`` on each magnet's force.
+
+It is continuous time (python-control ``StateSpace``, input y_i per magnet; outputs y_p,
+v_p, a_p, f_p, f_s per magnet / link and y_s, v_s, a_s per car). The run closes the same
+loop sampled at ``control_period`` (exact ZOH of the plant, the laws discretised), which
+the model does not contain: at the default 1 kHz that moves step metrics by about a
+control period and fractions of a percent (tests/test_report_review.py). What else of a
+run the model leaves out is listed in ``LoopModel.left_out`` (nonlinear actuators, the
+semi-active clipping, sensor noise and delay, faults, a flexible guideway, ...): with any
+of it the model is a reference, without it the prediction of every channel.
+
+Imported lazily so that reading bags needs only numpy and rosbags.
 """
 from __future__ import annotations
 
 import json
 import math
-from typing import Any, Mapping
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from maglev_sim.parameters import (ParameterError, PrimaryControlParameters, RoughnessParameters,
-                          SecondaryControlParameters, VehicleParameters)
-from maglev_sim.step_metrics import StepMetrics, step_metrics
+                                   SecondaryControlParameters, VehicleParameters)
 from .errors import BagError
 
 STEP_CHANNELS = ("y_p", "y_s", "air_gap")
-
-
-def vehicle_key(config: Mapping[str, Any]) -> str:
-    """The run config section with the car-level 2-DOF vehicle: ``vehicle_per_car`` if
-    present (M x N runs record the per-magnet values in ``vehicle``), else ``vehicle``."""
-    return "vehicle_per_car" if config.get("vehicle_per_car") else "vehicle"
+#: outputs per magnet (M*N wide) and per car (M wide), in the model's output order
+MAGNET_OUTPUTS = ("y_p", "v_p", "a_p", "f_p", "f_s")
+CAR_OUTPUTS = ("y_s", "v_s", "a_s")
 
 
 def has_model(config: Mapping[str, Any] | None) -> bool:
     """Whether the run config carries a vehicle to build the model from."""
-    return bool(config) and bool(config.get("vehicle_per_car") or config.get("vehicle"))
+    return bool(config) and bool(config.get("vehicle") or config.get("vehicle_per_car"))
 
 
-def exactness(config: Mapping[str, Any], offsets: np.ndarray, magnets_per_car: int, n_cars: int) -> tuple[bool, str]:
-    """(exact, why): whether the 2-DOF model predicts every channel of this consist exactly
-    (each channel measured from its own input's arrival) in the linear, ideal case.
+@dataclass(frozen=True)
+class LoopModel:
+    """The continuous closed loop of a run: x' = A x + B y_i, y = C x + D y_i (y_i per magnet)."""
 
-    Exact when the magnets of each car sit at one position (they move as one magnet) and
-    the cars are not coupled (or there is one car); otherwise a reference.
-    """
-    offsets = np.asarray(offsets, dtype=float).reshape(n_cars, magnets_per_car)
-    spread = float(np.max(np.ptp(offsets, axis=1))) if offsets.size else 0.0
-    consist = config.get("consist") or {}
-    coupled = n_cars > 1 and (float(consist.get("intercar_stiffness") or 0.0) > 0
-                              or float(consist.get("intercar_damping") or 0.0) > 0)
-    if magnets_per_car > 1 and spread > 1e-9:
-        return False, (f"the {magnets_per_car} magnets of a car are distributed over {spread:.4g} m, so each "
-                       f"meets the input at its own time and the car body sees the sum: the 2-DOF model "
-                       f"(Section 3, car-level values and laws) is a reference, not an exact prediction "
-                       f"(for a car with all magnets at one position it is exact)")
-    if coupled:
-        return False, ("the cars are coupled (intercar spring/damper): the 2-DOF model of one car is a "
-                       "reference, not an exact prediction")
-    if magnets_per_car > 1:
-        return True, (f"the {magnets_per_car} magnets of each car sit at one position: they move as one, and "
-                      f"the 2-DOF model (car-level values and laws) is exact for every magnet and car")
-    return True, ""
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    d: np.ndarray
+    n_cars: int
+    magnets_per_car: int
+    rows: dict[str, slice]              # output name -> its rows of C, D
+    left_out: tuple[str, ...]           # what of the run the model does not contain
+    vehicle: VehicleParameters          # per magnet / link
+    description: str
+
+    @property
+    def n_magnets(self) -> int:
+        return self.n_cars * self.magnets_per_car
+
+    @property
+    def exact(self) -> bool:
+        """Whether the model is the run's loop (apart from the sampling of the laws)."""
+        return not self.left_out
+
+    def state_space(self):
+        """The model as a python-control ``StateSpace`` with named inputs and outputs."""
+        import control
+
+        n, m = self.n_magnets, self.n_cars
+        outputs = [f"{name}[{k}]" for name, s in sorted(self.rows.items(), key=lambda kv: kv[1].start)
+                   for k in range(s.stop - s.start)]
+        return control.ss(self.a, self.b, self.c, self.d, inputs=[f"y_i[{j}]" for j in range(n)],
+                          outputs=outputs, name=f"loop_{m}x{self.magnets_per_car}")
+
+    def poles(self) -> np.ndarray:
+        return np.linalg.eigvals(self.a)
+
+    def split(self, y: np.ndarray) -> dict[str, np.ndarray]:
+        """Output rows (last axis) by name."""
+        return {name: y[..., s] for name, s in self.rows.items()}
+
+    def steady_state(self) -> dict[str, np.ndarray]:
+        """Final values after a unit step of every magnet's input (the DC gain summed over the inputs)."""
+        u = np.ones(self.n_magnets)
+        x = -np.linalg.solve(self.a, self.b @ u)
+        return self.split(self.c @ x + self.d @ u)
+
+    def frequency_response(self, f_hz: np.ndarray, delays: Sequence[float]) -> dict[str, np.ndarray]:
+        """Y(j w) per output (frequency x channel) when magnet j's input is one common input
+        delayed by ``delays[j]`` [s]: C (j w I - A)^-1 B e + D e, e_j = exp(-j w d_j)."""
+        from scipy.linalg import schur, solve_triangular
+
+        f = np.asarray(f_hz, dtype=float).reshape(-1)
+        d = np.asarray(delays, dtype=float).reshape(-1)
+        tri, q = schur(self.a, output="complex")       # A = Q T Q^H: one triangular solve per frequency
+        cq, qb = self.c @ q, q.conj().T @ self.b
+        eye = np.eye(self.a.shape[0])
+        out = np.empty((f.size, self.c.shape[0]), dtype=complex)
+        for k, fk in enumerate(f):
+            s = 2j * math.pi * fk
+            e = np.exp(-s * d)
+            out[k] = cq @ solve_triangular(s * eye - tri, qb @ e) + self.d @ e
+        return self.split(out)
+
+    def step_response(self, delays: Sequence[float], t_end: float, dt: float | None = None
+                      ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Response to a unit step of every magnet's input, magnet j's at ``delays[j]`` [s],
+        on t = 0, dt, ... >= t_end [s]: exact for this input (the step inside a grid
+        interval is integrated from its own time). Returns t and the outputs (time x channel)."""
+        from scipy.linalg import expm
+
+        d = np.asarray(delays, dtype=float).reshape(-1)
+        dt = dt or self.grid_step(t_end)
+        n_t = int(math.ceil(t_end / dt - 1e-9)) + 1
+        t = np.arange(n_t) * dt
+        nx = self.a.shape[0]
+
+        def gamma(tau: float) -> tuple[np.ndarray, np.ndarray]:
+            """(e^{A tau}, int_0^tau e^{A s} ds)."""
+            blk = np.zeros((2 * nx, 2 * nx))
+            blk[:nx, :nx], blk[:nx, nx:] = self.a * tau, np.eye(nx) * tau
+            e = expm(blk)
+            return e[:nx, :nx], e[:nx, nx:]
+
+        ad, gam = gamma(dt)
+        on_at = np.clip(np.ceil(d / dt - 1e-9).astype(int), 0, None)   # first grid index with t >= d_j
+        switch: dict[int, list[int]] = {}
+        for j, i in enumerate(on_at):
+            switch.setdefault(int(i), []).append(j)
+        x = np.zeros(nx)
+        u = np.zeros(self.n_magnets)
+        drive = np.zeros(nx)                               # gam @ B u of the inputs already on
+        xs = np.empty((n_t, nx))
+        for i in range(n_t):
+            if i:
+                x = ad @ x + drive
+            on = switch.get(i)
+            if on:
+                for j in on:     # switched on inside (t_{i-1}, t_i]: integrated from d_j
+                    if i and d[j] < t[i]:
+                        x = x + gamma(t[i] - d[j])[1] @ self.b[:, j]
+                    u[j] = 1.0
+                drive = gam @ (self.b @ u)
+            xs[i] = x
+        inputs = (np.arange(n_t)[:, None] >= on_at[None, :]).astype(float)
+        return t, self.split(xs @ self.c.T + inputs @ self.d.T)
+
+    def grid_step(self, t_end: float) -> float:
+        """A grid fine against the fastest pole and short against the slowest, at most 200 000 steps."""
+        p = self.poles()
+        fastest = float(np.max(np.abs(p))) if p.size else 1.0
+        stable = -p.real[p.real < 0]
+        slowest = float(np.min(stable)) if stable.size else 1.0
+        dt = min(0.02 / fastest, 1.0 / (2000.0 * slowest), t_end / 2000.0)
+        return max(dt, t_end / 200_000.0)
+
+    def settle_horizon(self) -> float:
+        """[s] after which every mode has decayed to e^-12 of its start (at most 60 s)."""
+        p = self.poles()
+        stable = -p.real[p.real < 0]
+        return float(min(60.0, 12.0 / np.min(stable))) if stable.size else 10.0
+
+    def body_mode_hz(self) -> float:
+        """The car body's natural frequency on its secondary suspension, sqrt(N k_s / m_s) / (2 pi) [Hz]."""
+        v = self.vehicle
+        return math.sqrt(self.magnets_per_car * v.secondary_stiffness / v.secondary_mass) / (2.0 * math.pi)
 
 
-def run_parameters(config: Mapping[str, Any]) -> tuple[VehicleParameters, PrimaryControlParameters | None,
-                                                       SecondaryControlParameters | None]:
-    """Vehicle and control parameters recorded in a run config.
-
-    Raises:
-        BagError: a section is missing or invalid (the message names it).
-    """
-    key = vehicle_key(config)
+def _section(config: Mapping[str, Any], key: str, cls, where: str):
+    raw = config.get(key)
+    if not raw:
+        return None
     try:
-        vehicle = VehicleParameters.from_mapping(config[key], where=f"run_config.{key}")
-        pc = config.get("primary_control")
-        sc = config.get("secondary_control")
-        primary = PrimaryControlParameters.from_mapping(pc, where="run_config.primary_control") if pc else None
-        secondary = (SecondaryControlParameters.from_mapping(sc, where="run_config.secondary_control")
-                     if sc else None)
-    except KeyError as exc:
-        raise BagError(f"run_config: section {exc} missing; cannot build the model") from None
+        return cls.from_mapping(raw, where=where)
     except (ParameterError, TypeError) as exc:
         raise BagError(f"run_config: {exc}") from None
-    return vehicle, primary, secondary
+
+
+def _consist_of(config: Mapping[str, Any], n_cars: int | None, magnets_per_car: int | None
+                ) -> tuple[int, int, float, float]:
+    """(M, N, k_v, c_v) of the run config (M, N as the analysis found them when given)."""
+    c = config.get("consist") or {}
+    m = n_cars or int(c.get("n_cars") or config.get("n_cars") or 1)
+    n = magnets_per_car or int(c.get("magnets_per_car") or 0) or max(1, int(config.get("n_magnets") or m) // m)
+    try:
+        kv, cv = float(c.get("intercar_stiffness") or 0.0), float(c.get("intercar_damping") or 0.0)
+    except (TypeError, ValueError):
+        raise BagError(f"run_config: consist intercar_stiffness / intercar_damping "
+                       f"{c.get('intercar_stiffness')!r}, {c.get('intercar_damping')!r}: expected numbers") from None
+    if not (math.isfinite(kv) and kv >= 0 and math.isfinite(cv) and cv >= 0):
+        raise BagError(f"run_config: consist intercar k_v = {kv!r}, c_v = {cv!r}: expected finite values >= 0")
+    return m, n, kv, cv
+
+
+def _left_out(config: Mapping[str, Any], kind: str | None) -> list[str]:
+    """What of the run the LTI model does not contain."""
+    out: list[str] = []
+    pa = config.get("primary_actuator") or {}
+    if pa.get("model") == "electrohydraulic":
+        out.append("the electro-hydraulic actuator's force and stroke limits (its lag is in the model)")
+    if (config.get("secondary_actuator") or {}).get("model") == "er_damper":
+        out.append("the ER damper (a damper can only dissipate; its lag, force limit and zero-field damping)")
+    if config.get("semi_active") and config.get("secondary_control"):
+        out.append("the semi-active clipping of the skyhook force")
+    s = config.get("sensors") or {}
+    noisy = [k for k in s if (k.endswith("_noise") or k.endswith("_bias")) and s.get(k)]
+    if noisy:
+        out.append("sensor noise and bias (" + ", ".join(noisy) + ")")
+    if s.get("delay_steps"):
+        out.append(f"the sensors' delay of {s['delay_steps']} period(s)")
+    if s.get("accelerometer") == "instantaneous":
+        out.append("the instantaneous accelerometer sample (the skyhook's velocity offset after a step)")
+    if config.get("mode") == "realtime":
+        out.append("the real-time loop's extra period of delay")
+    if config.get("estimator") == "complementary" and config.get("primary_control"):
+        out.append("the complementary estimator (the model takes y_p as measured exactly)")
+    if config.get("faults"):
+        out.append("the injected faults")
+    g = config.get("guideway") or {}
+    if g.get("kind") in ("single_span", "two_span"):
+        out.append(f"the flexible guideway ({g['kind']}, {g.get('coupling', 'coupled')}): the model's input is "
+                   "the scenario's irregularity, the beams add their deflection")
+    return out
+
+
+def loop_model(config: Mapping[str, Any], n_cars: int | None = None, magnets_per_car: int | None = None
+               ) -> LoopModel:
+    """The run's closed loop (cached per parameter set). Raises BagError naming a bad section."""
+    key = json.dumps([config.get("vehicle"), config.get("vehicle_per_car"), config.get("consist"),
+                      config.get("primary_control"), config.get("secondary_control"), config.get("primary_actuator"),
+                      config.get("secondary_actuator"), config.get("semi_active"), config.get("sensors"),
+                      config.get("mode"), config.get("estimator"), bool(config.get("faults")),
+                      config.get("guideway"), config.get("n_cars"), config.get("n_magnets"), n_cars,
+                      magnets_per_car], sort_keys=True, default=str)
+    found = _MODELS.get(key)
+    if found is None:
+        found = _build(config, n_cars, magnets_per_car)
+        if len(_MODELS) > 16:
+            _MODELS.clear()
+        _MODELS[key] = found
+    return found
+
+
+_MODELS: dict[str, LoopModel] = {}
+
+
+def _build(config: Mapping[str, Any], n_cars: int | None, magnets_per_car: int | None) -> LoopModel:
+    from maglev_sim.consist import Consist
+    from maglev_sim.vehicle import vehicle_matrices
+
+    m_cars, n_per, kv, cv = _consist_of(config, n_cars, magnets_per_car)
+    left = _left_out(config, None)
+    vehicle = _section(config, "vehicle", VehicleParameters, "run_config.vehicle")
+    if vehicle is None:   # a bag without the plant's per-magnet values: the car's, shared out as for Table 2
+        car = _section(config, "vehicle_per_car", VehicleParameters, "run_config.vehicle_per_car")
+        if car is None:
+            raise BagError("run_config: no vehicle section; cannot build the model")
+        vehicle = car.replace(primary_mass=car.primary_mass / n_per, primary_damping=car.primary_damping / n_per,
+                              primary_stiffness=car.primary_stiffness / n_per,
+                              secondary_damping=car.secondary_damping / n_per,
+                              secondary_stiffness=car.secondary_stiffness / n_per)
+        left.append("the plant's own vehicle values (the bag has only the car's, shared out over the N magnets)")
+    primary = _section(config, "primary_control", PrimaryControlParameters, "run_config.primary_control")
+    secondary = _section(config, "secondary_control", SecondaryControlParameters, "run_config.secondary_control")
+    try:
+        consist = Consist(n_cars=m_cars, magnets_per_car=n_per, intercar_stiffness=kv, intercar_damping=cv)
+    except ParameterError as exc:
+        raise BagError(f"run_config: {exc}") from None
+    vm = vehicle_matrices(vehicle, consist)
+    n, m = consist.n_magnets, consist.n_cars
+    nd = n + m
+    nv = vm.a.shape[0]
+    i_yp = np.arange(n)                  # state rows (maglev_sim.vehicle): y_p, y_s, w_p, w_s (= v_s)
+    i_vs = nd + n + np.arange(m)
+    car = consist.magnet_car
+    pa = config.get("primary_actuator") or {}
+    lag = primary is not None and pa.get("model") == "electrohydraulic"
+    nz = n if primary is not None else 0
+    nq = n if lag else 0
+    nx = nv + nz + nq
+    a = np.zeros((nx, nx))
+    a[:nv, :nv] = vm.a
+    f_p = np.zeros((n, nx))              # the forces as functions of the state
+    f_s = np.zeros((n, nx))
+    if primary is not None:              # per magnet: u = K/N [y_p + (a - b) z], z' = -b z + y_p, command -u
+        k = primary.gain / n_per
+        cmd = np.zeros((n, nx))
+        for j in range(n):
+            cmd[j, i_yp[j]] = -k
+            cmd[j, nv + j] = -k * (primary.zero - primary.pole)
+            a[nv + j, i_yp[j]] = 1.0
+            a[nv + j, nv + j] = -primary.pole
+        if lag:                          # realised f' = w (command - f)
+            w = 2.0 * math.pi * float(pa.get("bandwidth_hz") or 100.0)
+            for j in range(n):
+                q = nv + nz + j
+                a[q] += w * cmd[j]
+                a[q, q] -= w
+                f_p[j, q] = 1.0
+        else:
+            f_p = cmd
+    if secondary is not None:            # per link of car i: -c_sky v_s[i] / N
+        for j in range(n):
+            f_s[j, i_vs[car[j]]] = -secondary.skyhook_damping / n_per
+    b_f = vm.b[:, n:]
+    a[:nv] += b_f @ np.vstack([f_p, f_s])
+    b = np.zeros((nx, n))
+    b[:nv] = vm.b[:, :n]
+    # outputs: the vehicle's [y_p, y_s, v_p, v_s, a_p, a_s] with the forces, then f_p, f_s
+    c_v = np.hstack([vm.c, np.zeros((vm.c.shape[0], nz + nq))]) + vm.d[:, n:] @ np.vstack([f_p, f_s])
+    c = np.vstack([c_v, f_p, f_s])
+    d = np.vstack([vm.d[:, :n], np.zeros((2 * n, n))])
+    rows, at = {}, 0
+    for name, width in (("y_p", n), ("y_s", m), ("v_p", n), ("v_s", m), ("a_p", n), ("a_s", m),
+                        ("f_p", n), ("f_s", n)):
+        rows[name] = slice(at, at + width)
+        at += width
+    laws = ", ".join(x for x in (
+        f"lag-lead K/N = {primary.gain / n_per:.4g} N/m per magnet" if primary else "",
+        f"skyhook c_sky = {secondary.skyhook_damping:.4g} N s/m per car" if secondary else "",
+        f"actuator lag {pa.get('bandwidth_hz'):g} Hz" if lag else "") if x) or "passive"
+    desc = (f"{m} x {n_per} vehicle (maglev_sim.vehicle, the plant's per-magnet values: m_p {vehicle.primary_mass:.5g} kg,"
+            f" k_p {vehicle.primary_stiffness:.4g} N/m, c_p {vehicle.primary_damping:.4g} N s/m per magnet, "
+            f"m_s {vehicle.secondary_mass:.5g} kg per car" + (f", k_v {kv:.4g} N/m, c_v {cv:.4g} N s/m" if m > 1 else "")
+            + f"), {laws}; continuous time")
+    return LoopModel(a, b, c, d, m, n_per, rows, tuple(left), vehicle, desc)
 
 
 def roughness_of(config: Mapping[str, Any]) -> RoughnessParameters | None:
@@ -99,81 +354,22 @@ def roughness_of(config: Mapping[str, Any]) -> RoughnessParameters | None:
         raise BagError(f"run_config: {exc}") from None
 
 
-def closed_loop_of(config: Mapping[str, Any]):
-    """python-control StateSpace of the run's 2-DOF closed loop (input y_i), built from the
-    car-level vehicle (:func:`vehicle_key`) and laws; cached per parameter set."""
-    key = json.dumps([config.get(vehicle_key(config)), config.get("primary_control"),
-                      config.get("secondary_control")], sort_keys=True, default=str)
-    sys = _CLOSED_LOOPS.get(key)
-    if sys is None:
-        from maglev_control.designs import closed_loop
-
-        sys = closed_loop(*run_parameters(config))
-        if len(_CLOSED_LOOPS) > 16:
-            _CLOSED_LOOPS.clear()
-        _CLOSED_LOOPS[key] = sys
-    return sys
-
-
-_CLOSED_LOOPS: dict[str, Any] = {}
-
-
-def _fine_grid(sys, t_end: float) -> np.ndarray:
-    poles = np.asarray(sys.poles())
-    stable = poles.real[poles.real < 0]
-    slowest = float(np.min(np.abs(stable))) if stable.size else 1.0
-    fastest = float(np.max(np.abs(poles))) if poles.size else 1.0
-    dt = min(1.0 / (2000.0 * slowest), 0.02 / fastest, t_end / 2000.0)
-    return np.arange(0.0, t_end + dt / 2, dt)
-
-
-def unit_step_prediction(config: Mapping[str, Any], t_end: float) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, float]]:
-    """Model unit-step responses of y_p, y_s and the air gap (y_p - y_i) on a fine grid.
-
-    Returns:
-        t [s], responses per channel [m per m of step], steady states (DC gains).
-    """
-    import control
-
-    sys = closed_loop_of(config)
-    t = _fine_grid(sys, t_end)
-    resp = control.step_response(sys, T=t)
-    out = np.asarray(resp.outputs)
-    labels = list(sys.output_labels)
-    y = {"y_p": np.squeeze(out[labels.index("y_p")]), "y_s": np.squeeze(out[labels.index("y_s")])}
-    y["air_gap"] = y["y_p"] - 1.0
-    dc = np.asarray(control.dcgain(sys)).reshape(-1)
-    ss = {"y_p": float(dc[labels.index("y_p")]), "y_s": float(dc[labels.index("y_s")])}
-    ss["air_gap"] = ss["y_p"] - 1.0
-    return t, y, ss
-
-
 def step_initial(channel: str) -> float:
     """Value of the unit-step response right after the step: the air gap jumps by -1."""
     return -1.0 if channel == "air_gap" else 0.0
 
 
-def predicted_step_metrics(t: np.ndarray, y: np.ndarray, steady: float, channel: str) -> StepMetrics:
-    return step_metrics(t, y, steady_state=steady, initial=step_initial(channel))
+def body_acceleration_psd_g2(model: LoopModel, rough: RoughnessParameters, f_hz: np.ndarray,
+                             delays: Sequence[float]) -> np.ndarray:
+    """Analytic one-sided body-acceleration PSD [g^2/Hz] of every car (frequency x car) under
+    roughness S(w) = A v / w^2 met by magnet j ``delays[j]`` after the front (Eq. 45:
+    2 pi A v w^2 |Y_s / Y_i|^2 / g^2); NaN at f = 0."""
+    from maglev_sim.constants import STANDARD_GRAVITY as G0
 
-
-def body_acceleration_psd_g2(config: Mapping[str, Any], f_hz: np.ndarray) -> np.ndarray | None:
-    """Analytic one-sided body-acceleration PSD [g^2/Hz] under the run's roughness."""
-    from maglev_control.designs import body_acceleration_psd
-
-    rough = roughness_of(config)
-    if rough is None:
-        return None
     f = np.asarray(f_hz, dtype=float)
-    out = np.full(f.shape, np.nan)
+    out = np.full((f.size, model.n_cars), np.nan)
     pos = f > 0
-    out[pos] = body_acceleration_psd(closed_loop_of(config), f[pos], rough, unit="g2")
+    ys = model.frequency_response(f[pos], delays)["y_s"]
+    w = 2.0 * math.pi * f[pos]
+    out[pos] = 2.0 * math.pi * rough.amplitude * rough.speed * (w[:, None] ** 2) * np.abs(ys) ** 2 / G0 ** 2
     return out
-
-
-def frequency_responses(config: Mapping[str, Any], f_hz: np.ndarray) -> dict[str, np.ndarray]:
-    """Model G_p = Y_p/Y_i and G_s = Y_s/Y_i (complex) at f [Hz]."""
-    sys = closed_loop_of(config)
-    resp = np.asarray(sys(1j * 2.0 * math.pi * np.asarray(f_hz, dtype=float)))
-    labels = list(sys.output_labels)
-    return {"y_p": resp[labels.index("y_p"), 0, :], "y_s": resp[labels.index("y_s"), 0, :]}

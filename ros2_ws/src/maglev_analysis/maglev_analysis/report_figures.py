@@ -53,35 +53,39 @@ def draw_figures(result: RunAnalysis, out: Path) -> list[tuple[str, str]]:
 
 
 def _envelope(chans: list, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Min and max over channels of y (each on its own time since arrival) on ``grid``."""
-    ys = np.vstack([np.interp(grid, c.t, c.y) for c in chans])
-    return ys.min(axis=0), ys.max(axis=0)
+    """Min and max over channels of y (each on its own time since arrival) on ``grid``, over
+    the channels recorded that long (a channel whose input came late has a shorter record)."""
+    ys = np.vstack([np.interp(grid, c.t, c.y, right=np.nan) for c in chans])
+    with np.errstate(all="ignore"):
+        return np.nanmin(ys, axis=0), np.nanmax(ys, axis=0)
 
 
 def _step_figure(step: StepAnalysis, out: Path, plt) -> bool:
-    kinds = [k for k in ("y_p", "air_gap", "y_s") if step.all_channels(k)]
+    def recorded(name: str) -> list:
+        return [c for c in step.all_channels(name) if c.measured is not None]
+
+    kinds = [k for k in ("y_p", "air_gap", "y_s") if recorded(k)]
     if not kinds:
         return False
     fig, axes = plt.subplots(len(kinds), 1, figsize=(8, 2.6 * len(kinds)), sharex=True)
     axes = np.atleast_1d(axes)
     for ax, name in zip(axes, kinds):
-        chans = step.all_channels(name)
+        chans = recorded(name)
+        every = len(step.all_channels(name))
         shown = chans if len(chans) <= MAX_LINES else [chans[0], chans[-1]]
         if len(shown) < len(chans):
-            t_end = min(float(c.t[-1]) for c in chans)
-            grid = chans[0].t[chans[0].t <= t_end]
+            grid = max((c.t for c in chans), key=len)
             lo, hi = _envelope(chans, grid)
+            what = "cars" if name == "y_s" else "magnets"
             ax.fill_between(grid, lo, hi, alpha=0.25, color="0.5", lw=0,
-                            label=f"all {len(chans)} {'cars' if name == 'y_s' else 'magnets'} (min–max)")
+                            label=f"all {every} {what} (min–max)" if len(chans) == every else
+                            f"the {len(chans)} of {every} {what} recorded after their input (min–max)")
         for c in shown:
             ax.plot(c.t, c.y, lw=1.1, label=c.label if len(chans) > 1 else "recorded")
-        first = chans[0]
-        if first.t_model is not None:
-            ax.plot(first.t_model, first.y_model, "k--", label="model (2-DOF)", lw=1.0)
-        sup = [c for c in shown if c.y_superposed is not None]
-        if sup:  # the same for every car of a regular consist: drawn for the first
-            ax.plot(sup[0].t, sup[0].y_superposed, "k:", lw=1.2,
-                    label=f"model with {sup[0].label}'s magnet delays (superposed)")
+        for k, c in enumerate(shown):   # each channel's own model (its position, its delay)
+            if c.t_model is not None and c.t_model.size:
+                ax.plot(c.t_model, c.y_model, "--", color="k" if len(shown) == 1 else f"C{k}", lw=1.0,
+                        label="model" if len(shown) == 1 else f"model, {c.label}")
         ax.set_ylabel(f"{name} / amplitude")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=7)
@@ -95,15 +99,17 @@ def _step_figure(step: StepAnalysis, out: Path, plt) -> bool:
 
 def _step_metrics_figure(step: StepAnalysis, out: Path, plt) -> bool:
     """Overshoot and settling time per channel (M x N > 1): magnets against the magnet
-    index (left), cars against the car index (right); dashed: the 2-DOF model."""
+    index (left), cars against the car index (right); dashed: the model over the same window
+    (each channel its own); metrics the window cannot give are left out."""
     lay = step.layout
     if lay is None or lay.single:
         return False
     fig, axes = plt.subplots(2, 2, figsize=(10, 5.5), sharex="col",
                              gridspec_kw={"width_ratios": [max(2.0, min(4.0, lay.n_magnets / 4)), 1.0]})
 
-    def metric(c, key: str) -> float:
-        v = getattr(c.measured, key)
+    def metric(c, key: str, of: str = "measured") -> float:
+        m = getattr(c, of)
+        v = getattr(m, key) if m is not None and c.available(key) else None
         return np.nan if v is None or not np.isfinite(v) else float(v)
 
     for row, (key, unit) in enumerate((("overshoot", "%"), ("settling_time", "s"))):
@@ -114,9 +120,8 @@ def _step_metrics_figure(step: StepAnalysis, out: Path, plt) -> bool:
             if not chans:
                 continue
             line, = ax.plot([c.index for c in chans], [metric(c, key) for c in chans], label=name, **style)
-            p = getattr(chans[0].predicted, key) if chans[0].predicted is not None else None
-            if p is not None and np.isfinite(p):
-                ax.axhline(p, ls="--", lw=0.8, color=line.get_color())
+            ax.plot([c.index for c in chans], [metric(c, key, "predicted") for c in chans], ls="--", lw=0.8,
+                    color=line.get_color(), label=f"{name} model")
         for i in range(1, lay.n_cars):
             ax.axvline(i * lay.magnets_per_car - 0.5, color="0.6", lw=0.8)
         ax.set_ylabel(f"{key.replace('_', ' ')} [{unit}]")
@@ -126,9 +131,8 @@ def _step_metrics_figure(step: StepAnalysis, out: Path, plt) -> bool:
         if chans:
             line, = ax.plot([c.index + 1 for c in chans], [metric(c, key) for c in chans], "D", ms=6,
                             color="tab:green", label="y_s")
-            p = getattr(chans[0].predicted, key) if chans[0].predicted is not None else None
-            if p is not None and np.isfinite(p):
-                ax.axhline(p, ls="--", lw=0.8, color=line.get_color())
+            ax.plot([c.index + 1 for c in chans], [metric(c, key, "predicted") for c in chans], "D--", ms=9,
+                    mfc="none", lw=0.8, color=line.get_color(), label="y_s model")
         ax.grid(True, alpha=0.3)
     axes[0, 0].legend(loc="best", fontsize=7)
     axes[0, 1].legend(loc="best", fontsize=7)
@@ -137,7 +141,9 @@ def _step_metrics_figure(step: StepAnalysis, out: Path, plt) -> bool:
     axes[1, 0].set_xlabel("magnet index j = car * N + magnet")
     axes[1, 1].set_xlabel("car")
     axes[1, 1].set_xticks(range(1, lay.n_cars + 1))
-    fig.suptitle("Step metrics per channel (dashed: 2-DOF model)")
+    axes[1, 0].set_xlim(-0.5, lay.n_magnets - 0.5)     # every magnet, also those without metrics
+    axes[1, 1].set_xlim(0.5, lay.n_cars + 0.5)
+    fig.suptitle("Step metrics per channel (dashed: the model over the same window; n/a left out)")
     fig.tight_layout()
     fig.savefig(out / "fig_step_metrics_per_channel.png", dpi=110)
     plt.close(fig)
@@ -165,10 +171,9 @@ def _psd_figure(result: RunAnalysis, out: Path, plt) -> bool:
         for c in shown:
             ax.loglog(p0.f_hz[m], c.psd_g2.psd[m], lw=1.0, label=f"car {c.car + 1} (Welch)")
     if result.psd_model_g2 is not None:
-        ax.loglog(p0.f_hz[m], result.psd_model_g2[m], "k--", label="model (2-DOF)")
-    sup = [c for c in cars if c.superposed_g2 is not None]
-    if sup:
-        ax.loglog(p0.f_hz[m], sup[0].superposed_g2[m], "k:", label="model with the car's magnet delays")
+        ax.loglog(p0.f_hz[m], result.psd_model_g2[m], "k--", label="model" + ("" if len(cars) == 1 else ", car 1"))
+    if len(cars) > 1 and cars[-1].model_g2 is not None:
+        ax.loglog(p0.f_hz[m], cars[-1].model_g2[m], "k:", label=f"model, car {cars[-1].car + 1}")
     lim = result.limit_curve
     if lim is not None:
         ax.loglog(lim.frequency_hz, lim.limit_g2_per_hz, color="tab:red", ls="-.", lw=0.8, label=f"limit {lim.name}")
@@ -199,7 +204,7 @@ def _h1_figure(result: RunAnalysis, out: Path, plt) -> bool:
         if band is not None:  # outside the roughness band the input has no power: H1 is noise there
             m &= (est.f_hz >= band[0]) & (est.f_hz <= band[1])
         line, = axes[0].loglog(est.f_hz[m], np.abs(est.h[m]), lw=1.0, label=f"H1 {label}/y_i")
-        if g is not None and name not in drawn_model:  # the 2-DOF G is the same for every channel
+        if g is not None and name not in drawn_model:  # the first channel's model
             axes[0].loglog(est.f_hz[m], np.abs(g[m]), "--", color=line.get_color(), label=f"model {name}/y_i")
             drawn_model.add(name)
         axes[1].semilogx(est.f_hz[m], est.coherence[m], color=line.get_color(), label=label)

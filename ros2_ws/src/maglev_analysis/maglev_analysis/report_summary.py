@@ -30,26 +30,44 @@ def summary_lines(result: RunAnalysis) -> list[str]:
     return lines
 
 
+def _metric(cs, key: str, unit: str) -> str:
+    """'recorded (model over the same window)', or 'n/a (model, complete: ...)' when the
+    recorded window cannot give the metric."""
+    pc = getattr(cs.predicted_complete, key) if cs.predicted_complete else None
+    if cs.measured is None or not cs.available(key):
+        return f"n/a (model, complete response: {fmt(pc, unit)})"
+    p = getattr(cs.predicted, key) if cs.predicted else None
+    return f"{fmt(getattr(cs.measured, key), unit)} (model {fmt(p, unit)})"
+
+
 def _step_summary(result: RunAnalysis) -> list[str]:
-    """Overshoot and settling time of the first magnet and car against the model, and
-    (M x N > 1) their range over every channel."""
+    """Overshoot and settling time of the first magnet and car against the model over the
+    recorded window, and (M x N > 1) their range over every channel."""
     lay = result.layout
     lines = []
     for name, cs in result.step.channels.items():
-        m, p = cs.measured, cs.predicted
         where = f" ({cs.label})" if lay and not lay.single else ""
-        lines.append(f"  step {name:8s} overshoot {fmt(m.overshoot, '%')} (model {fmt(p.overshoot if p else None, '%')}), "
-                     f"settling {fmt(m.settling_time, 's')} (model {fmt(p.settling_time if p else None, 's')}){where}")
+        if cs.measured is None:
+            lines.append(f"  step {name:8s} no metrics: {cs.missing}{where}")
+            continue
+        lines.append(f"  step {name:8s} overshoot {_metric(cs, 'overshoot', '%')}, "
+                     f"settling {_metric(cs, 'settling_time', 's')}{where}")
     if lay and not lay.single:
         for name in ("y_p", "air_gap", "y_s"):
             chans = result.step.all_channels(name)
             if len(chans) > 1:
                 what = "cars" if name == "y_s" else "magnets"
-                dev = [c.deviation.get("response_max_abs") for c in chans]
-                lines.append(f"    all {len(chans)} {what} {name}: overshoot "
-                             f"{value_range([c.measured.overshoot for c in chans], '%')}, settling "
-                             f"{value_range([c.measured.settling_time for c in chans], 's')}, max |recorded - model| "
-                             f"{value_range(dev, '')}")
+                have = [c for c in chans if c.measured is not None]
+                dev = [c.deviation.get("response_max_abs") for c in have]
+                gone = len(chans) - len(have)
+                lines.append(f"    all {len(chans)} {what} {name}"
+                             + (f" ({gone} without metrics, see the report)" if gone else "")
+                             + ": overshoot "
+                             + value_range([c.measured.overshoot for c in have if c.available("overshoot")], "%")
+                             + ", settling "
+                             + value_range([c.measured.settling_time for c in have if c.available("settling_time")],
+                                           "s")
+                             + f", max |recorded - model| {value_range(dev, '')}")
     return lines
 
 
@@ -62,8 +80,6 @@ def _body_acceleration_summary(n: dict[str, Any]) -> list[str]:
         line = f"  body acceleration{who} r.m.s. {ba['rms_g']:.4g} g"
         if ba.get("band_rms"):
             line += f"; band r.m.s. / model {fmt(ba['band_rms']['ratio'])}"
-            if ba["band_rms"].get("ratio_superposed") is not None:
-                line += f" (/ model with magnet delays {fmt(ba['band_rms']['ratio_superposed'])})"
         lines.append(line)
         rc = ba.get("ride_comfort")
         if rc:

@@ -13,7 +13,7 @@ import numpy as np
 from .report_figures import draw_figures, draw_guideway_figures
 from .report_format import fmt, mm, shown_spans, value_range
 from .run_analysis import RunAnalysis
-from .step_analysis import ARRIVAL_THRESHOLD, StepAnalysis
+from .step_analysis import StepAnalysis
 
 #: the report's span table lists every span up to this many, else the first and last half of it
 GUIDEWAY_TABLE_ROWS = 24
@@ -37,7 +37,7 @@ def write_report(result: RunAnalysis, out_dir: str | Path) -> Path:
     n = result.numbers
     md = _header_md(result)
     if result.step:
-        md += _step_md(result.step)
+        md += _step_md(result.step, n.get("model"), (result.bag.run_config or {}).get("control_period"))
     md += _psd_md(n)
     md += _fr_md(n)
     if n.get("guideway"):
@@ -126,61 +126,81 @@ def json_safe(x: Any) -> Any:
     return x
 
 
-_UNITS = {"overshoot": "%", "peak_time": "s", "settling_time": "s", "steady_state": ""}
+_UNITS = {"overshoot": "%", "peak_time": "s", "settling_time": "s", "steady_state": "m/m"}
+_METRIC_WORDS = {"overshoot": "overshoot", "peak_time": "peak time", "settling_time": "5 % settling time",
+                 "steady_state": "steady state"}
 
 
-def _step_md(s: StepAnalysis) -> list[str]:
-    """The step response: the first magnet and car against the model (and every channel for M x N > 1)."""
+def model_md(model: dict[str, Any] | None, period: float | None) -> str:
+    """What the model beside the recording is, and whether it is the run's loop or a reference."""
+    if not model:
+        return "Model: none (the run config has no vehicle to build it from)."
+    rate = f" at {1.0 / period:g} Hz" if period else ""
+    if model["exact"]:
+        return (f"Model: the run's loop, {model['description']}: it is what the run simulated, apart from the "
+                f"sampling of the laws{rate} (the run closes the loop once per control period).")
+    return (f"Model: {model['description']}. It leaves out " + "; ".join(model["left_out"])
+            + ": a **reference, not an exact prediction**.")
+
+
+def _step_md(s: StepAnalysis, model: dict[str, Any] | None = None, period: float | None = None) -> list[str]:
+    """The step response: the first magnet and car against the model over the recorded
+    window (and every channel for M x N > 1)."""
     lay = s.layout
     md = ["## Step response", "",
           f"Step of {s.amplitude:g} m at {s.start_time:g} s ({s.source}); responses divided by the amplitude"
-          + ("." if lay is None or lay.single else
+          + ("" if lay is None or lay.single else
              f"; each channel measured from the time its own input arrives (start_time + offset / speed, "
-             f"speed {fmt(lay.speed, 'm/s')})."), ""]
+             f"speed {fmt(lay.speed, 'm/s')})")
+          + f". The recording ends at {s.end_time:.4g} s, {s.end_time - s.start_time:.4g} s after the step: "
+          "recorded and model are compared over that window (the model's metrics computed with the same "
+          "definitions on the same window); the last column is the model's whole response.", "",
+          model_md(model, period), ""]
     if lay is not None and not lay.single:
-        if s.model_exact is None:
-            text = "Model: none (the run config has no vehicle)."
-        elif s.model_exact:
-            text = ("Model: the 2-DOF car of Section 3 (car-level values and laws); it is exact for this "
-                    "consist (every car's magnets at one position, no intercar coupling).")
-        else:
-            text = ("Model: the 2-DOF car of Section 3 (car-level values and laws); for this consist it is a "
-                    "**reference, not an exact prediction** (distributed magnets meet the input one after the "
-                    "other, or the cars are coupled); for a 1 x N car with all magnets at one position it is "
-                    "exact.")
         first = s.channels["y_p"].label if "y_p" in s.channels else "—"
-        md += [text, "", f"First magnet ({first}) and first car:", ""]
-    md += ["| channel | metric | recorded | model | deviation |", "|---|---|---|---|---|"]
+        md += [f"First magnet ({first}) and first car:", ""]
+    md += ["| channel | metric | recorded | model, same window | deviation | model, complete response |",
+           "|---|---|---|---|---|---|"]
+    reasons: list[str] = []
     for name, cs in s.channels.items():
+        if cs.measured is None:
+            md.append(f"| {name} | — | no metrics: {cs.missing} | | | |")
+            continue
         for key, unit in _UNITS.items():
-            md.append(f"| {name} | {key} | {fmt(getattr(cs.measured, key), unit)} | "
-                      f"{fmt(getattr(cs.predicted, key) if cs.predicted else None, unit)} | "
-                      f"{fmt(cs.deviation.get(key), unit)} |")
+            pc = getattr(cs.predicted_complete, key) if cs.predicted_complete else None
+            if cs.available(key):
+                md.append(f"| {name} | {_METRIC_WORDS[key]} | {fmt(getattr(cs.measured, key), unit)} | "
+                          f"{fmt(getattr(cs.predicted, key) if cs.predicted else None, unit)} | "
+                          f"{fmt(cs.deviation.get(key), unit)} | {fmt(pc, unit)} |")
+            else:
+                why = cs.not_available[key]
+                if why not in reasons:
+                    reasons.append(why)
+                md.append(f"| {name} | {_METRIC_WORDS[key]} | n/a [{reasons.index(why) + 1}] | n/a | — | "
+                          f"{fmt(pc, unit)} |")
         if "response_rms" in cs.deviation:
-            md.append(f"| {name} | response r.m.s. / max deviation | | | "
-                      f"{cs.deviation['response_rms']:.3g} / {cs.deviation['response_max_abs']:.3g} |")
+            md.append(f"| {name} | recorded − model, r.m.s. / max over the window | | | "
+                      f"{cs.deviation['response_rms']:.3g} / {cs.deviation['response_max_abs']:.3g} | |")
     md.append("")
+    if reasons:
+        md += [f"[{k + 1}] not available: {why}." for k, why in enumerate(reasons)] + [""]
     if lay is None or lay.single:
         return md
     return md + _step_channels_md(s)
 
 
 def _step_channels_md(s: StepAnalysis) -> list[str]:
-    """M x N > 1: the model's metrics, then every channel's, one table per car."""
+    """M x N > 1: every channel's metrics (recorded / model over the same window), one table per car."""
     lay = s.layout
     md = ["### Every channel, grouped by car", "",
-           "Arrival: run time at which the channel's input arrives (y_p: first sample past "
-           f"{100 * ARRIVAL_THRESHOLD:g} % of the step in brackets). Deviation: max |recorded − model| over the response "
-           "(car y_s: also against the superposition of its magnets' delayed 2-DOF responses).", ""]
-    pred = {k: (s.all_channels(k)[0].predicted if s.all_channels(k) else None) for k in ("y_p", "air_gap", "y_s")}
-    md += ["| model (2-DOF) | overshoot | peak time | settling time | steady state |", "|---|---|---|---|---|"]
-    for k, p in pred.items():
-        if p is not None:
-            md.append(f"| {k} | {fmt(p.overshoot, '%')} | {fmt(p.peak_time, 's')} | "
-                      f"{fmt(p.settling_time, 's')} | {fmt(p.steady_state)} |")
-    md.append("")
-    header = ("| channel | arrival [s] | overshoot | peak time | settling time | steady state | max deviation |",
-              "|---|---|---|---|---|---|---|")
+          "Each metric: recorded / model over the same window (n/a: the window cannot give it, see the Notes). "
+          "Arrival: run time at which the channel's input arrives, with the recorded input's step in brackets "
+          "(the first sample past half the step). Max deviation: max |recorded − model| over the window.", ""]
+    header = ("| channel | arrival [s] | overshoot [%] | peak time [s] | settling time [s] | steady state [m/m] | "
+              "max deviation |", "|---|---|---|---|---|---|---|")
+    count = {k: len(s.all_channels(k)) for k in ("y_p", "air_gap", "y_s")}
+    md += [f"Channels: {count['y_p']} magnets (y_p and air gap) and {count['y_s']} car(s) (y_s), every one listed.",
+           ""]
     for i in range(lay.n_cars):
         mags = list(lay.magnets_of(i))
         md += [f"#### Car {i + 1} (magnets {mags[0]}–{mags[-1]}, offsets "
@@ -195,15 +215,23 @@ def _step_channels_md(s: StepAnalysis) -> list[str]:
     return md
 
 
+def _pair(cs, key: str) -> str:
+    """'recorded / model' of one metric over the window, 'n/a' if the window cannot give it."""
+    if not cs.available(key):
+        return "n/a"
+    a = getattr(cs.measured, key)
+    b = getattr(cs.predicted, key) if cs.predicted is not None else None
+    return f"{fmt(a)} / {fmt(b)}"
+
+
 def _step_row(name: str, cs) -> str:
-    """One channel's row of a car's table: arrival, metrics, max deviation from the model."""
-    arr = f"{cs.arrival:.5g}" + (f" ({cs.arrival_measured:.5g})" if cs.arrival_measured is not None else "")
+    """One channel's row of a car's table: arrival, metrics against the model, max deviation."""
+    arr = f"{cs.arrival:.5g}" + (f" ({cs.input_arrival_measured:.5g})" if cs.input_arrival_measured is not None else "")
+    if cs.measured is None:
+        return f"| {name} {cs.label} | {arr} | no metrics: {cs.missing} | | | | |"
     dev = fmt(cs.deviation.get("response_max_abs"))
-    if cs.deviation.get("superposed_response_max_abs") is not None:
-        dev += f" (superposed {fmt(cs.deviation['superposed_response_max_abs'])})"
-    m = cs.measured
-    return (f"| {name} {cs.label} | {arr} | {fmt(m.overshoot, '%')} | {fmt(m.peak_time, 's')} | "
-            f"{fmt(m.settling_time, 's')} | {fmt(m.steady_state)} | {dev} |")
+    return (f"| {name} {cs.label} | {arr} | {_pair(cs, 'overshoot')} | {_pair(cs, 'peak_time')} | "
+            f"{_pair(cs, 'settling_time')} | {_pair(cs, 'steady_state')} | {dev} |")
 
 
 def _psd_md(n: dict[str, Any]) -> list[str]:
@@ -222,9 +250,6 @@ def _psd_md(n: dict[str, Any]) -> list[str]:
             md.append(f"- r.m.s. over {b['band_hz'][0]:g}–{b['band_hz'][1]:g} Hz: recorded {b['measured_g']:.4g} g, "
                       f"model {b['model_g']:.4g} g (ratio {fmt(b['ratio'])}); model inside the band at "
                       f"{fmt(100 * ba['model_inside_band_fraction'] if ba.get('model_inside_band_fraction') is not None else None, '%')} of bins")
-            if b.get("model_superposed_g") is not None:
-                md.append(f"- with the delays of the car's magnets: model {b['model_superposed_g']:.4g} g "
-                          f"(ratio {fmt(b['ratio_superposed'])})")
         rc = ba.get("ride_comfort")
         if rc:
             md += ["", "| ride comfort | value |", "|---|---|"]
@@ -235,8 +260,8 @@ def _psd_md(n: dict[str, Any]) -> list[str]:
                     md.append(f"| {k} | {v} |")
         md.append("")
         return md
-    md += ["| car | r.m.s. [g] | band r.m.s. recorded / model [g] | ratio | ratio (magnet delays) | "
-           "a_w [m/s²] | comfort | Sperling W_z | limit |", "|---|---|---|---|---|---|---|---|---|"]
+    md += ["| car | r.m.s. [g] | band r.m.s. recorded / model [g] | ratio | "
+           "a_w [m/s²] | comfort | Sperling W_z | limit |", "|---|---|---|---|---|---|---|---|"]
     for ba in per_car:
         b = ba.get("band_rms") or {}
         rc = ba.get("ride_comfort") or {}
@@ -245,7 +270,7 @@ def _psd_md(n: dict[str, Any]) -> list[str]:
                                      f"exceeds (worst ×{fmt(lim.get('worst_ratio'))} at {fmt(lim.get('worst_frequency_hz'), 'Hz')})")
         md.append(f"| {ba['car'] + 1} | {ba['rms_g']:.4g} | "
                   f"{fmt(b.get('measured_g'))} / {fmt(b.get('model_g'))} | {fmt(b.get('ratio'))} | "
-                  f"{fmt(b.get('ratio_superposed'))} | {fmt(rc.get('a_w'))} | "
+                  f"{fmt(rc.get('a_w'))} | "
                   f"{', '.join(rc.get('comfort') or []) or '—'} | {fmt(rc.get('sperling_wz'))} | {limit} |")
     md.append("")
     return md

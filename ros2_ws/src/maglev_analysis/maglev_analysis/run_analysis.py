@@ -16,6 +16,13 @@ of its magnets). ``analysis.json`` keeps the 2-DOF keys of a single magnet and c
 magnet / first car) and adds ``step_response.magnets`` / ``.cars``,
 ``body_acceleration_per_car`` and ``frequency_response_channels``.
 
+The model beside every recorded number is the run's own M x N loop (:mod:`.model`, from
+what the run config says the plant and the controllers used), with each magnet meeting the
+input offset_j / speed after the front: the step responses, the PSD of every car
+(2 pi A v w^2 |Y_s|^2 of the delayed inputs) and the H1 of every channel (Y / its input:
+for a car, Y_s over the mean of its magnets' delayed inputs). ``numbers['model']`` says
+what it is and what of the run it leaves out.
+
 A flexible guideway (run config ``guideway.kind`` single_span / two_span) adds
 ``guideway`` (:mod:`.guideway_analysis`: midspan deflection of every span against the
 vehicle position, the closed-form static value, the dynamic amplification per span, the
@@ -50,8 +57,7 @@ class CarPsd:
 
     car: int
     psd_g2: Psd
-    model_g2: np.ndarray | None = None          # 2-DOF analytic PSD
-    superposed_g2: np.ndarray | None = None     # 2-DOF with the car's magnet delays (N > 1)
+    model_g2: np.ndarray | None = None          # the run's model, the car's own PSD
 
 
 @dataclass
@@ -62,7 +68,7 @@ class RunAnalysis:
     numbers: dict[str, Any]
     step: StepAnalysis | None = None
     psd_g2: Psd | None = None                   # first car (the 2-DOF key)
-    psd_model_g2: np.ndarray | None = None
+    psd_model_g2: np.ndarray | None = None      # first car
     h1: dict[str, tuple[FrequencyResponseEstimate, np.ndarray | None]] = field(default_factory=dict)
     limit_curve: Any = None
     psd_band_hz: tuple[float, float] | None = None   # the roughness band the input covers
@@ -73,6 +79,8 @@ class RunAnalysis:
     h1_channels: dict[str, tuple[FrequencyResponseEstimate, np.ndarray | None]] = field(default_factory=dict)
     #: the flexible guideway (None for a rigid guideway): .guideway_analysis.GuidewayAnalysis
     guideway: Any = None
+    #: the run's LTI model (.model.LoopModel), None without a vehicle in the run config
+    model: Any = None
 
 
 def _sampling(t: np.ndarray, notes: list[str], what: str) -> float | None:
@@ -116,17 +124,6 @@ def _cols(a: np.ndarray) -> np.ndarray:
     return a.reshape(len(a), -1) if a.ndim != 2 else a
 
 
-def delay_gain(f_hz: np.ndarray, delays_s: list[float]) -> np.ndarray:
-    """|mean_n exp(-j w d_n)|^2: how N magnets meeting one input at delays d_n filter it
-    on the way to the car body (1 for equal delays)."""
-    f = np.asarray(f_hz, dtype=float)
-    d = np.asarray(delays_s, dtype=float)
-    if d.size == 0:
-        return np.ones_like(f)
-    h = np.mean(np.exp(-2j * math.pi * f[:, None] * d[None, :]), axis=1)
-    return np.abs(h) ** 2
-
-
 def analyze_run(path: str | Path, limit_curve: str | Path | None = None, bag: Bag | None = None) -> RunAnalysis:
     """Read a run and compute step, PSD/ride comfort, H1 and loop-health results."""
     bag = bag if bag is not None else read_bag(path)
@@ -136,14 +133,10 @@ def analyze_run(path: str | Path, limit_curve: str | Path | None = None, bag: Ba
     layout = consist_layout(config, bag)
     numbers: dict[str, Any] = {"bag": _bag_numbers(bag), "run_config": bag.run_config, "consist": layout.as_dict()}
     result = RunAnalysis(bag, numbers, notes=[], layout=layout)
-    exact = _step_response(result, config, kind)
+    _model(result, config)
+    _step_response(result, kind)
     stationary_from = _stationary_start(result, scen, kind)
     _spectra(result, config, scen, kind, stationary_from, limit_curve)
-    if exact is False and (numbers["body_acceleration"] or numbers["frequency_response"]):
-        result.notes.append("PSD and H1 are compared with the 2-DOF model as a reference; the per-car "
-                            "'model_superposed' PSD includes the delays of the car's magnets (exact for the "
-                            "linear ideal loop without intercar coupling), and a car's H1 uses the mean y_i of its "
-                            "magnets as input, for which G_s is exact in that case")
     _guideway(result, config)
     numbers["loop_health"] = loop_health(bag)
     numbers["faults"] = [{"start_s": a, "end_s": b, "fault": label} for a, b, label in fault_windows(bag)]
@@ -159,9 +152,25 @@ def _bag_numbers(bag: Bag) -> dict[str, Any]:
                        for k, v in sorted(bag.topics.items())}}
 
 
-def _step_response(result: RunAnalysis, config: dict[str, Any], kind: str | None) -> bool | None:
-    """The step response (``numbers['step_response']``); returns whether the 2-DOF model is
-    exact for this consist (None: no model)."""
+def _model(result: RunAnalysis, config: dict[str, Any]) -> None:
+    """The run's LTI model (``numbers['model']``; None, with a note, when it cannot be built)."""
+    result.numbers["model"] = None
+    if not model.has_model(config):
+        return
+    lay = result.layout
+    try:
+        lm = model.loop_model(config, lay.n_cars, lay.magnets_per_car)
+    except BagError as exc:
+        result.notes.append(f"no model: {exc}")
+        return
+    result.model = lm
+    result.numbers["model"] = {"description": lm.description, "exact": lm.exact, "left_out": list(lm.left_out),
+                               "body_mode_hz": lm.body_mode_hz(),
+                               "delays_s": [lay.delay(j) for j in range(lay.n_magnets)]}
+
+
+def _step_response(result: RunAnalysis, kind: str | None) -> None:
+    """The step response (``numbers['step_response']``)."""
     bag, notes, layout = result.bag, result.notes, result.layout
     step = analyze_step(bag, bag.run_config)
     result.step = step
@@ -170,11 +179,6 @@ def _step_response(result: RunAnalysis, config: dict[str, Any], kind: str | None
         notes.extend(step.notes)
     elif layout.notes:
         notes.extend(layout.notes)
-    exact, why = (model.exactness(config, layout.offsets, layout.magnets_per_car, layout.n_cars)
-                  if model.has_model(config) else (None, ""))
-    if why and not step and kind in STATIONARY_KINDS:
-        notes.append(why)
-    return exact
 
 
 def _stationary_start(result: RunAnalysis, scen: dict[str, Any], kind: str | None) -> float:
@@ -238,22 +242,18 @@ def _body_acceleration(result: RunAnalysis, config: dict[str, Any], scen: dict[s
     limit = _load_limit(limit_curve, result)
     pm = None
     band = None
-    if model.has_model(config) and model.roughness_of(config) is not None and kind == "roughness":
-        try:
-            f_probe = welch_psd(acc[:, 0], fs).f_hz if acc.shape[0] >= 16 and np.all(np.isfinite(acc[:, 0])) \
-                else None
-            if f_probe is not None:
-                pm = model.body_acceleration_psd_g2(config, f_probe)
-                result.psd_model_g2 = pm
-                from maglev_sim.roughness import DEFAULT_F_MAX_HZ, DEFAULT_F_MIN_HZ
-                # the band the recorded roughness profile covers (the run's own settings)
-                lo = float(scen.get("f_min") or DEFAULT_F_MIN_HZ)
-                hi = min(float(scen.get("f_max") or DEFAULT_F_MAX_HZ), fs / 2)
-                band = (lo, hi)
-                result.psd_band_hz = band
-        except Exception as exc:  # noqa: BLE001
-            notes.append(f"no analytic PSD: {exc}")
-            pm = None
+    rough = model.roughness_of(config) if result.model is not None and kind == "roughness" else None
+    if rough is not None and acc.shape[0] >= 16 and np.all(np.isfinite(acc[:, 0])):
+        from maglev_sim.roughness import DEFAULT_F_MAX_HZ, DEFAULT_F_MIN_HZ
+
+        f_probe = welch_psd(acc[:, 0], fs).f_hz
+        pm = model.body_acceleration_psd_g2(result.model, rough, f_probe, _delays(layout))
+        result.psd_model_g2 = pm[:, 0]
+        # the band the recorded roughness profile covers (the run's own settings)
+        lo = float(scen.get("f_min") or DEFAULT_F_MIN_HZ)
+        hi = min(float(scen.get("f_max") or DEFAULT_F_MAX_HZ), fs / 2)
+        band = (lo, hi)
+        result.psd_band_hz = band
     out: list[dict[str, Any]] = []
     for i in range(min(acc.shape[1], layout.n_cars if layout else acc.shape[1])):
         a = acc[:, i]
@@ -271,27 +271,17 @@ def _body_acceleration(result: RunAnalysis, config: dict[str, Any], scen: dict[s
             "rms_m_s2": float(np.std(a)), "rms_g": float(np.std(a) / G0),
             "f_hz": psd.f_hz, "psd_g2_hz": psd_g.psd, "lower_g2_hz": psd_g.lower,
             "upper_g2_hz": psd_g.upper}
-        if pm is not None and band is not None and len(pm) == len(psd.f_hz):
+        if pm is not None and band is not None and pm.shape[0] == len(psd.f_hz) and i < pm.shape[1]:
             lo, hi = band
-            cp.model_g2 = pm
-            entry["model_psd_g2_hz"] = pm
+            cp.model_g2 = pm[:, i]
+            entry["model_psd_g2_hz"] = pm[:, i]
             meas = _band_rms(psd.f_hz, psd_g.psd, lo, hi)
-            pred = _band_rms(psd.f_hz, pm, lo, hi)
+            pred = _band_rms(psd.f_hz, pm[:, i], lo, hi)
             entry["band_rms"] = {"band_hz": [lo, hi], "measured_g": meas, "model_g": pred,
                                  "ratio": meas / pred if pred > 0 else None}
             inside = (psd.f_hz >= lo) & (psd.f_hz <= hi)
-            cover = (pm[inside] >= psd_g.lower[inside]) & (pm[inside] <= psd_g.upper[inside])
+            cover = (pm[inside, i] >= psd_g.lower[inside]) & (pm[inside, i] <= psd_g.upper[inside])
             entry["model_inside_band_fraction"] = float(np.mean(cover)) if cover.size else None
-            delays = [layout.delay(j) for j in layout.magnets_of(i)] if layout else [0.0]
-            if max(delays) - min(delays) > 0:
-                sp = pm * delay_gain(psd.f_hz, delays)
-                cp.superposed_g2 = sp
-                entry["model_superposed_psd_g2_hz"] = sp
-                pred_s = _band_rms(psd.f_hz, sp, lo, hi)
-                entry["band_rms"]["model_superposed_g"] = pred_s
-                entry["band_rms"]["ratio_superposed"] = meas / pred_s if pred_s > 0 else None
-                cover = (sp[inside] >= psd_g.lower[inside]) & (sp[inside] <= psd_g.upper[inside])
-                entry["model_superposed_inside_band_fraction"] = float(np.mean(cover)) if cover.size else None
         entry["ride_comfort"] = _ride_comfort(psd, limit, notes)
         result.psd_per_car.append(cp)
         out.append(entry)
@@ -318,16 +308,14 @@ def _frequency_responses(result: RunAnalysis, config: dict[str, Any], state: Top
             jobs.append(("y_s", i, layout.car_label(i), x, ys[:, i], what))
     fr: dict[str, Any] = {}
     channels: list[dict[str, Any]] = []
+    cache: dict[str, Any] = {}
     for name, index, label, x, y, what in jobs:
         if np.std(x) == 0 or not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
             continue
         est = h1_estimate(x, y, fs)
         g = None
-        if model.has_model(config):
-            try:
-                g = model.frequency_responses(config, est.f_hz)[name]
-            except Exception as exc:  # noqa: BLE001
-                notes.append(f"no model G for {name}: {exc}")
+        if result.model is not None:
+            g = _model_h1(result, name, index, est.f_hz, cache)
         e: dict[str, Any] = {"channel": name, "index": index, "label": label, "input": what,
                              "f_hz": est.f_hz, "h1_abs": np.abs(est.h), "h1_phase_deg":
                              np.degrees(np.angle(est.h)), "coherence": est.coherence,
@@ -356,6 +344,27 @@ def _frequency_responses(result: RunAnalysis, config: dict[str, Any], state: Top
     if fr:
         result.numbers["frequency_response"] = fr
         result.numbers["frequency_response_channels"] = channels
+
+
+def _delays(layout) -> np.ndarray:
+    """[s] after the front magnet at which each magnet meets the input."""
+    return np.array([layout.delay(j) for j in range(layout.n_magnets)])
+
+
+def _model_h1(result: RunAnalysis, name: str, index: int, f_hz: np.ndarray, cache: dict[str, Any]) -> np.ndarray:
+    """The model's H1 of a channel under inputs that are one profile met at each magnet's
+    delay: y_p of magnet j over its own y_i, y_s of car i over the mean y_i of its magnets."""
+    layout = result.layout
+    d = _delays(layout)
+    key = f_hz.tobytes()
+    if cache.get("key") != key:
+        cache["key"], cache["resp"] = key, result.model.frequency_response(f_hz, d)
+    resp = cache["resp"]
+    s = 2j * math.pi * np.asarray(f_hz, dtype=float)
+    if name == "y_p":
+        return resp["y_p"][:, index] / np.exp(-s * d[index])
+    mags = list(layout.magnets_of(index))
+    return resp["y_s"][:, index] / np.mean(np.exp(-s[:, None] * d[None, mags]), axis=1)
 
 
 def _load_limit(limit_curve, result: RunAnalysis):

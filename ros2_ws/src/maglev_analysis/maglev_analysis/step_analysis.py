@@ -1,27 +1,40 @@
 """Step response of a recorded run per channel (every magnet's y_p and air gap, every
-car's y_s) against the model.
+car's y_s) against the model of the run (:mod:`.model`).
 
 The scenario's y_i steps by ``amplitude`` [m] at ``start_time`` [s] under the front
 magnet; magnet j meets it ``offset_j / speed`` later (``magnet_offsets`` and
 ``scenario.roughness.speed`` of the run config), car i when its front magnet does. Every
-channel is measured from the time its own input arrives and normalised by the amplitude,
-so it compares with the 2-DOF model's unit-step response (:mod:`.model`). Metrics follow
-``maglev_sim.step_metrics`` (overshoot [%], peak time [s], 5 % settling time [s], steady
-state [m/m]); the recording's steady state is the mean of its last 5 % (the run must be
-long enough to settle), the model's is its DC gain; the value before the step is the
-mean before ``start_time``. The air-gap deviation y_p - y_i jumps to -1 at the step (y_p
-cannot jump), so its step is measured from -1.
+channel is measured from the time its own input arrives and normalised by the amplitude.
+Metrics follow ``maglev_sim.step_metrics`` (overshoot [%], peak time [s], 5 % settling
+time [s], steady state [m/m]); the value before the step is the mean before
+``start_time``. The air-gap deviation y_p - y_i jumps to -1 at the step (y_p cannot
+jump), so its step is measured from -1.
+
+The model is the run's own M x N loop driven by the same delayed steps, so it predicts
+every channel (``LoopModel.left_out`` says when it is only a reference). The recording
+ends where the run ended, so the comparison uses the recorded window only:
+
+- ``measured``: the recording's metrics, its steady state the mean of its last 5 %;
+- ``predicted``: the model's metrics over the same window, with the same definitions (the
+  deviation is ``measured - predicted``);
+- ``predicted_complete``: the model's metrics of the whole response (steady state = its
+  final value), what the channel would show if the run were long enough;
+- ``not_available``: the metrics the window cannot give, with the reason: overshoot,
+  settling time and steady state need the final value, i.e. the model settled before the
+  last 5 % of the window; the peak time needs the model's peak inside it. A channel whose
+  input arrives after the recording ends (or too late for three samples) is listed with
+  ``missing`` saying so.
 
 Indexing (``maglev_sim.consist``): magnet j = i * N + n for car i, magnet n of that car.
 ``StepAnalysis.channels`` holds the first magnet's y_p and air gap and the first car's
 y_s under the 2-DOF names (``y_p``, ``y_s``, ``air_gap``); ``magnets`` and ``cars`` hold
 every channel.
 
-For a car with distributed magnets the body sees the N inputs one after the other; in the
-linear ideal loop (per-magnet values and laws = car values / N, car-level skyhook, no
-intercar coupling) the body follows the 2-DOF G_s driven by the mean of its magnets'
-inputs exactly, so each car's y_s is also compared with that superposition of delayed
-2-DOF responses (``deviation['superposed_*']``).
+The input's arrival is checked on the recording: the scenario's irregularity under magnet
+j (the state's y_i less the flexible beam's deflection) must step within a control period
+of start_time + offset_j / speed. (y_p itself moves earlier on a coupled consist or
+guideway: the car body, the intercar coupling and the beams carry the other magnets'
+steps to it, so its first motion is no test of the offsets.)
 """
 from __future__ import annotations
 
@@ -33,13 +46,18 @@ import numpy as np
 from maglev_sim.step_metrics import StepMetrics, step_metrics
 from maglev_sim.topics import SENSORS, STATE
 from .bag_reader import Bag
+from .errors import BagError
 from . import model
 
 METRIC_NAMES = ("overshoot", "peak_time", "settling_time", "steady_state")
 MAGNET_CHANNELS = ("y_p", "air_gap")
 CAR_CHANNELS = ("y_s",)
-#: |y - y_before| / amplitude above which a magnet's y_p counts as having met the step
+#: |y - y_before| / amplitude above which a magnet's y_p counts as having moved
 ARRIVAL_THRESHOLD = 0.01
+#: fraction of the step the recorded input must have made to count as arrived
+INPUT_ARRIVAL_FRACTION = 0.5
+#: the recording's steady state is the mean of this last fraction of its samples (maglev_sim.step_metrics)
+TAIL_FRACTION = 0.05
 
 
 # ----------------------------------------------------------------------------- consist
@@ -182,24 +200,36 @@ class ChannelStep:
     channel: str                  # y_p, y_s or air_gap
     t: np.ndarray                 # [s] since this channel's input arrived
     y: np.ndarray                 # recorded response / amplitude
-    measured: StepMetrics
-    predicted: StepMetrics | None = None
-    t_model: np.ndarray | None = None
+    measured: StepMetrics | None  # None: no metrics (``missing`` says why)
+    predicted: StepMetrics | None = None           # the model over the recorded window
+    t_model: np.ndarray | None = None              # the model over the recorded window
     y_model: np.ndarray | None = None
     deviation: dict[str, float | None] = field(default_factory=dict)
     index: int = 0                # magnet index (y_p, air_gap) or car index (y_s)
     label: str = ""
     arrival: float = 0.0          # [s] run time at which its input arrives
-    arrival_measured: float | None = None   # [s] first sample past ARRIVAL_THRESHOLD (y_p)
-    y_superposed: np.ndarray | None = None  # y_s: superposed delayed 2-DOF responses at t
+    arrival_measured: float | None = None   # [s] y_p: first sample past ARRIVAL_THRESHOLD
+    input_arrival_measured: float | None = None   # [s] first sample where the recorded input made half the step
+    predicted_complete: StepMetrics | None = None   # the model's whole response (final value = DC gain)
+    not_available: dict[str, str] = field(default_factory=dict)   # metric -> why the window cannot give it
+    missing: str | None = None    # why the channel has no metrics
+    window: float = 0.0           # [s] recorded after the input's arrival
+
+    def available(self, key: str) -> bool:
+        return self.measured is not None and key not in self.not_available
 
     def as_dict(self) -> dict[str, Any]:
-        out = {"measured": self.measured.as_dict(),
+        out = {"measured": self.measured.as_dict() if self.measured else None,
                "predicted": self.predicted.as_dict() if self.predicted else None,
-               "deviation": self.deviation, "index": self.index, "label": self.label,
-               "arrival_s": self.arrival}
+               "predicted_complete": self.predicted_complete.as_dict() if self.predicted_complete else None,
+               "deviation": self.deviation, "not_available": self.not_available, "index": self.index,
+               "label": self.label, "arrival_s": self.arrival, "window_s": self.window}
+        if self.missing is not None:
+            out["missing"] = self.missing
         if self.arrival_measured is not None:
             out["arrival_measured_s"] = self.arrival_measured
+        if self.input_arrival_measured is not None:
+            out["input_arrival_measured_s"] = self.input_arrival_measured
         return out
 
 
@@ -214,6 +244,9 @@ class StepAnalysis:
     magnets: list[dict[str, ChannelStep]] = field(default_factory=list)   # per magnet j
     cars: list[dict[str, ChannelStep]] = field(default_factory=list)      # per car i
     model_exact: bool | None = None
+    model_description: str = ""
+    model_left_out: tuple[str, ...] = ()
+    end_time: float = 0.0               # [s] the recording's last sample
 
     def all_channels(self, name: str) -> list[ChannelStep]:
         """Every channel of one kind (y_p / air_gap per magnet, y_s per car), in index order."""
@@ -222,9 +255,11 @@ class StepAnalysis:
 
     def as_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"amplitude_m": self.amplitude, "start_time_s": self.start_time,
-                               "source": self.source,
+                               "source": self.source, "end_time_s": self.end_time,
                                "channels": {k: v.as_dict() for k, v in self.channels.items()},
-                               "notes": self.notes, "model_exact": self.model_exact}
+                               "notes": self.notes, "model_exact": self.model_exact,
+                               "model": {"description": self.model_description,
+                                         "left_out": list(self.model_left_out)} if self.model_description else None}
         lay = self.layout
         if lay is not None:
             out["consist"] = lay.as_dict()
@@ -241,19 +276,22 @@ class StepAnalysis:
         return out
 
     def spread(self) -> dict[str, Any]:
-        """Per channel kind: min / max of each metric over the channels, and the largest
-        deviation from the model."""
+        """Per channel kind: how many channels (and how many without metrics), min / max of
+        each recorded metric over the channels that have it, and the largest deviation from
+        the model."""
         out: dict[str, Any] = {}
         for name in (*MAGNET_CHANNELS, *CAR_CHANNELS):
             chans = self.all_channels(name)
             if not chans:
                 continue
-            e: dict[str, Any] = {"count": len(chans)}
+            have = [c for c in chans if c.measured is not None]
+            e: dict[str, Any] = {"count": len(chans), "without_metrics": len(chans) - len(have)}
             for key in METRIC_NAMES:
-                vals = [getattr(c.measured, key) for c in chans]
+                vals = [getattr(c.measured, key) for c in have]
                 vals = [v for v in vals if v is not None and np.isfinite(v)]
                 e[key] = {"min": min(vals), "max": max(vals)} if vals else None
-            devs = [c.deviation.get("response_max_abs") for c in chans]
+                e[f"{key}_not_available"] = sum(1 for c in have if key in c.not_available)
+            devs = [c.deviation.get("response_max_abs") for c in have]
             devs = [d for d in devs if d is not None]
             e["response_max_abs_worst"] = max(devs) if devs else None
             out[name] = e
@@ -279,7 +317,8 @@ def _columns(a: np.ndarray) -> np.ndarray:
 
 
 def step_channels(bag: Bag, nominal_air_gap: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Time [s] and y_p, air-gap deviation, y_i [m] per magnet (columns) and y_s per car."""
+    """Time [s] and y_p, air-gap deviation, y_i [m] per magnet (columns), y_s per car, and
+    the scenario's irregularity per magnet (``input``: y_i less the flexible beam's deflection)."""
     state = bag.topic(STATE)
     sensors = bag.topic(SENSORS)
     if state is not None and len(state):
@@ -291,19 +330,67 @@ def step_channels(bag: Bag, nominal_air_gap: float) -> tuple[np.ndarray, dict[st
             ch["air_gap"] = _columns(sensors["air_gap"]) - nominal_air_gap
         else:
             ch["air_gap"] = ch["y_p"] - ch["y_i"]
+        beam = state.fields.get("beam_deflection")
+        beam = _columns(beam) if beam is not None and beam.size else None
+        ch["input"] = ch["y_i"] - beam if beam is not None and beam.shape == ch["y_i"].shape \
+            and np.all(np.isfinite(beam)) else ch["y_i"]
         return t, ch
     if sensors is not None and len(sensors):
-        return sensors.stamp, {"air_gap": _columns(sensors["air_gap"]) - nominal_air_gap,
-                               "y_i": _columns(sensors["guideway_deflection"])}
+        yi = _columns(sensors["guideway_deflection"])
+        return sensors.stamp, {"air_gap": _columns(sensors["air_gap"]) - nominal_air_gap, "y_i": yi, "input": yi}
     return np.zeros(0), {}
 
 
-def _superposed(t: np.ndarray, tm: np.ndarray, ym: np.ndarray, delays: list[float]) -> np.ndarray:
-    """Mean over ``delays`` of the unit response ``ym(tm)`` started ``delay`` later, at t."""
-    out = np.zeros_like(t, dtype=float)
-    for d in delays:
-        out += np.where(t >= d, np.interp(t - d, tm, ym), 0.0)
-    return out / max(1, len(delays))
+@dataclass
+class _Prediction:
+    """The model's response to the run's delayed unit steps on a fine grid."""
+
+    t: np.ndarray                       # [s] since the front magnet's input arrived
+    y: dict[str, np.ndarray]            # y_p, y_s (time x channel)
+    steady: dict[str, np.ndarray]       # final values per channel
+
+
+def _predict(lm: model.LoopModel, delays: np.ndarray, window: float) -> _Prediction:
+    """The response over the recorded window, and on to every channel's settling (the
+    complete metrics)."""
+    horizon = max(window, float(delays.max(initial=0.0)) + lm.settle_horizon())
+    dt = max(lm.grid_step(window), horizon / 200_000.0)
+    t, y = lm.step_response(delays, horizon, dt=dt)
+    return _Prediction(t, {"y_p": y["y_p"], "y_s": y["y_s"]}, lm.steady_state())
+
+
+def _no_metrics_reason(tt: np.ndarray, ya: np.ndarray, arrival: float, t_end: float) -> str | None:
+    """Why a channel's recording after its input's arrival gives no step metrics (None: it does)."""
+    if tt.size < 3:
+        return (f"its input arrives at {arrival:.4g} s, " + ("after the recording ends" if arrival > t_end else
+                f"{max(t_end - arrival, 0.0) * 1e3:.3g} ms before the recording ends (fewer than 3 samples)")
+                + f" at {t_end:.4g} s")
+    if not np.all(np.isfinite(ya)):
+        return "the recording has NaN/Inf after the input's arrival"
+    return None
+
+
+def _availability(pc: StepMetrics | None, measured: StepMetrics, window: float) -> dict[str, str]:
+    """The metrics the recorded window cannot give, and why (see the module doc)."""
+    out: dict[str, str] = {}
+    if pc is not None:
+        ts = pc.settling_time
+        if not np.isfinite(ts) or ts > (1.0 - TAIL_FRACTION) * window:
+            why = (f"not settled within the recording: the model settles "
+                   + (f"{ts:.3g} s" if np.isfinite(ts) else "later") + f" after the step, the recording ends "
+                   f"{window:.3g} s after it")
+            for key in ("overshoot", "settling_time", "steady_state"):
+                out[key] = why
+        if pc.peak_time is not None and pc.peak_time > window:
+            out["peak_time"] = (f"the model peaks {pc.peak_time:.3g} s after the step, after the recording ends "
+                                f"({window:.3g} s after it)")
+        return out
+    if not np.isfinite(measured.settling_time):
+        for key in ("overshoot", "settling_time", "steady_state"):
+            out[key] = "not settled within the recording"
+    if measured.peak_time is not None and measured.peak_time >= window * (1.0 - 1e-9):
+        out["peak_time"] = "the largest value is the recording's last sample"
+    return out
 
 
 def analyze_step(bag: Bag, config: Mapping[str, Any] | None) -> StepAnalysis | None:
@@ -325,7 +412,7 @@ def analyze_step(bag: Bag, config: Mapping[str, Any] | None) -> StepAnalysis | N
     else:
         return None
     if amp == 0.0:
-        notes.append("step amplitude is 0: nothing to normalise by")
+        notes.append("the step's amplitude is 0: there is no step to measure the response of")
         return StepAnalysis(amp, t0, source, {}, notes)
     layout = consist_layout(config, bag)
     notes.extend(layout.notes)
@@ -334,99 +421,102 @@ def analyze_step(bag: Bag, config: Mapping[str, Any] | None) -> StepAnalysis | N
         if name in widths and ch[name].shape[1] != widths[name]:
             notes.append(f"{name}: {ch[name].shape[1]} recorded column(s), the consist has {widths[name]}; "
                          f"only the first {min(widths[name], ch[name].shape[1])} analysed")
+    t_end = float(t[-1])
     before = t < t0 - 1e-9
-    window = float(t[-1] - t0) if t[-1] > t0 else 0.0
-    prediction = None
-    exact = None
+    delays = np.array([layout.delay(j) for j in range(layout.n_magnets)])
+    prediction: _Prediction | None = None
+    lm = None
     if model.has_model(config):
         try:
-            prediction = model.unit_step_prediction(config, max(window, 1e-3))
-        except Exception as exc:  # noqa: BLE001 - the prediction is optional; say why it is missing
+            lm = model.loop_model(config, layout.n_cars, layout.magnets_per_car)
+            prediction = _predict(lm, delays, max(t_end - t0, 1e-3))
+        except BagError as exc:
             notes.append(f"no model prediction: {exc}")
-        exact, why = model.exactness(config, layout.offsets, layout.magnets_per_car, layout.n_cars)
-        if why:
-            notes.append(why)
-    if config.get("design") == "active_primary_semiactive_secondary" and config.get("semi_active", True):
-        notes.append("the model's secondary is the ideal (linear) skyhook; the run's semi-active "
-                     "damper clips it, so y_s may deviate")
-    predicted: dict[str, StepMetrics] = {}
-    if prediction is not None:
-        tm, ym, ss = prediction
-        for name in (*MAGNET_CHANNELS, *CAR_CHANNELS):
-            predicted[name] = model.predicted_step_metrics(tm, ym[name], ss[name], name)
-    short: dict[str, list[str]] = {}
-    late: list[str] = []
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            notes.append(f"no model prediction: the run's closed loop could not be simulated ({exc})")
     period = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
 
-    def one(name: str, col: np.ndarray, index: int, label: str, arrival: float) -> ChannelStep | None:
+    def one(name: str, col: np.ndarray, index: int, label: str, arrival: float, lag: float) -> ChannelStep:
         y = col / amp
         pre = float(np.mean(y[before])) if before.any() else 0.0
         after = t >= arrival - 1e-9
         tt = t[after] - arrival
         ya = y[after]
-        try:
-            measured = step_metrics(tt, ya, initial=pre + model.step_initial(name))
-        except ValueError as exc:
-            notes.append(f"{name} {label}: no step metrics ({exc})")
-            return None
-        cs = ChannelStep(name, tt, ya, measured, index=index, label=label, arrival=arrival)
+        window = max(t_end - arrival, 0.0)
+        why = _no_metrics_reason(tt, ya, arrival, t_end)
+        measured = None
+        if why is None:
+            try:
+                measured = step_metrics(tt, ya, initial=pre + model.step_initial(name))
+            except ValueError:
+                why = "the response does not move from its value before the step"
+        cs = ChannelStep(name, tt, ya, measured, index=index, label=label, arrival=arrival, missing=why,
+                         window=window)
         if name == "y_p":
             moved = np.nonzero(np.abs(y - pre) > ARRIVAL_THRESHOLD)[0]
             if moved.size:
                 cs.arrival_measured = float(t[moved[0]])
-                if period > 0 and not (-1e-9 < cs.arrival_measured - arrival <= 3 * period + 1e-9):
-                    late.append(f"{label} at {cs.arrival_measured:.6g} s (expected {arrival:.6g} s)")
         if prediction is not None:
-            tm, ym, _ = prediction
-            cs.t_model, cs.y_model = tm, ym[name]
-            cs.predicted = predicted[name]
-            cs.deviation = _deviation(measured, cs.predicted)
-            y_at = np.interp(tt, tm, ym[name]) + pre
-            cs.deviation["response_rms"] = float(np.sqrt(np.mean((ya - y_at) ** 2)))
-            cs.deviation["response_max_abs"] = float(np.max(np.abs(ya - y_at)))
-            w = float(tt[-1]) if tt.size else 0.0
-            if not np.isfinite(cs.predicted.settling_time) or cs.predicted.settling_time > 0.9 * w:
-                short.setdefault(name, []).append(label)
+            key = "y_s" if name == "y_s" else "y_p"
+            col_m = prediction.y[key][:, index]
+            sel = prediction.t >= lag - 1e-12
+            tm = prediction.t[sel] - lag
+            ym = col_m[sel] - (1.0 if name == "air_gap" else 0.0)
+            steady = float(prediction.steady[key][index]) - (1.0 if name == "air_gap" else 0.0)
+            try:
+                cs.predicted_complete = step_metrics(tm, ym, steady_state=steady, initial=model.step_initial(name))
+            except ValueError:
+                cs.predicted_complete = None
+            inside = tm <= window + 1e-9
+            cs.t_model, cs.y_model = tm[inside], ym[inside]
+            if measured is not None and inside.sum() >= 3:
+                try:
+                    cs.predicted = step_metrics(tm[inside], ym[inside], initial=model.step_initial(name),
+                                                tail_fraction=TAIL_FRACTION)
+                except ValueError:
+                    cs.predicted = None
+                if cs.predicted is not None:
+                    cs.deviation = _deviation(measured, cs.predicted)
+                y_at = np.interp(tt, tm, ym) + pre
+                cs.deviation["response_rms"] = float(np.sqrt(np.mean((ya - y_at) ** 2)))
+                cs.deviation["response_max_abs"] = float(np.max(np.abs(ya - y_at)))
+        if measured is not None:
+            cs.not_available = _availability(cs.predicted_complete, measured, window)
         return cs
 
     magnets: list[dict[str, ChannelStep]] = []
+    late: list[str] = []
     for j in range(layout.n_magnets):
         group: dict[str, ChannelStep] = {}
+        arrival = t0 + layout.delay(j)
         for name in MAGNET_CHANNELS:
             if name in ch and j < ch[name].shape[1]:
-                cs = one(name, ch[name][:, j], j, layout.magnet_label(j), t0 + layout.delay(j))
-                if cs is not None:
-                    group[name] = cs
+                group[name] = one(name, ch[name][:, j], j, layout.magnet_label(j), arrival, delays[j])
+        if "input" in ch and j < ch["input"].shape[1] and group:
+            u = ch["input"][:, j] / amp
+            u0 = float(np.mean(u[before])) if before.any() else 0.0
+            made = np.nonzero(np.abs(u - u0) > INPUT_ARRIVAL_FRACTION)[0]
+            if made.size:
+                at = float(t[made[0]])
+                for cs in group.values():
+                    cs.input_arrival_measured = at
+                if period > 0 and abs(at - arrival) > period + 1e-9:
+                    late.append(f"{layout.magnet_label(j)} at {at:.6g} s (expected {arrival:.6g} s)")
+            elif arrival <= t_end - period:
+                late.append(f"{layout.magnet_label(j)} never (expected at {arrival:.6g} s)")
         magnets.append(group)
     cars: list[dict[str, ChannelStep]] = []
     for i in range(layout.n_cars):
         group = {}
         if "y_s" in ch and i < ch["y_s"].shape[1]:
-            cs = one("y_s", ch["y_s"][:, i], i, layout.car_label(i), t0 + layout.car_delay(i))
-            if cs is not None:
-                group["y_s"] = cs
-                delays = [layout.delay(j) - layout.car_delay(i) for j in layout.magnets_of(i)]
-                if prediction is not None and max(delays) > 0:
-                    tm, ym, _ = prediction
-                    pre = float(np.mean(ch["y_s"][before, i] / amp)) if before.any() else 0.0
-                    cs.y_superposed = _superposed(cs.t, tm, ym["y_s"], delays) + pre
-                    err = cs.y - cs.y_superposed
-                    cs.deviation["superposed_response_rms"] = float(np.sqrt(np.mean(err ** 2)))
-                    cs.deviation["superposed_response_max_abs"] = float(np.max(np.abs(err)))
+            group["y_s"] = one("y_s", ch["y_s"][:, i], i, layout.car_label(i), t0 + layout.car_delay(i),
+                               layout.car_delay(i))
         cars.append(group)
     if late:
-        notes.append(f"y_p of {len(late)} magnet(s) met the step more than 3 control periods away from "
-                     f"start_time + offset/speed (magnet_offsets or speed of the run config wrong?): "
+        notes.append(f"the recorded input of {len(late)} magnet(s) did not step within one control period of "
+                     f"start_time + offset / speed (are magnet_offsets or the speed of the run config wrong?): "
                      + "; ".join(late[:4]) + (" ..." if len(late) > 4 else ""))
-    for name, labels in short.items():
-        which = labels[0] if len(labels) == 1 and layout.single else \
-            f"{len(labels)} channel(s) ({labels[0]}{' ... ' + labels[-1] if len(labels) > 1 else ''})"
-        notes.append(f"{name}: the recording after the step is shorter than the model's settling for {which}; "
-                     f"its steady state is not reached")
-    if layout.n_magnets > 1 and any(c.get("y_s") is not None and c["y_s"].y_superposed is not None for c in cars):
-        notes.append("car y_s is also compared with the 2-DOF response to the mean of its magnets' delayed "
-                     "inputs (the superposition, exact for the linear ideal loop without intercar coupling): "
-                     "deviation 'superposed_response_max_abs'")
+    notes.extend(_channel_notes(magnets, cars, layout, t_end))
     channels: dict[str, ChannelStep] = {}
     for name in MAGNET_CHANNELS:
         if magnets and name in magnets[0]:
@@ -434,7 +524,50 @@ def analyze_step(bag: Bag, config: Mapping[str, Any] | None) -> StepAnalysis | N
     if cars and "y_s" in cars[0]:
         channels["y_s"] = cars[0]["y_s"]
     channels = {k: channels[k] for k in model.STEP_CHANNELS if k in channels}
-    return StepAnalysis(amp, t0, source, channels, notes, layout, magnets, cars, exact)
+    out = StepAnalysis(amp, t0, source, channels, notes, layout, magnets, cars, None, end_time=t_end)
+    if lm is not None:
+        out.model_exact, out.model_description, out.model_left_out = lm.exact, lm.description, lm.left_out
+    return out
+
+
+def _span(labels: list[str]) -> str:
+    return labels[0] if len(labels) == 1 else f"{labels[0]} … {labels[-1]}"
+
+
+def _channel_notes(magnets: list[dict[str, ChannelStep]], cars: list[dict[str, ChannelStep]],
+                   layout: ConsistLayout, t_end: float) -> list[str]:
+    """Plain statements of the channels without metrics and of the metrics the window cannot give."""
+    notes: list[str] = []
+    groups = [("y_p and air gap", [g.get("y_p") or g.get("air_gap") for g in magnets if g], "magnet"),
+              ("y_s", [g["y_s"] for g in cars if "y_s" in g], "car")]
+    for what, chans, unit in groups:
+        gone = [c for c in chans if c is not None and c.measured is None]
+        late = [c for c in gone if c.t.size < 3]
+        if late:
+            a, b = late[0].arrival, late[-1].arrival
+            notes.append(f"{what} of {len(late)} {unit}(s) ({_span([c.label for c in late])}): no step metrics: "
+                         f"{'its input arrives' if len(late) == 1 else 'their inputs arrive'} at "
+                         + (f"{a:.4g} s" if a == b else f"{a:.4g}–{b:.4g} s")
+                         + (", after" if a > t_end else ", less than 3 samples before")
+                         + f" the recording ends at {t_end:.4g} s")
+        for c in gone:
+            if c.t.size >= 3:
+                notes.append(f"{what} of {c.label}: no step metrics: {c.missing}")
+    for name in (*MAGNET_CHANNELS, *CAR_CHANNELS):
+        chans = [c for c in (g.get(name) for g in (cars if name in CAR_CHANNELS else magnets)) if c is not None]
+        short = [c for c in chans if c.measured is not None and "steady_state" in c.not_available]
+        if short:
+            which = "" if layout.single else \
+                f" ({len(short)} of {len(chans)} channel(s), {_span([c.label for c in short])}; the first)"
+            notes.append(f"{name}{which}: overshoot, settling time and steady state not available: "
+                         f"{short[0].not_available['steady_state']}; recorded and model are compared over the "
+                         f"recorded window")
+        late_peak = [c for c in chans if c.measured is not None and "peak_time" in c.not_available]
+        if late_peak:
+            which = "" if layout.single else \
+                f" ({len(late_peak)} of {len(chans)} channel(s), {_span([c.label for c in late_peak])}; the first)"
+            notes.append(f"{name}{which}: peak time not available: {late_peak[0].not_available['peak_time']}")
+    return notes
 
 
 def _deviation(m: StepMetrics, p: StepMetrics) -> dict[str, float | None]:

@@ -1,0 +1,219 @@
+"""The report as a vehicle-dynamics engineer reads it (issue 19, items 2, 6 and 17).
+
+Runs of the numeric path (maglev_numeric.simulate_run: the graph's loop without DDS,
+recorded in the graph's bag layout), analysed as analyze_bag.py does, against numbers
+that do not come from the analysis: the recording itself (its own samples), closed forms,
+or the run's summary.json.
+
+The model beside a recording (item 2) is the continuous-time LTI loop of what the run
+simulated; the recording is the same linear loop closed once per control period T
+(exact ZOH of the plant, the lag-lead discretised with Tustin, the skyhook on the
+integrated mean accelerometer). Their difference is the sampling: the loop's force is
+held over a period, about T/2 of extra delay, and the recorded response is sampled every
+T. So the tolerances are: peak time within one control period (1 ms), steady state
+within 1e-3 of the unit step (the DC gains of the sampled and the continuous loop are
+equal, what is left is the last 5 % of the window not being perfectly flat), overshoot
+within 0.1 percentage points (measured: 0.03 at most). The old model (the car-level
+values of the vehicle set) missed table1's steady state by 0.35 and its peak by 0.8 s.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from maglev_analysis import analyze_run, read_bag, summary_lines, write_report
+from maglev_bringup.graph_config import RunConfig
+from maglev_numeric.simulate import simulate_run
+from maglev_sim.step_metrics import step_metrics
+
+PERIOD = 1.0e-3
+AMPLITUDE = 1.0e-3
+
+
+def _run(tmp_path_factory, name: str, **settings) -> Path:
+    run = tmp_path_factory.mktemp("review") / name
+    simulate_run(RunConfig(**settings), run)
+    return run
+
+
+@pytest.fixture(scope="module")
+def table1_1x1(tmp_path_factory) -> Path:
+    return _run(tmp_path_factory, "table1_1x1", vehicle="table1", scenario="step", duration=2.0)
+
+
+@pytest.fixture(scope="module")
+def table2_1x1(tmp_path_factory) -> Path:
+    return _run(tmp_path_factory, "table2_1x1", scenario="step", duration=6.0)
+
+
+@pytest.fixture(scope="module")
+def consist_2x4(tmp_path_factory) -> Path:
+    return _run(tmp_path_factory, "2x4", scenario="step", duration=3.0, cars=2, magnets_per_car=4)
+
+
+def _recorded_metrics(run: Path, channel: str, column: int, arrival: float) -> tuple:
+    """Step metrics straight from the recording's samples (the ground truth of the bag)."""
+    bag = read_bag(run / "bag")
+    state = bag.topic("/maglev/state")
+    field = "primary_displacement" if channel == "y_p" else "secondary_displacement"
+    y = state[field][:, column] / bag.run_config["scenario"]["amplitude"]
+    keep = state.stamp >= arrival - 1e-9
+    return step_metrics(state.stamp[keep] - arrival, y[keep])
+
+
+# --------------------------------------------------------------------------- item 2
+@pytest.mark.parametrize("fixture", ["table1_1x1", "table2_1x1", "consist_2x4"])
+def test_the_model_is_the_model_of_what_was_simulated(fixture: str, request) -> None:
+    """Steady state and peak time of every channel: the model beside the recording agrees
+    with the recording (to the sampling tolerances of the module doc), for table1's 1 x 1
+    car (8128 kg, 1.16e8 N/m per magnet), table2's and a 2 x 4 consist of distributed magnets."""
+    run = request.getfixturevalue(fixture)
+    cfg = read_bag(run / "bag").run_config
+    s = analyze_run(run / "bag").numbers["step_response"]
+    assert s["model_exact"] is True
+    t0 = cfg["scenario"]["start_time"]
+    checked = 0
+    for group, name in [(m, "y_p") for m in s["magnets"]] + [(c, "y_s") for c in s["cars"]]:
+        e = group["channels"][name]
+        rec = _recorded_metrics(run, name, group["index"], e["arrival_s"])
+        where = (fixture, group["label"], name)
+        # the model over the recorded window, with the recording's own definitions
+        assert e["predicted"]["steady_state"] == pytest.approx(rec.steady_state, abs=1e-3), where
+        assert e["predicted"]["peak_time"] == pytest.approx(rec.peak_time, abs=PERIOD), where
+        assert e["predicted"]["overshoot"] == pytest.approx(rec.overshoot, abs=0.1), where
+        # the model's whole response peaks where the recording does (the peak is inside the window)
+        assert e["predicted_complete"]["peak_time"] == pytest.approx(rec.peak_time, abs=PERIOD), where
+        if name == "y_p":
+            assert e["arrival_s"] == pytest.approx(t0 + group["offset_m"] / cfg["scenario"]["roughness"]["speed"])
+        checked += 1
+    assert checked == len(s["magnets"]) + len(s["cars"])
+
+
+def test_table1_model_is_the_cars_not_an_8_magnet_cars(table1_1x1: Path) -> None:
+    """The 1 x 1 Table 1 car: the plant's car totals (8 x 1016 kg, 8 x 1.45e7 N/m); the
+    steady state of y_p is the static stiffness ratio k_p / (k_p + K a / b) of the
+    lag-lead (closed form)."""
+    cfg = read_bag(table1_1x1 / "bag").run_config
+    assert cfg["vehicle"]["primary_mass"] == pytest.approx(8 * 1016.0)
+    kp, law = cfg["vehicle"]["primary_stiffness"], cfg["primary_control"]
+    closed_form = kp / (kp + law["gain"] * law["zero"] / law["pole"])
+    assert closed_form == pytest.approx(0.9116, abs=1e-4)
+    result = analyze_run(table1_1x1 / "bag")
+    y_p = result.numbers["step_response"]["channels"]["y_p"]
+    assert y_p["predicted_complete"]["steady_state"] == pytest.approx(closed_form, rel=1e-9)
+    assert y_p["measured"]["steady_state"] == pytest.approx(closed_form, abs=1e-3)
+    assert "m_p 8128 kg" in result.numbers["model"]["description"]
+
+
+# ------------------------------------------------------------- item 17: a short window
+@pytest.fixture(scope="module")
+def step_1s(tmp_path_factory) -> Path:
+    return _run(tmp_path_factory, "step_1s", scenario="step", duration=1.0)
+
+
+def test_a_short_recording_is_compared_over_its_own_window(step_1s: Path, table2_1x1: Path) -> None:
+    """1 s of a step run: y_s has not settled 0.9 s after the step (the model settles at
+    0.96 s). Its overshoot, settling time and steady state are marked not available with
+    the reason; the model's metrics over the same window agree with the recording's
+    (the old report put 12.3 % beside the window's 4.4 %: a -7.9 % "deviation"); the
+    model's complete response is the 6 s run's recorded one."""
+    result = analyze_run(step_1s / "bag")
+    y_s = result.step.channels["y_s"]
+    assert set(y_s.not_available) == {"overshoot", "settling_time", "steady_state"}
+    assert "not settled within the recording" in y_s.not_available["overshoot"]
+    assert y_s.predicted_complete.settling_time > 0.95 * y_s.window
+    rec = _recorded_metrics(step_1s, "y_s", 0, 0.1)
+    assert abs(y_s.deviation["overshoot"]) < 0.1
+    assert y_s.predicted.overshoot == pytest.approx(rec.overshoot, abs=0.1)
+    assert abs(rec.overshoot - y_s.predicted_complete.overshoot) > 5.0      # the window is not the step
+    long = _recorded_metrics(table2_1x1, "y_s", 0, 0.1)                   # the same loop, recorded 6 s
+    assert y_s.predicted_complete.overshoot == pytest.approx(long.overshoot, abs=0.1)
+    assert y_s.predicted_complete.settling_time == pytest.approx(long.settling_time, abs=2 * PERIOD)
+    # y_p settles within 0.11 s: everything available
+    assert result.step.channels["y_p"].not_available == {}
+    md = write_report(result, step_1s / "analysis").read_text(encoding="utf-8")
+    rows = {line.split(" | ")[1]: line for line in md.splitlines() if line.startswith("| y_s | ")}
+    assert "n/a [1]" in rows["overshoot"] and "n/a [1]" in rows["steady state"]
+    assert "[1] not available: not settled within the recording: the model settles 0.96" in md
+    assert "12.3 %" in rows["overshoot"]                                    # the complete response beside
+    line = next(x for x in summary_lines(result) if x.startswith("  step y_s"))
+    assert "overshoot n/a" in line
+
+
+# --------------------------------------------------------- item 17: every magnet listed
+@pytest.fixture(scope="module")
+def train_4x8_1s(tmp_path_factory) -> Path:
+    return _run(tmp_path_factory, "train_4x8", scenario="step", duration=1.0, cars=4, magnets_per_car=8,
+                vehicle="table1")
+
+
+def test_every_magnet_of_a_4x8_train_is_counted_and_listed(train_4x8_1s: Path) -> None:
+    """1 s of a 4 x 8 train at 100 m/s: the inputs of the last three magnets (offsets 90.6,
+    93.75, 96.9 m) arrive after 1 s. They are counted and listed, with the reason in plain
+    words, not dropped (the old report said "all 29 magnets" and printed step_metrics'
+    internal error)."""
+    cfg = read_bag(train_4x8_1s / "bag").run_config
+    offsets = np.asarray(cfg["magnet_offsets"])
+    late = [j for j in range(32) if 0.1 + offsets[j] / 100.0 > 1.0 - PERIOD]
+    assert late == [29, 30, 31]
+    result = analyze_run(train_4x8_1s / "bag")
+    s = result.numbers["step_response"]
+    assert len(s["magnets"]) == 32
+    for name in ("y_p", "air_gap"):
+        assert s["summary"][name]["count"] == 32 and s["summary"][name]["without_metrics"] == 3
+    for j in late:
+        e = s["magnets"][j]["channels"]["y_p"]
+        assert e["measured"] is None and "after the recording ends" in e["missing"]
+    md = write_report(result, train_4x8_1s / "analysis").read_text(encoding="utf-8")
+    for j in range(32):
+        label = f"car {j // 8 + 1} magnet {j % 8 + 1}"
+        assert md.count(f"| y_p {label} |") == 1 and md.count(f"| air_gap {label} |") == 1, label
+    assert "| y_p car 4 magnet 8 | 1.0688 | no metrics: its input arrives at 1.069 s, after the recording ends" in md
+    text = md + "\n".join(summary_lines(result))
+    assert "step_metrics:" not in text and "must be 1-D" not in text
+    assert "all 29" not in text and "all 32 magnets y_p (3 without metrics" in text
+    notes = "\n".join(result.notes)
+    assert "y_p and air gap of 3 magnet(s) (car 4 magnet 6 … car 4 magnet 8): no step metrics: their inputs " \
+           "arrive at 1.006–1.069 s, after the recording ends at 1 s" in notes
+    # the intercar-coupled train's magnets move before their own input arrives (body and
+    # couplers), which is no reason to doubt the offsets: no such warning
+    assert "magnet_offsets" not in notes
+
+
+# ------------------------------------------------ item 17: the arrival check, coupled
+@pytest.fixture(scope="module")
+def coupled_guideway(tmp_path_factory) -> Path:
+    return _run(tmp_path_factory, "coupled", scenario="step", duration=1.0, cars=2, magnets_per_car=4,
+                guideway="single_span", spans=8)
+
+
+def test_the_arrival_check_on_a_coupled_guideway(coupled_guideway: Path) -> None:
+    """On the coupled flexible guideway y_p moves with the beams long before the step (the
+    old check read its first motion: 'magnet_offsets or speed wrong?' for a correct run).
+    The check reads the recorded input (y_i less the beam's deflection): each magnet's
+    steps within a control period of start_time + offset / speed, and no warning; with a
+    wrong speed in the run config the warning comes."""
+    from maglev_analysis.step_analysis import analyze_step
+
+    bag = read_bag(coupled_guideway / "bag")
+    cfg = bag.run_config
+    assert cfg["guideway"]["coupling"] == "coupled"
+    state = bag.topic("/maglev/state")
+    yp = state["primary_displacement"]
+    speed = cfg["scenario"]["roughness"]["speed"]
+    result = analyze_run(coupled_guideway / "bag")
+    s = result.numbers["step_response"]
+    early = 0
+    for j, m in enumerate(s["magnets"]):
+        expected = 0.1 + cfg["magnet_offsets"][j] / speed
+        got = m["channels"]["y_p"]["input_arrival_measured_s"]
+        assert 0.0 <= got - expected <= PERIOD + 1e-9, (j, got, expected)
+        k = int(np.argmax(np.abs(yp[:, j] - yp[0, j]) > 0.01 * AMPLITUDE))
+        early += state.stamp[k] < expected - 3 * PERIOD       # y_p moved before its input came
+    assert early >= 3
+    assert not any("magnet_offsets" in n for n in result.notes)
+    wrong = dict(cfg, scenario=dict(cfg["scenario"], roughness=dict(cfg["scenario"]["roughness"], speed=0.8 * speed)))
+    notes = analyze_step(bag, wrong).notes
+    assert any("did not step within one control period" in n and "magnet_offsets" in n for n in notes)

@@ -217,3 +217,62 @@ def test_the_arrival_check_on_a_coupled_guideway(coupled_guideway: Path) -> None
     wrong = dict(cfg, scenario=dict(cfg["scenario"], roughness=dict(cfg["scenario"]["roughness"], speed=0.8 * speed)))
     notes = analyze_step(bag, wrong).notes
     assert any("did not step within one control period" in n and "magnet_offsets" in n for n in notes)
+
+
+# ------------------------------------------------------------------ item 6: touchdown
+@pytest.fixture(scope="module")
+def touchdown(tmp_path_factory) -> Path:
+    """The README's crossing example: it touches down at 0.26 s (exit 6)."""
+    return _run(tmp_path_factory, "touchdown", scenario="crossing", guideway="single_span", spans=4,
+                coupling="uncoupled", speed=150.0)
+
+
+def test_a_touchdown_run_is_reported_as_what_happened(touchdown: Path) -> None:
+    """The report agrees with the recorded state and summary.json: the lowest air gap is the
+    ground truth's at the touchdown step (the sensed gap ends a step earlier, 0.16 mm), the
+    header says the loop stopped the run at that step and why, and the spans never reached
+    are not given an amplification of 0 (they pulled the mean to 0.41)."""
+    import json
+
+    from maglev_sim.constants import STANDARD_GRAVITY
+
+    summary = json.loads((touchdown / "summary.json").read_text(encoding="utf-8"))
+    assert summary["exit_code"] == 6
+    lowest = summary["air_gap"]["min"]
+    assert lowest < 0.0
+    bag = read_bag(touchdown / "bag")
+    cfg = bag.run_config
+    state = bag.topic("/maglev/state")
+    truth = cfg["nominal_air_gap"] + state["primary_displacement"] - state["guideway_displacement"]
+    assert float(truth.min()) == pytest.approx(lowest, rel=1e-12)
+    assert float(bag.topic("/maglev/sensors")["air_gap"].min()) > 1e-4      # what the old report showed
+    result = analyze_run(touchdown / "bag")
+    veh = result.numbers["guideway"]["vehicle"]
+    assert veh["min_air_gap_all_m"] == pytest.approx(lowest, rel=1e-12) and veh["touched_down"] is True
+    rs = result.numbers["run_status"]
+    assert rs["stopped_by_loop"] and rs["exit_code"] == 6 and rs["stop_event"] == "touchdown"
+    assert rs["steps"] == summary["steps"] and rs["steps_planned"] == summary["steps_planned"]
+    md = write_report(result, touchdown / "analysis").read_text(encoding="utf-8")
+    header = md.split("## ", 1)[0]
+    assert f"stopped by the loop at step {summary['steps']} of {summary['steps_planned']} " \
+           f"(t = {summary['steps'] * cfg['control_period']:.6g} s)" in header
+    assert "touchdown: magnet 0 (car 1 magnet 1) touched the guideway" in header and "exit code 6" in header
+    assert "(complete)" not in header
+    assert f"the lowest air gap is {1e3 * lowest:.4g} mm" in md and "0.1636" not in md
+    # spans: the front magnet never got past x = 25 m (recorded front position)
+    front = bag.topic("/maglev/guideway")["front_position"]
+    span = cfg["guideway"]["beam"]["span_length"]
+    assert float(front.max()) < span
+    gw = result.numbers["guideway"]
+    assert gw["spans_not_reached"] == [1, 2, 3] and gw["spans_partly_crossed"] == [0]
+    assert [s["amplification"] for s in gw["spans"][1:]] == [None, None, None]
+    # the mean is span 1's: its recorded max |w| over P L^3 / (48 EI), P = (m_p + m_s) g0
+    v, b = cfg["vehicle"], cfg["guideway"]["beam"]
+    static = (v["primary_mass"] + v["secondary_mass"]) * STANDARD_GRAVITY * span ** 3 / (48 * b["bending_stiffness"])
+    w1 = float(np.max(np.abs(bag.topic("/maglev/guideway")["midspan_deflection"][:, 0])))
+    assert gw["amplification"]["mean"] == pytest.approx(w1 / static, rel=1e-3)
+    assert gw["amplification"]["mean"] > 1.5
+    for k in (2, 3, 4):
+        assert f"| {k} | not reached |" in md
+    assert "spans 2–4; left out of the amplification" in md
+    assert any("the loop stopped the run at step" in x for x in summary_lines(result))

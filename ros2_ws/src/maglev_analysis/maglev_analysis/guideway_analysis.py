@@ -215,7 +215,10 @@ class GuidewayAnalysis:
             "spans": self.spans,
             "amplification": None if not ok.any() else {
                 "max": float(amp[ok].max()), "min": float(amp[ok].min()), "mean": float(amp[ok].mean()),
-                "span_of_max": int(np.flatnonzero(ok)[np.argmax(amp[ok])])},
+                "span_of_max": int(np.flatnonzero(ok)[np.argmax(amp[ok])]),
+                "over_spans": [int(i) for i in np.flatnonzero(ok)]},
+            "spans_not_reached": [s["span"] for s in self.spans if not s.get("reached", True)],
+            "spans_partly_crossed": [s["span"] for s in self.spans if s.get("reached") and not s.get("crossed")],
             "max_abs_midspan_m": None if not ok.any() else
             float(max(s["max_abs_m"] for s in self.spans if s["max_abs_m"] is not None)),
             "static_max_abs_midspan_m": float(max(s["static_max_abs_m"] for s in self.spans)),
@@ -430,8 +433,14 @@ def analyze_guideway(bag: Bag, config: Mapping[str, Any] | None, n_cars: int, ma
         e: dict[str, Any] = {"span": i, "start_m": i * L, "static_max_abs_m": smax,
                                  "static_peak_front_position_m": sx, "static_peak_xi": (sx - i * L) / L}
         ok = np.isfinite(w)
-        if not ok.any():
+        # reached: the front magnet got onto the span; crossed: the last magnet left it
+        reached = bool(len(front) and np.nanmax(front) >= i * L)
+        crossed = bool(len(front) and np.nanmax(front) - last_off > (i + 1) * L)
+        e.update({"reached": reached, "crossed": crossed})
+        if not ok.any() or not reached:
             e.update({"max_abs_m": None, "amplification": None})
+            if ok.any():     # the span's own record while no magnet was on it (a neighbour's load)
+                e["max_abs_before_reached_m"] = float(np.max(np.abs(w[ok])))
             spans.append(e)
             continue
         k = int(np.flatnonzero(ok)[np.argmax(np.abs(w[ok]))])
@@ -520,7 +529,8 @@ def _moving_force_reference(result: GuidewayAnalysis, params, entry_time: float)
     for i, s in enumerate(result.spans):
         m = float(np.max(np.abs(mid[:, i])))
         e: dict[str, Any] = {"span": i, "max_abs_m": m,
-                             "amplification": m / s["static_max_abs_m"] if s["static_max_abs_m"] > 0 else None}
+                             "amplification": m / s["static_max_abs_m"] if s["static_max_abs_m"] > 0
+                             and s.get("reached", True) else None}
         w = result.midspan[:, i]
         ok = np.isfinite(w)
         if ok.any() and m > 0:
@@ -570,36 +580,54 @@ def _static_modal_series(params, kind: str, offsets: np.ndarray, weights: np.nda
 
 def _vehicle_response(bag: Bag, config: Mapping[str, Any], n_magnets: int, n_cars: int,
                       magnets_per_car: int) -> dict[str, Any] | None:
-    """Minimum air gap of the first and last magnet and max |body acceleration| of the first
-    and last car over the run (/maglev/sensors)."""
-    sensors = bag.topic(SENSORS)
-    if sensors is None or not len(sensors):
+    """Minimum air gap of the first and last magnet (and of all) and max |body acceleration|
+    of the first and last car over the run.
+
+    The air gap is the recorded ground truth, nominal_air_gap + y_p - y_i (``/maglev/state``,
+    which holds the step the loop stopped at: a touchdown's last record, whose sample was
+    never sent); the sensed ``air_gap`` of ``/maglev/sensors`` only without a state (it ends
+    a step earlier on a touchdown, and carries the sensor model's noise)."""
+    sensors, state = bag.topic(SENSORS), bag.topic(STATE)
+    have_state = state is not None and len(state) and "primary_displacement" in state.fields \
+        and "guideway_displacement" in state.fields
+    if not have_state and (sensors is None or not len(sensors)):
         return None
     out: dict[str, Any] = {"min_air_gap_limit_m": config.get("min_air_gap")}
-    gap = np.asarray(sensors["air_gap"], dtype=float).reshape(len(sensors), -1) \
-        if "air_gap" in sensors.fields else np.zeros((0, 0))
+    if have_state:
+        g0 = float(config.get("nominal_air_gap") or 0.0)
+        gap = g0 + np.asarray(state["primary_displacement"], dtype=float).reshape(len(state), -1) \
+            - np.asarray(state["guideway_displacement"], dtype=float).reshape(len(state), -1)
+        t_gap = state.stamp
+        out["air_gap_source"] = f"{STATE} (ground truth: nominal_air_gap + y_p - y_i)"
+    else:
+        gap = np.asarray(sensors["air_gap"], dtype=float).reshape(len(sensors), -1) \
+            if "air_gap" in sensors.fields else np.zeros((0, 0))
+        t_gap = sensors.stamp
+        out["air_gap_source"] = f"{SENSORS} air_gap (sensed)"
     acc = np.asarray(sensors["body_acceleration"], dtype=float).reshape(len(sensors), -1) \
-        if "body_acceleration" in sensors.fields else np.zeros((0, 0))
-    t = sensors.stamp
+        if sensors is not None and len(sensors) and "body_acceleration" in sensors.fields else np.zeros((0, 0))
+    t_acc = sensors.stamp if sensors is not None and len(sensors) else np.zeros(0)
     mags = []
     for j in sorted({0, n_magnets - 1}):
         if j < gap.shape[1] and np.isfinite(gap[:, j]).any():
             k = int(np.nanargmin(gap[:, j]))
             car, n = divmod(j, magnets_per_car)
             mags.append({"magnet": j, "label": f"car {car + 1} magnet {n + 1}", "min_air_gap_m": float(gap[k, j]),
-                         "at_s": float(t[k])})
+                         "at_s": float(t_gap[k])})
     cars = []
     for i in sorted({0, n_cars - 1}):
         if i < acc.shape[1] and np.isfinite(acc[:, i]).any():
             k = int(np.nanargmax(np.abs(acc[:, i])))
             cars.append({"car": i, "label": f"car {i + 1}", "max_abs_body_acceleration_m_s2": float(abs(acc[k, i])),
-                         "max_abs_body_acceleration_g": float(abs(acc[k, i]) / G0), "at_s": float(t[k])})
+                         "max_abs_body_acceleration_g": float(abs(acc[k, i]) / G0), "at_s": float(t_acc[k])})
     out["magnets"] = mags
     out["cars"] = cars
     if gap.size and np.isfinite(gap).any():
         k, j = np.unravel_index(int(np.nanargmin(gap)), gap.shape)
         out["min_air_gap_all_m"] = float(gap[k, j])
         out["min_air_gap_magnet"] = int(j)
+        out["min_air_gap_at_s"] = float(t_gap[k])
+        out["touched_down"] = bool(gap[k, j] < 0.0)
         lim = config.get("min_air_gap")
         if lim is not None:
             out["below_limit"] = bool(gap[k, j] < float(lim))

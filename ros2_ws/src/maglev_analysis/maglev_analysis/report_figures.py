@@ -307,12 +307,19 @@ def _guideway_midspan_figure(gw, out: Path, plt, colors: list[str]) -> None:
     shown = shown_spans(gw.n_spans, MAX_LINES, GUIDEWAY_FIGURE_EDGE)
     fig, axes = plt.subplots(2, 1, figsize=(9, 7))
     ax = axes[0]
+    def reached(i: int) -> bool:
+        return gw.spans[i].get("reached", True)
+
     for c, i in enumerate(shown):
         col = colors[c % len(colors)]
-        ax.plot(gw.front, 1e3 * gw.midspan[:, i], color=col, lw=1.1, label=f"span {i + 1}")
+        ax.plot(gw.front, 1e3 * gw.midspan[:, i], color=col, lw=1.1,
+                label=f"span {i + 1}" + ("" if reached(i) else " (not reached)"))
         ax.plot(gw.front, 1e3 * gw.static_midspan[:, i], color=col, lw=0.8, ls="--")
     for k in range(gw.n_spans + 1):
         ax.axvline(k * gw.span_length, color="0.8", lw=0.6, zorder=0)
+    if len(gw.front) and not all(s.get("crossed", True) for s in gw.spans):
+        ax.axvline(float(gw.front[-1]), color="tab:red", lw=0.8, ls=":",
+                   label=f"the recording ends (x_f = {float(gw.front[-1]):.4g} m)")
     ax.plot([], [], "k--", lw=0.8, label="static (closed form)")
     ax.set_xlabel("front magnet position x_f [m]")
     ax.set_ylabel("midspan deflection [mm]")
@@ -324,7 +331,7 @@ def _guideway_midspan_figure(gw, out: Path, plt, colors: list[str]) -> None:
     for c, i in enumerate(shown):
         col = colors[c % len(colors)]
         smax = gw.spans[i]["static_max_abs_m"]
-        if smax > 0:
+        if smax > 0 and reached(i):
             ax.plot(gw.xi(i), gw.midspan[:, i] / smax, color=col, lw=1.1, label=f"span {i + 1}")
     per_beam = 2 if gw.kind == "two_span" else 1
     for r, style in zip(range(per_beam), ("k--", "k:")):  # the static curve of each span of a beam
@@ -360,6 +367,12 @@ def _guideway_amplification_figure(gw, out: Path, plt) -> None:
         axes[1].plot(idx[:len(ra)], ra, "s", mfc="none", ms=6, color="tab:gray",
                      label="moving-force reference / static")
     axes[1].axhline(1.0, color="0.5", lw=0.6)
+    gone = [s["span"] + 1 for s in gw.spans if not s.get("reached", True)]
+    for k in gone:   # no magnet got onto these spans before the recording ends: no amplification
+        for ax in axes:
+            ax.axvspan(k - 0.4, k + 0.4, color="0.85", lw=0, zorder=0)
+        axes[1].text(k, 0.5, "not reached", transform=axes[1].get_xaxis_transform(), rotation=90, ha="center",
+                     va="center", fontsize=7, color="0.4")
     axes[1].set_ylabel("dynamic amplification")
     axes[1].set_xlabel("span")
     from matplotlib.ticker import MaxNLocator
@@ -367,7 +380,8 @@ def _guideway_amplification_figure(gw, out: Path, plt) -> None:
     for ax in axes:
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=7)
-    axes[0].set_title(f"v/v_c = {fmt(gw.speed_ratio)}", fontsize=9)
+    axes[0].set_title(f"v/v_c = {fmt(gw.speed_ratio)}" + (f"; {len(gone)} of {gw.n_spans} spans not reached "
+                                                         f"(grey, left out)" if gone else ""), fontsize=9)
     fig.tight_layout()
     fig.savefig(out / "fig_guideway_amplification.png", dpi=110)
     plt.close(fig)

@@ -24,6 +24,10 @@ def summary_lines(result: RunAnalysis) -> list[str]:
     gw = n.get("guideway")
     if gw:
         lines.extend(_guideway_summary(gw))
+    rs = n.get("run_status") or {}
+    if rs.get("stopped_by_loop"):
+        lines.append(f"  the loop stopped the run at step {rs['steps']} (t = {rs['time_s']:.6g} s): "
+                     f"{rs.get('stop_event') or rs.get('exit_name')}, exit code {rs['exit_code']}")
     lines += _loop_health_summary(n.get("loop_health", {}))
     for w in result.bag.warnings:
         lines.append(f"  WARNING: {w}")
@@ -121,7 +125,13 @@ def _guideway_summary(gw: dict[str, Any]) -> list[str]:
         line += f"; recorded vs moving-force reference {ref['max_relative_deviation']:.2g} (relative)"
     lines = [line]
     veh = gw.get("vehicle") or {}
-    if veh.get("below_limit"):
+    if gw.get("spans_not_reached"):
+        lines.append(f"  guideway: {len(gw['spans_not_reached'])} of {gw['n_spans']} span(s) not reached (left out "
+                     f"of the amplification)")
+    if veh.get("touched_down"):
+        lines.append(f"  guideway: a magnet touched the guideway: lowest air gap {mm(veh['min_air_gap_all_m'])} mm "
+                     f"(magnet {veh['min_air_gap_magnet']}) at {veh['min_air_gap_at_s']:.4g} s")
+    elif veh.get("below_limit"):
         lines.append(f"  guideway: min air gap {mm(veh['min_air_gap_all_m'])} mm (magnet "
                      f"{veh['min_air_gap_magnet']}) is below the limit {mm(veh.get('min_air_gap_limit_m'))} mm")
     return lines

@@ -57,7 +57,8 @@ def _header_md(result: RunAnalysis) -> list[str]:
     lay, gw = result.layout, result.guideway
     cfg = result.bag.run_config or {}
     md: list[str] = [f"# Run analysis: {result.bag.path.name}", "",
-                     f"- bag: `{result.bag.path}` ({'complete' if result.bag.complete else 'INCOMPLETE'})",
+                     f"- bag: `{result.bag.path}` ({'every file complete' if result.bag.complete else 'INCOMPLETE'})",
+                     run_status_md(result.numbers.get("run_status") or {}),
                      f"- design: {cfg.get('design', 'unknown')}; scenario: "
                      f"{json.dumps(cfg.get('scenario')) if cfg.get('scenario') else 'unknown'}"]
     if lay is not None:
@@ -77,6 +78,27 @@ def _header_md(result: RunAnalysis) -> list[str]:
         md.append(f"| {topic} | {e['messages']} | {e['bulk_decoded']} | {e['fallback_decoded']} |")
     md.append("")
     return md
+
+
+def run_status_md(rs: dict[str, Any]) -> str:
+    """How the run ended: complete, stopped by the loop (at which step, when, why), or unknown."""
+    planned = f" of {rs['steps_planned']}" if rs.get("steps_planned") else ""
+    code = rs.get("exit_code")
+    agree = ""
+    if rs.get("summary_exit_code") is not None:
+        agree = "; summary.json agrees" if rs["summary_exit_code"] == code else \
+            f"; summary.json says exit code {rs['summary_exit_code']}"
+    if not rs.get("finished"):
+        return ("- run: the bag has no run_finished event: how the run ended is not recorded"
+                + (f" (summary.json: exit code {code}, {rs.get('exit_meaning')})" if code is not None else ""))
+    at = f"step {rs['steps']}{planned} (t = {rs['time_s']:.6g} s)"
+    if rs.get("stopped_by_loop"):
+        why = f"{rs['stop_event']}: {rs['reason']}" if rs.get("stop_event") else rs.get("exit_meaning", "")
+        return (f"- run: **stopped by the loop at {at}**, {why}; exit code {code} ({rs.get('exit_name')}){agree}; "
+                f"everything below ends there")
+    if code:
+        return f"- run: ended at {at} with exit code {code} ({rs.get('exit_meaning')}){agree}"
+    return f"- run: complete, {at}, exit code 0{agree}"
 
 
 def _loop_health_md(lh: dict[str, Any]) -> list[str]:
@@ -355,16 +377,41 @@ def _guideway_spans_md(gw: dict[str, Any]) -> list[str]:
             md.append(f"| … {i - shown[k - 1] - 1} more | | | | | | | |")
         e = spans[i]
         r = ref_spans.get(i, {})
+        if not e.get("reached", True):
+            md.append(f"| {i + 1} | not reached | — | {mm(e['static_max_abs_m'])} ({e['static_peak_xi']:.3g}) | "
+                      f"— | — | — | — |")
+            continue
         at = "—" if e.get("peak_front_position_m") is None else \
             f"{e['peak_front_position_m']:.4g} ({e['peak_xi']:.3g})"
+        if not e.get("crossed", True):
+            at += " (partly crossed)"
         md.append(f"| {i + 1} | {mm(e.get('max_abs_m'))} | {at} | {mm(e['static_max_abs_m'])} "
                   f"({e['static_peak_xi']:.3g}) | {fmt(e.get('amplification'))} | {fmt(r.get('amplification'))} | "
                   f"{mm(e.get('max_m'))} | {mm(e.get('free_vibration_max_abs_m'))} |")
     amp = gw.get("amplification")
+    gone, partly = gw.get("spans_not_reached") or [], gw.get("spans_partly_crossed") or []
     if amp:
-        md += ["", f"Amplification over the spans: {amp['min']:.4g} … {amp['max']:.4g} (mean {amp['mean']:.4g}, "
-               f"largest on span {amp['span_of_max'] + 1})."]
+        n = len(amp.get("over_spans") or spans)
+        md += ["", f"Amplification on the one span the vehicle reached: {amp['max']:.4g}." if n == 1 else
+               f"Amplification over the {n} spans the vehicle reached: {amp['min']:.4g} … {amp['max']:.4g} "
+               f"(mean {amp['mean']:.4g}, largest on span {amp['span_of_max'] + 1})."]
+    if gone:
+        md.append(f"Not reached (no magnet got onto them before the recording ends): {len(gone)} span(s), "
+                  f"{_spans_text(gone)}; left out of the amplification.")
+    if partly:
+        md.append(f"Partly crossed (the recording ends with a magnet still on them): {_spans_text(partly)}; their "
+                  f"largest deflection may still have been to come (a lower bound).")
     return md
+
+
+def _spans_text(spans: list[int]) -> str:
+    """'span 2', 'spans 2–4' or 'spans 2, 5, 7' (1-based)."""
+    k = [i + 1 for i in spans]
+    if len(k) == 1:
+        return f"span {k[0]}"
+    if k == list(range(k[0], k[-1] + 1)):
+        return f"spans {k[0]}–{k[-1]}"
+    return "spans " + ", ".join(str(x) for x in k)
 
 
 def _guideway_vehicle_md(gw: dict[str, Any]) -> list[str]:
@@ -384,9 +431,15 @@ def _guideway_vehicle_md(gw: dict[str, Any]) -> list[str]:
                  for m in veh.get("magnets", [])]
         parts += [f"{c['label']} max |body acceleration| {c['max_abs_body_acceleration_m_s2']:.4g} m/s² "
                   f"({c['max_abs_body_acceleration_g']:.3g} g)" for c in veh.get("cars", [])]
-        md += ["", "Vehicle during the run: " + "; ".join(parts) + "."
-               + (f" **The air gap fell below the limit {mm(veh.get('min_air_gap_limit_m'))} mm** (lowest "
-                  f"{mm(veh['min_air_gap_all_m'])} mm, magnet {veh['min_air_gap_magnet']})."
-                  if veh.get("below_limit") else "")]
+        low = ""
+        if veh.get("touched_down"):
+            low = (f" **A magnet touched the guideway**: the lowest air gap is {mm(veh['min_air_gap_all_m'])} mm "
+                   f"(magnet {veh['min_air_gap_magnet']}, at {veh['min_air_gap_at_s']:.4g} s).")
+        elif veh.get("below_limit"):
+            low = (f" **The air gap fell below the limit {mm(veh.get('min_air_gap_limit_m'))} mm** (lowest "
+                   f"{mm(veh['min_air_gap_all_m'])} mm, magnet {veh['min_air_gap_magnet']}, at "
+                   f"{veh['min_air_gap_at_s']:.4g} s).")
+        src = f" Air gaps from {veh['air_gap_source']}." if veh.get("air_gap_source") else ""
+        md += ["", "Vehicle during the run: " + "; ".join(parts) + "." + low + src]
     return md
 

@@ -139,6 +139,7 @@ def analyze_run(path: str | Path, limit_curve: str | Path | None = None, bag: Ba
     _spectra(result, config, scen, kind, stationary_from, limit_curve)
     _guideway(result, config)
     numbers["loop_health"] = loop_health(bag)
+    numbers["run_status"] = run_status(bag)
     numbers["faults"] = [{"start_s": a, "end_s": b, "fault": label} for a, b, label in fault_windows(bag)]
     numbers["notes"] = result.notes
     return result
@@ -394,6 +395,66 @@ def _ride_comfort(psd: Psd, limit, notes: list[str]) -> dict[str, Any] | None:
         notes.append(f"ride comfort not evaluated: {exc}")
         return None
     return rc.as_dict()
+
+
+def _summary_json(bag: Bag) -> dict[str, Any] | None:
+    """The run's summary.json beside its bag/ (a run directory of run_graph.py / simulate.py), or None."""
+    import json
+
+    path = Path(bag.path)
+    for d in (path.parent, path.parent.parent):
+        f = d / "summary.json"
+        if f.is_file() and (d / "bag").exists():
+            try:
+                doc = json.loads(f.read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                return None
+            return doc if isinstance(doc, dict) else None
+    return None
+
+
+def run_status(bag: Bag) -> dict[str, Any]:
+    """How the run ended, from its events (``run_finished`` with its exit code and steps, and
+    the loop's stop event: touchdown, divergence) and summary.json when it is beside the bag."""
+    import json
+
+    from maglev_sim.exit_codes import LOOP_STOPS, ExitCode, STOP_EVENTS, meaning
+
+    events = bag.topic(EVENTS)
+    out: dict[str, Any] = {"finished": False, "stopped_by_loop": False, "exit_code": None, "steps": None,
+                           "time_s": None, "stop_event": None, "reason": None}
+    if events is not None:
+        for k in range(len(events)):
+            code, detail = str(events["code"][k]), str(events["detail"][k])
+            if code in STOP_EVENTS and out["stop_event"] is None:
+                out.update(stop_event=code, reason=detail, stop_step=int(events["step"][k]),
+                           stop_time_s=float(events.stamp[k]))
+            elif code == "run_finished":
+                out.update(finished=True, time_s=float(events.stamp[k]), steps=int(events["step"][k]))
+                try:
+                    doc = json.loads(detail)
+                    out["exit_code"] = int(doc.get("exit_code", 0))
+                    out["steps"] = int(doc.get("steps", out["steps"]))
+                except (ValueError, TypeError, AttributeError):
+                    pass
+    summary = _summary_json(bag)
+    if summary is not None:
+        out["summary_exit_code"] = summary.get("exit_code")
+        out["steps_planned"] = summary.get("steps_planned")
+        if out["exit_code"] is None and summary.get("exit_code") is not None:
+            out["exit_code"] = int(summary["exit_code"])
+    cfg = bag.run_config or {}
+    if out.get("steps_planned") is None and cfg.get("duration") and cfg.get("control_period"):
+        out["steps_planned"] = int(round(float(cfg["duration"]) / float(cfg["control_period"])))
+    code = out["exit_code"]
+    if code is not None:
+        try:
+            out["exit_name"] = ExitCode(code).name.lower()
+        except ValueError:
+            out["exit_name"] = None
+        out["exit_meaning"] = meaning(code)
+        out["stopped_by_loop"] = code in LOOP_STOPS
+    return out
 
 
 def fault_windows(bag: Bag) -> list[tuple[float, float | None, str]]:

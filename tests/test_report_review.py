@@ -276,3 +276,66 @@ def test_a_touchdown_run_is_reported_as_what_happened(touchdown: Path) -> None:
         assert f"| {k} | not reached |" in md
     assert "spans 2–4; left out of the amplification" in md
     assert any("the loop stopped the run at step" in x for x in summary_lines(result))
+
+
+# ------------------------------------------------ item 17: short roughness runs, the PSD
+BODY_MODE_TR06 = float(np.sqrt(7.37e5 / 2.92e4) / (2 * np.pi))   # sqrt(k_s / m_s) / 2 pi, Table 2: 0.80 Hz
+
+
+@pytest.fixture(scope="module")
+def roughness_4s(tmp_path_factory) -> Path:
+    return _run(tmp_path_factory, "rough_4s", scenario="roughness", duration=4.0)
+
+
+@pytest.fixture(scope="module")
+def roughness_16s(tmp_path_factory) -> Path:
+    return _run(tmp_path_factory, "rough_16s", scenario="roughness", duration=16.0)
+
+
+def test_a_roughness_run_too_short_for_spectra_says_so(roughness_4s: Path) -> None:
+    """4 s of roughness: the stationary part starts at 0.1 + 2 (fade-in) + 3 = 5.1 s, after the
+    end. The report says what is missing and the durations that give it: any run past 5.1 s,
+    and 5.1 s + 4 half-overlapping segments of 4096 samples (10.24 s) = 15.34 s to resolve
+    below half the body mode (the old report said nothing)."""
+    result = analyze_run(roughness_4s / "bag")
+    n = result.numbers
+    assert n["body_acceleration"] is None and n["frequency_response"] is None
+    assert n["stationary_from_s"] == pytest.approx(0.1 + 2.0 + 3.0)
+    md = write_report(result, roughness_4s / "analysis").read_text(encoding="utf-8")
+    section = md.split("## Body acceleration and ride comfort", 1)[1].split("## ", 1)[0]
+    assert "No PSD, ride comfort or H1" in section and "the recording ends at 4 s" in section
+    assert "more than 5.12 s gives them" in section
+    assert f"at least {5.1 + 2.5 * 4096 / 1000:.3g} s resolves down to {1000 / 4096:.3g} Hz" in section
+    assert f"body mode ({BODY_MODE_TR06:.2f} Hz)" in section
+
+
+def test_the_psd_resolves_the_body_mode_when_the_run_allows(roughness_16s: Path) -> None:
+    """16 s of roughness (10.9 s stationary): 4 segments of 4096 samples put the lowest bin
+    at 0.244 Hz, below half the 0.80 Hz body mode (the old rule, 8 segments, gave 2048: 0.49
+    Hz). The figure's title names the design, the speed and the band actually shown."""
+    from maglev_analysis.report_figures import psd_title
+
+    result = analyze_run(roughness_16s / "bag")
+    ba = result.numbers["body_acceleration"]
+    assert ba["nperseg"] == 4096 and ba["segments"] == 1 + (10900 - 4096) // 2048
+    assert ba["lowest_bin_hz"] == pytest.approx(1000 / 4096) and ba["lowest_bin_hz"] < BODY_MODE_TR06 / 2
+    assert ba["body_mode_hz"] == pytest.approx(BODY_MODE_TR06, rel=1e-12) and ba["body_mode_resolved"] is True
+    # the recorded PSD has its low-frequency peak at the body mode
+    f, p = np.asarray(ba["f_hz"]), np.asarray(ba["psd_g2_hz"])
+    low = (f > 0) & (f < 2.0)
+    assert abs(f[low][np.argmax(p[low])] - BODY_MODE_TR06) < 2 * ba["resolution_hz"]
+    title = psd_title(result)
+    assert title.startswith("active_primary_semiactive_secondary, 100 m/s: body-acceleration PSD, 0.244–")
+    assert "Δf = 0.244 Hz (4 segments of 4096 samples)" in title and "roughness band 0.1–50 Hz" in title
+    assert not any("not resolved" in x for x in result.notes)
+
+
+def test_a_short_psd_says_the_body_mode_is_not_resolved(tmp_path) -> None:
+    """9 s of roughness (3.9 s stationary): 512-sample segments, lowest bin 1.95 Hz; the
+    report says the body mode is not resolved and which run would resolve it."""
+    simulate_run(RunConfig(scenario="roughness", duration=9.0), tmp_path / "r9")
+    result = analyze_run(tmp_path / "r9" / "bag")
+    ba = result.numbers["body_acceleration"]
+    assert ba["nperseg"] == 512 and ba["body_mode_resolved"] is False
+    note = next(x for x in result.notes if x.startswith("PSD: its lowest bin"))
+    assert "1.95 Hz" in note and f"at least {5.1 + 10.24:.3g} s resolves it" in note

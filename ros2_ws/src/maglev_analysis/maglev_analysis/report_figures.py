@@ -150,14 +150,35 @@ def _step_metrics_figure(step: StepAnalysis, out: Path, plt) -> bool:
     return True
 
 
+def psd_shown(result: RunAnalysis) -> np.ndarray:
+    """Which bins of the first car's PSD the figure shows (f > 0, inside the roughness band)."""
+    p0 = result.psd_per_car[0].psd_g2
+    m = p0.f_hz > 0
+    if result.psd_band_hz is not None:  # outside its band the input has no power to compare
+        m &= (p0.f_hz >= result.psd_band_hz[0]) & (p0.f_hz <= result.psd_band_hz[1])
+    return m
+
+
+def psd_title(result: RunAnalysis) -> str:
+    """The PSD figure's title: design, speed, the band actually shown, the resolution."""
+    p0 = result.psd_per_car[0].psd_g2
+    shown = p0.f_hz[psd_shown(result)]
+    cfg = result.bag.run_config or {}
+    speed = (result.layout.speed if result.layout is not None else None) or \
+        ((cfg.get("scenario") or {}).get("roughness") or {}).get("speed")
+    band = (f"roughness band {result.psd_band_hz[0]:g}–{result.psd_band_hz[1]:g} Hz; "
+            if result.psd_band_hz is not None else "")
+    return (f"{cfg.get('design', 'unknown design')}" + (f", {speed:g} m/s" if speed else "")
+            + (f": body-acceleration PSD, {shown[0]:.3g}–{shown[-1]:.3g} Hz shown" if shown.size else "")
+            + f"\n{band}Δf = {p0.fs_hz / p0.nperseg:.3g} Hz ({p0.n_segments} segments of {p0.nperseg} samples)")
+
+
 def _psd_figure(result: RunAnalysis, out: Path, plt) -> bool:
     cars = result.psd_per_car
     if not cars:
         return False
     p0 = cars[0].psd_g2
-    m = p0.f_hz > 0
-    if result.psd_band_hz is not None:  # outside its band the input has no power to compare
-        m &= (p0.f_hz >= result.psd_band_hz[0]) & (p0.f_hz <= result.psd_band_hz[1])
+    m = psd_shown(result)
     fig, ax = plt.subplots(figsize=(8, 4.5))
     if len(cars) == 1:
         ax.fill_between(p0.f_hz[m], p0.lower[m], p0.upper[m], alpha=0.3, label=f"{100 * p0.confidence:g} % band")
@@ -177,12 +198,16 @@ def _psd_figure(result: RunAnalysis, out: Path, plt) -> bool:
     lim = result.limit_curve
     if lim is not None:
         ax.loglog(lim.frequency_hz, lim.limit_g2_per_hz, color="tab:red", ls="-.", lw=0.8, label=f"limit {lim.name}")
+    body = result.model.body_mode_hz() if result.model is not None else None
+    if body is not None:
+        low = float(p0.f_hz[1]) if len(p0.f_hz) > 1 else np.inf
+        ax.axvline(body, color="0.4", lw=0.8, ls=":", label=f"body mode {body:.2f} Hz (√(N k_s/m_s)/2π)"
+                   + ("" if low <= body / 2 else f": not resolved, the lowest bin is {low:.3g} Hz"))
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel("body acceleration PSD [g²/Hz]")
-    if result.psd_band_hz is not None:
-        ax.set_title(f"roughness band {result.psd_band_hz[0]:g}-{result.psd_band_hz[1]:g} Hz")
+    ax.set_title(psd_title(result), fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(loc="lower left", fontsize=8)
+    ax.legend(loc="best", fontsize=7, framealpha=0.85)
     fig.tight_layout()
     fig.savefig(out / "fig_body_acceleration_psd.png", dpi=110)
     plt.close(fig)

@@ -260,7 +260,9 @@ def _psd_md(n: dict[str, Any]) -> list[str]:
     """Welch PSD, band r.m.s. against the model and ride comfort (a table per car for M > 1)."""
     per_car = n.get("body_acceleration_per_car") or ([n["body_acceleration"]] if n.get("body_acceleration") else [])
     if not per_car:
-        return []
+        missing = n.get("spectra_missing")
+        return ["## Body acceleration and ride comfort", "", missing["text"][0].upper() + missing["text"][1:] + ".",
+                ""] if missing else []
     ba = per_car[0]
     md = ["## Body acceleration and ride comfort", "",
           f"Welch PSD{' per car' if len(per_car) > 1 else ''}, {ba['segments']} segments of {ba['nperseg']} samples "

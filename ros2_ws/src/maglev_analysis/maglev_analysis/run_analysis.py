@@ -188,10 +188,42 @@ def _stationary_start(result: RunAnalysis, scen: dict[str, Any], kind: str | Non
     last_delay = max((layout.delay(j) for j in range(layout.n_magnets)), default=0.0)
     stationary_from = _stationary_from(scen, last_delay) if kind in STATIONARY_KINDS else 0.0
     if stationary_from > 0:
-        result.notes.append(f"PSD, ride comfort and H1 use t >= {stationary_from:.2f} s (after the input's start"
-                            f"{' at the last magnet' if last_delay > 0 else ''}, fade-in and 3 s of settling)")
+        result.notes.append(f"PSD, ride comfort and H1 use t >= {stationary_from:.3g} s ({_why_from(scen, last_delay)})")
     result.numbers["stationary_from_s"] = stationary_from
     return stationary_from
+
+
+def _why_from(scen: dict[str, Any], last_delay: float) -> str:
+    """How the stationary part's start is made up (the words of _stationary_from)."""
+    parts = [f"the input's start {float(scen.get('start_time', 0.0) or 0.0):g} s"]
+    if last_delay > 0:
+        parts.append(f"{last_delay:.3g} s until it reaches the last magnet")
+    if scen.get("kind") == "roughness" and scen.get("fade_in"):
+        parts.append(f"its fade-in {float(scen['fade_in']):g} s")
+    parts.append("3 s of settling")
+    return " + ".join(parts)
+
+
+def _short_run_note(result: RunAnalysis, scen: dict[str, Any], stationary_from: float, t_end: float,
+                    fs: float | None) -> str:
+    """What a stationary run too short for the spectra misses, and the durations that give them."""
+    from .spectra import LOWEST_HZ, nperseg_to_resolve, samples_to_resolve
+
+    layout = result.layout
+    last_delay = max((layout.delay(j) for j in range(layout.n_magnets)), default=0.0)
+    text = (f"no PSD, ride comfort or H1: they use the stationary part of the run, from {stationary_from:.3g} s "
+            f"({_why_from(scen, last_delay)}), and the recording ends at {t_end:.3g} s")
+    if fs:
+        from .spectra import default_nperseg
+
+        need = samples_to_resolve(fs)
+        body = result.model.body_mode_hz() if result.model is not None else None
+        one_s = fs / default_nperseg(int(round(fs)), fs)
+        text += (f"; a run of more than {stationary_from + 16 / fs:.3g} s gives them, coarsely (a 1 s stationary part "
+                 f"has its lowest PSD bin at {one_s:.3g} Hz), one of at least {stationary_from + need / fs:.3g} s "
+                 f"resolves down to {fs / nperseg_to_resolve(fs):.3g} Hz"
+                 + (f", below half the body mode ({body:.2f} Hz)" if body else f" (below {LOWEST_HZ:g} Hz)"))
+    return text
 
 
 def _spectra(result: RunAnalysis, config: dict[str, Any], scen: dict[str, Any], kind: str | None,
@@ -203,6 +235,17 @@ def _spectra(result: RunAnalysis, config: dict[str, Any], scen: dict[str, Any], 
     sensors = _after(bag.topic(SENSORS), stationary_from)
     numbers["body_acceleration"] = None
     numbers["body_acceleration_per_car"] = None
+    numbers["frequency_response"] = None
+    numbers["frequency_response_channels"] = None
+    whole = bag.topic(SENSORS) if bag.topic(SENSORS) is not None else bag.topic(STATE)
+    if kind in STATIONARY_KINDS and whole is not None and len(whole) and (sensors is None or len(sensors) < 16):
+        period = config.get("control_period")
+        fs = 1.0 / float(period) if period else None
+        text = _short_run_note(result, scen, stationary_from, float(whole.stamp[-1]), fs)
+        notes.append(text)
+        numbers["spectra_missing"] = {"stationary_from_s": stationary_from, "recording_ends_s": float(whole.stamp[-1]),
+                                      "text": text}
+        return
     if sensors is not None and len(sensors) and (kind in STATIONARY_KINDS or kind is None):
         fs = _sampling(sensors.stamp, notes, SENSORS)
         acc = _cols(sensors["body_acceleration"])
@@ -214,8 +257,6 @@ def _spectra(result: RunAnalysis, config: dict[str, Any], scen: dict[str, Any], 
     elif kind not in STATIONARY_KINDS and kind is not None:
         notes.append(f"scenario '{kind}' is not stationary: no PSD / ride comfort / H1 (they need a "
                      f"roughness or sine run)")
-    numbers["frequency_response"] = None
-    numbers["frequency_response_channels"] = None
     state = _after(bag.topic(STATE), stationary_from)
     if state is not None and len(state) >= 16 and (kind in STATIONARY_KINDS or kind is None):
         fs = _sampling(state.stamp, [], STATE)
@@ -265,10 +306,14 @@ def _body_acceleration(result: RunAnalysis, config: dict[str, Any], scen: dict[s
         psd = welch_psd(a, fs)
         psd_g = psd.scaled(1.0 / G0**2)
         cp = CarPsd(i, psd_g)
+        body = result.model.body_mode_hz() if result.model is not None else None
+        lowest = float(psd.f_hz[1]) if len(psd.f_hz) > 1 else float("nan")
         entry: dict[str, Any] = {
             "car": i, "label": f"car {i + 1}",
             "unit": "g^2/Hz", "fs_hz": fs, "nperseg": psd.nperseg, "segments": psd.n_segments,
-            "dof": psd.dof, "confidence": psd.confidence,
+            "dof": psd.dof, "confidence": psd.confidence, "record_s": len(a) / fs,
+            "resolution_hz": fs / psd.nperseg, "lowest_bin_hz": lowest, "body_mode_hz": body,
+            "body_mode_resolved": None if body is None else bool(lowest <= body / 2),
             "rms_m_s2": float(np.std(a)), "rms_g": float(np.std(a) / G0),
             "f_hz": psd.f_hz, "psd_g2_hz": psd_g.psd, "lower_g2_hz": psd_g.lower,
             "upper_g2_hz": psd_g.upper}
@@ -283,6 +328,16 @@ def _body_acceleration(result: RunAnalysis, config: dict[str, Any], scen: dict[s
             inside = (psd.f_hz >= lo) & (psd.f_hz <= hi)
             cover = (pm[inside, i] >= psd_g.lower[inside]) & (pm[inside, i] <= psd_g.upper[inside])
             entry["model_inside_band_fraction"] = float(np.mean(cover)) if cover.size else None
+        if i == 0 and entry["body_mode_resolved"] is False:
+            from .spectra import FEWEST_SEGMENTS, nperseg_to_resolve, samples_to_resolve
+
+            need = samples_to_resolve(fs)
+            notes.append(f"PSD: its lowest bin is {lowest:.3g} Hz ({psd.n_segments} segments of {psd.nperseg} "
+                         f"samples: the stationary part is {len(a) / fs:.3g} s), above half the body mode "
+                         f"({body:.2f} Hz): the body mode is not resolved; a run of at least "
+                         f"{float(result.numbers.get('stationary_from_s') or 0.0) + need / fs:.3g} s resolves it "
+                         f"(lowest bin {fs / nperseg_to_resolve(fs):.3g} Hz, "
+                         f"{FEWEST_SEGMENTS} segments)")
         entry["ride_comfort"] = _ride_comfort(psd, limit, notes)
         result.psd_per_car.append(cp)
         out.append(entry)

@@ -43,12 +43,48 @@ class FrequencyResponseEstimate:
     pxx: np.ndarray       # input PSD [(unit of x)^2/Hz]
 
 
-def default_nperseg(n: int, fs_hz: float, resolution_hz: float = 0.1, min_segments: int = 8) -> int:
-    """Power-of-two segment length: resolution ``resolution_hz`` if the record allows
-    at least ``min_segments`` half-overlapping segments, otherwise shorter (>= 16)."""
-    want = 2 ** math.ceil(math.log2(max(fs_hz / resolution_hz, 16)))
+#: the lowest frequency a PSD resolves when the record allows it [Hz]: half the body mode of
+#: the project's vehicles (TR06 0.80 Hz, Table 1's 8-magnet car 1.0 Hz), so the body mode
+#: has a bin below it
+LOWEST_HZ = 0.4
+#: the fewest half-overlapping segments accepted to resolve LOWEST_HZ (about 7.7 degrees of freedom)
+FEWEST_SEGMENTS = 4
+
+
+def _pow2_at_least(x: float) -> int:
+    return 2 ** math.ceil(math.log2(max(x, 16)))
+
+
+def default_nperseg(n: int, fs_hz: float, resolution_hz: float = 0.1, min_segments: int = 8,
+                    lowest_hz: float = LOWEST_HZ, fewest_segments: int = FEWEST_SEGMENTS) -> int:
+    """Power-of-two segment length: resolution ``resolution_hz`` if the record allows at
+    least ``min_segments`` half-overlapping segments, otherwise shorter (>= 16); but when
+    that puts the lowest bin fs / nperseg above ``lowest_hz`` and the record holds
+    ``fewest_segments`` segments long enough for it, those (fewer, longer) segments: a
+    10.24 s record at 1 kHz shows 0.244 Hz (4 segments of 4096) instead of 0.98 Hz."""
+    want = _pow2_at_least(fs_hz / resolution_hz)
     cap = 2 ** math.floor(math.log2(max(2 * n / (min_segments + 1), 16)))
-    return int(max(16, min(want, cap, n)))
+    nperseg = int(max(16, min(want, cap, n)))
+    if fs_hz / nperseg > lowest_hz:
+        need = _pow2_at_least(fs_hz / lowest_hz)
+        if need <= min(want, n) and record_for(need, fewest_segments) <= n:
+            nperseg = need
+    return nperseg
+
+
+def record_for(nperseg: int, segments: int) -> int:
+    """Samples that hold ``segments`` half-overlapping segments of ``nperseg``."""
+    return nperseg + (segments - 1) * (nperseg - nperseg // 2)
+
+
+def nperseg_to_resolve(fs_hz: float, lowest_hz: float = LOWEST_HZ) -> int:
+    """The segment length ``default_nperseg`` takes to put the lowest bin at or below ``lowest_hz``."""
+    return _pow2_at_least(fs_hz / lowest_hz)
+
+
+def samples_to_resolve(fs_hz: float, lowest_hz: float = LOWEST_HZ, fewest_segments: int = FEWEST_SEGMENTS) -> int:
+    """The shortest record for which ``default_nperseg`` puts the lowest bin at or below ``lowest_hz``."""
+    return record_for(nperseg_to_resolve(fs_hz, lowest_hz), fewest_segments)
 
 
 def welch_dof(window: np.ndarray, step: int, n_segments: int) -> float:

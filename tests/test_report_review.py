@@ -339,3 +339,36 @@ def test_a_short_psd_says_the_body_mode_is_not_resolved(tmp_path) -> None:
     assert ba["nperseg"] == 512 and ba["body_mode_resolved"] is False
     note = next(x for x in result.notes if x.startswith("PSD: its lowest bin"))
     assert "1.95 Hz" in note and f"at least {5.1 + 10.24:.3g} s resolves it" in note
+
+
+# --------------------------------------------------- item 17: the ride-comfort table
+def test_the_ride_comfort_table_in_words_units_and_bands(roughness_16s: Path) -> None:
+    """Sensible digits and units, plain words, and the band or weighting of each r.m.s.: the
+    time-domain r.m.s. is of the whole stationary record, a_rms integrates the PSD from its
+    lowest bin to fs/2 (both recomputed here from the recorded accelerometer with scipy)."""
+    import re
+
+    from scipy import signal
+
+    from maglev_sim.constants import STANDARD_GRAVITY
+    from maglev_sim.ride_comfort import example_limit_curve_path
+
+    result = analyze_run(roughness_16s / "bag", limit_curve=example_limit_curve_path())
+    md = write_report(result, roughness_16s / "analysis").read_text(encoding="utf-8")
+    section = md.split("## Body acceleration and ride comfort", 1)[1].split("\n## ", 1)[0]
+    sensors = read_bag(roughness_16s / "bag").topic("/maglev/sensors")
+    a = sensors["body_acceleration"][sensors.stamp >= 5.1 - 1e-9, 0]
+    rms = float(np.std(a))
+    f, p = signal.welch(a, fs=1000.0, window="hann", nperseg=4096, noverlap=2048, detrend="linear")
+    a_rms = float(np.sqrt(np.trapezoid(p[1:], f[1:])))
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in section.splitlines() if line.startswith("| ")}
+    assert f"| the whole stationary record, mean removed (0–500 Hz) | {rms / STANDARD_GRAVITY:.3g} g ({rms:.3g} m/s²)" \
+        in rows["r.m.s. acceleration, time domain"]
+    assert f"| PSD integrated over its bins, 0.244–500 Hz | {a_rms:.3g} m/s²" in rows["a_rms, unweighted"]
+    assert "ISO 2631-1 W_k" in rows["a_w, weighted"] and " m/s² |" in rows["a_w, weighted"]
+    assert "| not uncomfortable |" in rows["comfort"]
+    assert re.search(r"\| \d\.\d\d: good to satisfactory \|", rows["Sperling ride index W_z, vertical"])
+    assert "passes (at most" in rows["limit curve"]
+    assert "['" not in section and not re.search(r"\d\.\d{6,}", section)
+    lines = "\n".join(summary_lines(result))
+    assert "a_w " in lines and "m/s² (ISO 2631-1 W_k): not uncomfortable" in lines and "(time domain, 0–500 Hz)" in lines

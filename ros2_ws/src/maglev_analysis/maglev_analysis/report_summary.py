@@ -76,19 +76,26 @@ def _step_summary(result: RunAnalysis) -> list[str]:
 
 
 def _body_acceleration_summary(n: dict[str, Any]) -> list[str]:
-    """Body-acceleration r.m.s. (against the model in the roughness band) and ride comfort per car."""
+    """Body-acceleration r.m.s. (each with its band, against the model in the roughness
+    band) and ride comfort per car, in plain words and units."""
     lines = []
     per_car = n.get("body_acceleration_per_car") or ([n["body_acceleration"]] if n.get("body_acceleration") else [])
+    if not per_car and n.get("spectra_missing"):
+        lines.append(f"  {n['spectra_missing']['text']}")
     for ba in per_car:
         who = f" car {ba['car'] + 1}" if len(per_car) > 1 else ""
-        line = f"  body acceleration{who} r.m.s. {ba['rms_g']:.4g} g"
+        line = f"  body acceleration{who} r.m.s. {ba['rms_g']:.3g} g (time domain, 0–{ba['fs_hz'] / 2:g} Hz)"
         if ba.get("band_rms"):
-            line += f"; band r.m.s. / model {fmt(ba['band_rms']['ratio'])}"
+            b = ba["band_rms"]
+            line += (f"; {b['band_hz'][0]:g}–{b['band_hz'][1]:g} Hz {b['measured_g']:.3g} g, "
+                     f"recorded / model {fmt(b['ratio'])}")
         lines.append(line)
         rc = ba.get("ride_comfort")
         if rc:
-            keys = [k for k in rc if isinstance(rc[k], (int, float)) and not isinstance(rc[k], bool)][:4]
-            lines.append(f"  ride comfort{who} " + ", ".join(f"{k} {fmt(float(rc[k]))}" for k in keys))
+            comfort = " or ".join(rc.get("comfort") or []) or "—"
+            lines.append(f"  ride comfort{who}: a_w {rc['a_w']:.3g} m/s² (ISO 2631-1 W_k): {comfort}; "
+                         f"a_rms {rc['a_rms']:.3g} m/s² (unweighted, {ba['lowest_bin_hz']:.3g}–{ba['fs_hz'] / 2:g} Hz); "
+                         f"Sperling W_z {rc['sperling_wz']:.3g} ({rc.get('sperling')})")
     return lines
 
 

@@ -264,40 +264,86 @@ def _psd_md(n: dict[str, Any]) -> list[str]:
         return ["## Body acceleration and ride comfort", "", missing["text"][0].upper() + missing["text"][1:] + ".",
                 ""] if missing else []
     ba = per_car[0]
+    since = n.get("stationary_from_s") or 0.0
     md = ["## Body acceleration and ride comfort", "",
-          f"Welch PSD{' per car' if len(per_car) > 1 else ''}, {ba['segments']} segments of {ba['nperseg']} samples "
-          f"at {ba['fs_hz']:g} Hz, {ba['dof']:.3g} degrees of freedom, {100 * ba['confidence']:g} % chi-square band"
-          + (f"; r.m.s. {ba['rms_g']:.4g} g." if len(per_car) == 1 else "."), ""]
+          f"Welch PSD of the car-body accelerometer{' of each car' if len(per_car) > 1 else ''}"
+          + (f", t ≥ {since:.3g} s" if since else "") + f" ({ba['record_s']:.3g} s): {ba['segments']} segments of "
+          f"{ba['nperseg']} samples at {ba['fs_hz']:g} Hz (Δf = {ba['resolution_hz']:.3g} Hz), {ba['dof']:.3g} degrees "
+          f"of freedom, {100 * ba['confidence']:g} % chi-square band"
+          + ("" if ba.get("body_mode_hz") is None else
+             f"; body mode {ba['body_mode_hz']:.2f} Hz " + ("resolved" if ba["body_mode_resolved"] else
+                                                           f"**not resolved** (lowest bin {ba['lowest_bin_hz']:.3g} Hz)"))
+          + ".", ""]
     if len(per_car) == 1:
-        if ba.get("band_rms"):
-            b = ba["band_rms"]
-            md.append(f"- r.m.s. over {b['band_hz'][0]:g}–{b['band_hz'][1]:g} Hz: recorded {b['measured_g']:.4g} g, "
-                      f"model {b['model_g']:.4g} g (ratio {fmt(b['ratio'])}); model inside the band at "
-                      f"{fmt(100 * ba['model_inside_band_fraction'] if ba.get('model_inside_band_fraction') is not None else None, '%')} of bins")
-        rc = ba.get("ride_comfort")
-        if rc:
-            md += ["", "| ride comfort | value |", "|---|---|"]
-            for k, v in json_safe(rc).items():
-                if not isinstance(v, (list, dict)):
-                    md.append(f"| {k} | {v} |")
-                elif isinstance(v, list) and len(v) <= 10:
-                    md.append(f"| {k} | {v} |")
-        md.append("")
-        return md
-    md += ["| car | r.m.s. [g] | band r.m.s. recorded / model [g] | ratio | "
-           "a_w [m/s²] | comfort | Sperling W_z | limit |", "|---|---|---|---|---|---|---|---|"]
+        return md + _comfort_table(ba) + [""]
+    md += ["| car | r.m.s., time domain [g] | roughness-band r.m.s. recorded / model [g] | ratio | "
+           "a_w, ISO 2631-1 W_k [m/s²] | comfort (ISO 2631-1) | Sperling W_z | limit |",
+           "|---|---|---|---|---|---|---|---|"]
     for ba in per_car:
         b = ba.get("band_rms") or {}
         rc = ba.get("ride_comfort") or {}
-        lim = rc.get("limit") or {}
-        limit = "—" if not lim else ("passes" if lim.get("passes") else
-                                     f"exceeds (worst ×{fmt(lim.get('worst_ratio'))} at {fmt(lim.get('worst_frequency_hz'), 'Hz')})")
-        md.append(f"| {ba['car'] + 1} | {ba['rms_g']:.4g} | "
-                  f"{fmt(b.get('measured_g'))} / {fmt(b.get('model_g'))} | {fmt(b.get('ratio'))} | "
-                  f"{fmt(rc.get('a_w'))} | "
-                  f"{', '.join(rc.get('comfort') or []) or '—'} | {fmt(rc.get('sperling_wz'))} | {limit} |")
-    md.append("")
+        md.append(f"| {ba['car'] + 1} | {ba['rms_g']:.3g} | "
+                  f"{_num(b.get('measured_g'))} / {_num(b.get('model_g'))} | {_num(b.get('ratio'))} | "
+                  f"{_num(rc.get('a_w'))} | {_words(rc.get('comfort'))} | {_num(rc.get('sperling_wz'))} | "
+                  f"{_limit_text(rc.get('limit'))} |")
+    b = per_car[0].get("band_rms") or {}
+    md += ["", "Bands: the time-domain r.m.s. is of the whole stationary record (mean removed, 0 to "
+           f"{per_car[0]['fs_hz'] / 2:g} Hz)"
+           + (f"; the roughness-band r.m.s. integrates the PSD over {b['band_hz'][0]:g}–{b['band_hz'][1]:g} Hz"
+              if b else "") + "; a_w is the W_k-weighted r.m.s. of the PSD (ISO 2631-1 Annex A).", ""]
     return md
+
+
+def _num(v: Any, digits: int = 3) -> str:
+    """A number with ``digits`` significant digits ('—' for None)."""
+    return "—" if v is None else f"{v:.{digits}g}"
+
+
+def _words(v: Any) -> str:
+    """A list of words as plain text ('not uncomfortable', 'a or b')."""
+    if not v:
+        return "—"
+    return " or ".join(str(x) for x in v) if isinstance(v, (list, tuple)) else str(v)
+
+
+def _limit_text(lim: dict[str, Any] | None, named: bool = True) -> str:
+    """Whether the PSD stays below a limit curve, and its closest approach."""
+    if not lim:
+        return "—"
+    name = f" {lim['curve']}" if named else ""
+    if lim.get("passes"):
+        return (f"passes{name} (at most {lim['worst_ratio']:.2g} × the limit, at "
+                f"{lim['worst_frequency_hz']:.3g} Hz)")
+    return f"exceeds{name}: up to {lim['worst_ratio']:.3g} × the limit, at {lim['worst_frequency_hz']:.3g} Hz"
+
+
+def _comfort_table(ba: dict[str, Any]) -> list[str]:
+    """One car: every r.m.s. figure with its band or weighting, recorded and model, and ride comfort."""
+    from maglev_sim.constants import STANDARD_GRAVITY as G0
+
+    rows = ["| quantity | band / weighting | recorded | model |", "|---|---|---|---|",
+            f"| r.m.s. acceleration, time domain | the whole stationary record, mean removed (0–{ba['fs_hz'] / 2:g} Hz) "
+            f"| {ba['rms_g']:.3g} g ({ba['rms_m_s2']:.3g} m/s²) | — |"]
+    b = ba.get("band_rms")
+    if b:
+        inside = ba.get("model_inside_band_fraction")
+        rows.append(f"| r.m.s. acceleration, roughness band | PSD integrated over {b['band_hz'][0]:g}–{b['band_hz'][1]:g} Hz "
+                    f"| {b['measured_g']:.3g} g | {b['model_g']:.3g} g (recorded / model {_num(b.get('ratio'))}"
+                    + (f"; the model inside the {100 * ba['confidence']:g} % band at {100 * inside:.0f} % of its bins"
+                       if inside is not None else "") + ") |")
+    rc = ba.get("ride_comfort")
+    if rc:
+        lo, hi = ba.get("lowest_bin_hz"), ba["fs_hz"] / 2
+        rows += [f"| a_rms, unweighted | PSD integrated over its bins, {lo:.3g}–{hi:g} Hz | {rc['a_rms']:.3g} m/s² "
+                 f"({rc['a_rms'] / G0:.3g} g) | — |",
+                 f"| a_w, weighted | ISO 2631-1 W_k (Annex A; band-limited 0.4–100 Hz) | "
+                 f"{rc['a_w']:.3g} m/s² | — |",
+                 f"| comfort | ISO 2631-1 Annex C.2.3, from a_w | {_words(rc.get('comfort'))} | — |",
+                 f"| Sperling ride index W_z, vertical | Sperling's F(f), 0.5–30 Hz | {rc['sperling_wz']:.3g}: "
+                 f"{_words(rc.get('sperling'))} | — |"]
+        if rc.get("limit"):
+            rows.append(f"| limit curve | {rc['limit']['curve']} | {_limit_text(rc['limit'], named=False)} | — |")
+    return rows
 
 
 def _fr_md(n: dict[str, Any]) -> list[str]:

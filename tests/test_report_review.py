@@ -330,11 +330,15 @@ def test_the_psd_resolves_the_body_mode_when_the_run_allows(roughness_16s: Path)
     assert not any("not resolved" in x for x in result.notes)
 
 
-def test_a_short_psd_says_the_body_mode_is_not_resolved(tmp_path) -> None:
+@pytest.fixture(scope="module")
+def roughness_9s(tmp_path_factory) -> Path:
+    return _run(tmp_path_factory, "rough_9s", scenario="roughness", duration=9.0)
+
+
+def test_a_short_psd_says_the_body_mode_is_not_resolved(roughness_9s: Path) -> None:
     """9 s of roughness (3.9 s stationary): 512-sample segments, lowest bin 1.95 Hz; the
     report says the body mode is not resolved and which run would resolve it."""
-    simulate_run(RunConfig(scenario="roughness", duration=9.0), tmp_path / "r9")
-    result = analyze_run(tmp_path / "r9" / "bag")
+    result = analyze_run(roughness_9s / "bag")
     ba = result.numbers["body_acceleration"]
     assert ba["nperseg"] == 512 and ba["body_mode_resolved"] is False
     note = next(x for x in result.notes if x.startswith("PSD: its lowest bin"))
@@ -372,3 +376,43 @@ def test_the_ride_comfort_table_in_words_units_and_bands(roughness_16s: Path) ->
     assert "['" not in section and not re.search(r"\d\.\d{6,}", section)
     lines = "\n".join(summary_lines(result))
     assert "a_w " in lines and "m/s² (ISO 2631-1 W_k): not uncomfortable" in lines and "(time domain, 0–500 Hz)" in lines
+
+
+# ------------------------------------------------------------ item 17: the H1 figure
+def test_the_h1_figure_has_phase_a_title_and_greys_incoherent_bins(roughness_9s: Path) -> None:
+    """Magnitude, phase and coherence; the title says what and for which run; the bins where
+    the coherence (recomputed here with scipy from the recorded y_i, y_s) is below 0.9 are
+    left out of the coloured curves (drawn grey); the phase is H1's (scipy's P_xy / P_xx)."""
+    from scipy import signal
+
+    from maglev_analysis.report_figures import h1_figure
+
+    result = analyze_run(roughness_9s / "bag")
+    fig = h1_figure(result)
+    mag, phase, coh = fig.axes
+    assert "phase" in phase.get_ylabel() and "coherence" in coh.get_ylabel()
+    title = fig._suptitle.get_text()
+    assert title.startswith("active_primary_semiactive_secondary, 100 m/s: frequency response H1")
+    assert "grey: coherence γ² < 0.9" in title
+    assert any("threshold γ² = 0.9" in t.get_text() for t in coh.get_legend().get_texts())
+    state = read_bag(roughness_9s / "bag").topic("/maglev/state")
+    keep = state.stamp >= 5.1 - 1e-9
+    x, y = state["guideway_displacement"][keep, 0], state["secondary_displacement"][keep, 0]
+    kw = dict(fs=1000.0, window="hann", nperseg=512, noverlap=256, detrend="linear")
+    f, gamma2 = signal.coherence(x, y, **kw)
+    _, pxy = signal.csd(x, y, **kw)
+    _, pxx = signal.welch(x, **kw)
+    shown = (f >= 0.1) & (f <= 50.0)
+    low = gamma2[shown] < 0.9
+    assert 1 <= low.sum() < shown.sum()
+    line = next(ln for ln in mag.get_lines() if ln.get_label() == "H1 y_s/y_i")
+    ydata = np.asarray(line.get_ydata(), dtype=float)
+    assert np.array_equal(np.isnan(ydata), low)
+    assert np.allclose(ydata[~low], np.abs(pxy / pxx)[shown][~low], rtol=1e-9)
+    colour = line.get_color()
+    ph = next(ln for ln in phase.get_lines() if ln.get_color() == colour and ln.get_linestyle() == "-")
+    got = np.asarray(ph.get_ydata(), dtype=float)
+    want = np.degrees(np.unwrap(np.angle((pxy / pxx)[shown])))
+    assert np.allclose(got[~low], want[~low], atol=1e-6)
+    import matplotlib.pyplot as plt
+    plt.close(fig)

@@ -16,7 +16,7 @@ import numpy as np
 from maglev_sim.topics import LOOP_STATUS, SENSORS, STATE
 
 from .report_format import fmt, shown_spans
-from .run_analysis import RunAnalysis, fault_windows
+from .run_analysis import COHERENCE_MIN, RunAnalysis, fault_windows
 from .step_analysis import StepAnalysis
 
 #: figures draw every channel of a kind up to this many, else the first, the last and an envelope
@@ -214,11 +214,27 @@ def _psd_figure(result: RunAnalysis, out: Path, plt) -> bool:
     return True
 
 
-def _h1_figure(result: RunAnalysis, out: Path, plt) -> bool:
+def h1_title(result: RunAnalysis) -> str:
+    """The H1 figure's title: what is estimated, the run, the resolution, the coherence threshold."""
+    cfg = result.bag.run_config or {}
+    speed = (result.layout.speed if result.layout is not None else None) or \
+        ((cfg.get("scenario") or {}).get("roughness") or {}).get("speed")
+    est = next(iter((result.h1_channels or result.h1).values()))[0]
+    return (f"{cfg.get('design', 'unknown design')}" + (f", {speed:g} m/s" if speed else "")
+            + ": frequency response H1 = P_xy / P_xx against the model"
+            + f"\nΔf = {est.f_hz[1] - est.f_hz[0]:.3g} Hz ({est.n_segments} segments of {est.nperseg}); grey: "
+              f"coherence γ² < {COHERENCE_MIN:g} (not compared)")
+
+
+def h1_figure(result: RunAnalysis, plt=None):
+    """Magnitude, phase and coherence of the H1 estimates against the model (a matplotlib
+    Figure, None without an estimate). Bins of coherence below COHERENCE_MIN are drawn grey
+    and left out of the coloured curves."""
+    plt = plt or _pyplot()
     items = result.h1_channels or {k: v for k, v in result.h1.items()}
     if not items:
-        return False
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        return None
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True, gridspec_kw={"height_ratios": [3, 2, 1.6]})
     single = result.layout is None or result.layout.single
     drawn_model: set[str] = set()
     band = result.psd_band_hz
@@ -228,18 +244,40 @@ def _h1_figure(result: RunAnalysis, out: Path, plt) -> bool:
         m = est.f_hz > 0
         if band is not None:  # outside the roughness band the input has no power: H1 is noise there
             m &= (est.f_hz >= band[0]) & (est.f_hz <= band[1])
-        line, = axes[0].loglog(est.f_hz[m], np.abs(est.h[m]), lw=1.0, label=f"H1 {label}/y_i")
+        f = est.f_hz[m]
+        coherent = est.coherence[m] >= COHERENCE_MIN
+        mag = np.abs(est.h[m])
+        phase = np.degrees(np.unwrap(np.angle(est.h[m])))
+        axes[0].loglog(f, mag, color="0.75", lw=0.8, zorder=1)          # every bin, grey
+        axes[1].semilogx(f, phase, color="0.75", lw=0.8, zorder=1)
+        line, = axes[0].loglog(f, np.where(coherent, mag, np.nan), lw=1.1, zorder=2, label=f"H1 {label}/y_i")
+        axes[1].semilogx(f, np.where(coherent, phase, np.nan), lw=1.1, color=line.get_color(), zorder=2)
         if g is not None and name not in drawn_model:  # the first channel's model
-            axes[0].loglog(est.f_hz[m], np.abs(g[m]), "--", color=line.get_color(), label=f"model {name}/y_i")
+            axes[0].loglog(f, np.abs(g[m]), "--", color=line.get_color(), label=f"model {name}/y_i")
+            axes[1].semilogx(f, np.degrees(np.unwrap(np.angle(g[m]))), "--", color=line.get_color())
             drawn_model.add(name)
-        axes[1].semilogx(est.f_hz[m], est.coherence[m], color=line.get_color(), label=label)
-    axes[0].set_ylabel("|Y/Y_i|")
-    axes[1].set_ylabel("coherence")
-    axes[1].set_xlabel("frequency [Hz]")
+        axes[2].semilogx(f, est.coherence[m], color=line.get_color(), label=label)
+    axes[0].plot([], [], color="0.75", lw=0.8, label=f"H1 where γ² < {COHERENCE_MIN:g}")
+    axes[2].axhline(COHERENCE_MIN, color="tab:red", lw=0.8, ls=":", label=f"threshold γ² = {COHERENCE_MIN:g}")
+    axes[2].axhspan(0.0, COHERENCE_MIN, color="0.9", zorder=0)
+    axes[2].set_ylim(0.0, 1.02)
+    axes[0].set_ylabel("|Y / Y_i|")
+    axes[1].set_ylabel("phase [deg]")
+    axes[2].set_ylabel("coherence γ²")
+    axes[2].set_xlabel("frequency [Hz]")
     for ax in axes:
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(loc="best", fontsize=7)
+    axes[0].legend(loc="best", fontsize=7)
+    axes[2].legend(loc="lower right", fontsize=7)
+    fig.suptitle(h1_title(result), fontsize=9)
     fig.tight_layout()
+    return fig
+
+
+def _h1_figure(result: RunAnalysis, out: Path, plt) -> bool:
+    fig = h1_figure(result, plt)
+    if fig is None:
+        return False
     fig.savefig(out / "fig_frequency_response.png", dpi=110)
     plt.close(fig)
     return True

@@ -12,7 +12,7 @@ import numpy as np
 
 from .report_figures import draw_figures, draw_guideway_figures
 from .report_format import fmt, mm, shown_spans, value_range
-from .run_analysis import RunAnalysis
+from .run_analysis import COHERENCE_MIN, RunAnalysis
 from .step_analysis import StepAnalysis
 
 #: the report's span table lists every span up to this many, else the first and last half of it
@@ -352,7 +352,7 @@ def _fr_md(n: dict[str, Any]) -> list[str]:
     if not chans:
         return []
     md = ["## Frequency response (H1 estimate vs model)", "",
-          "| output | input | coherent band (γ² > 0.9) | median |H1/G − 1| | max |H1/G − 1| |",
+          f"| output | input | coherent band (γ² > {COHERENCE_MIN:g}) | median |H1/G − 1| | max |H1/G − 1| |",
           "|---|---|---|---|---|"]
     single = len(chans) <= 2 and all(e["index"] == 0 for e in chans)
     for e in chans:

@@ -49,6 +49,9 @@ from .step_analysis import ConsistLayout, StepAnalysis, analyze_step, consist_la
 from maglev_sim.constants import STANDARD_GRAVITY as G0  # PSDs are reported in g^2/Hz
 from maglev_sim.topics import EVENTS, SENSORS, STATE
 STATIONARY_KINDS = ("roughness", "sine")
+#: H1 bins with a magnitude-squared coherence below this are not compared with the model
+#: (and drawn grey): the output is not explained by the input there
+COHERENCE_MIN = 0.9
 
 
 @dataclass
@@ -382,10 +385,10 @@ def _frequency_responses(result: RunAnalysis, config: dict[str, Any], state: Top
             # judged where the input has power (a band-limited profile has none
             # above its band) and the output is coherent with it
             excited = est.pxx > 1e-3 * np.max(est.pxx)
-            good = (est.coherence > 0.9) & (est.f_hz > 0) & excited
+            good = (est.coherence > COHERENCE_MIN) & (est.f_hz > 0) & excited
             if good.any():
                 rel = np.abs(est.h[good] / g[good] - 1.0)
-                e["coherent_band"] = {"coherence_min": 0.9, "input_psd_min_rel": 1e-3,
+                e["coherent_band"] = {"coherence_min": COHERENCE_MIN, "input_psd_min_rel": 1e-3,
                                       "bins": int(good.sum()),
                                       "f_min_hz": float(est.f_hz[good].min()),
                                       "f_max_hz": float(est.f_hz[good].max()),

@@ -416,3 +416,54 @@ def test_the_h1_figure_has_phase_a_title_and_greys_incoherent_bins(roughness_9s:
     assert np.allclose(got[~low], want[~low], atol=1e-6)
     import matplotlib.pyplot as plt
     plt.close(fig)
+
+
+# ------------------------------------------------------------- item 17: plain notes
+INTERNAL = ("step_metrics:", "welch_psd:", "h1_estimate:", "weighted_rms:", "must be 1-D", "got (", "Traceback",
+            "KeyError", "LinAlgError")
+
+
+@pytest.mark.parametrize("fixture", ["step_1s", "train_4x8_1s", "roughness_4s", "roughness_9s", "touchdown",
+                                     "coupled_guideway"])
+def test_the_notes_are_plain_statements(fixture: str, request) -> None:
+    """No note quotes an internal error: each says what could not be computed and why."""
+    run = request.getfixturevalue(fixture)
+    result = analyze_run(run / "bag")
+    assert result.notes
+    for note in result.notes:
+        assert not any(x in note for x in INTERNAL), note
+
+
+def test_a_limit_curve_outside_the_psd_is_named_and_the_comfort_kept(tmp_path: Path) -> None:
+    """A limit curve that does not overlap the PSD (150-300 Hz, the PSD ends at 100 Hz): a note
+    names it and its range; a_w and the comfort reaction are still there (they were lost
+    with 'ride comfort not evaluated: <the limit check's error>')."""
+    import json
+
+    from maglev_analysis.bag_writer import RunBagWriter, default_run_config
+    from maglev_sim.ride_comfort import weighted_rms
+
+    fs, n = 200.0, 12_000
+    a = 0.05 * np.random.default_rng(3).standard_normal(n)
+    cfg = default_run_config(scenario={"kind": "roughness", "roughness": {"amplitude": 1e-6, "speed": 100.0}})
+    with RunBagWriter(tmp_path / "bag", topics=["/maglev/run_config", "/maglev/sensors"]) as w:
+        T = w.store.types
+        w.write("/maglev/run_config", T["std_msgs/msg/String"](data=json.dumps(cfg)), 0)
+        for k in range(n):
+            ns = int(round(k / fs * 1e9))
+            hdr = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9,
+                                                                                    nanosec=ns % 10**9), frame_id="")
+            one = np.zeros(1)
+            w.write("/maglev/sensors", T["maglev_msgs/msg/SuspensionSensors"](
+                header=hdr, step=k, air_gap=one, magnet_acceleration=one, body_acceleration=a[k:k + 1],
+                guideway_deflection=one), ns)
+    limit = tmp_path / "high.yaml"
+    limit.write_text("name: high\npoints: [[150, 1e-3], [300, 1e-3]]\n", encoding="utf-8")
+    result = analyze_run(tmp_path / "bag", limit_curve=limit)
+    ba = result.numbers["body_acceleration"]
+    rc = ba["ride_comfort"]
+    assert rc is not None and rc["limit"] is None
+    f, p = np.asarray(ba["f_hz"]), np.asarray(ba["psd_g2_hz"]) * 9.80665 ** 2
+    assert rc["a_w"] == pytest.approx(weighted_rms(f[1:], p[1:]), rel=1e-9)
+    assert rc["comfort"] == ["not uncomfortable"]
+    assert any(x.startswith("limit curve 'high' not checked: it covers 150–300 Hz, the PSD") for x in result.notes)

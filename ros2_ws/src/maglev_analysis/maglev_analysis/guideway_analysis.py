@@ -358,8 +358,11 @@ def analyze_guideway(bag: Bag, config: Mapping[str, Any] | None, n_cars: int, ma
     kind = str(g["kind"])
     try:
         params = _beam_parameters(g)
-    except (KeyError, TypeError, ValueError) as exc:
-        notes.append(f"guideway: the run config's beam is incomplete ({exc}); no guideway analysis")
+    except KeyError as exc:
+        notes.append(f"no guideway analysis: the run config's guideway.beam has no {exc.args[0]!r}")
+        return None
+    except (TypeError, ValueError) as exc:
+        notes.append(f"no guideway analysis: the run config's guideway.beam is not valid ({exc})")
         return None
     L, EI = params.span_length, params.bending_stiffness
     n_spans = int(g.get("spans") or 1)
@@ -519,7 +522,8 @@ def _moving_force_reference(result: GuidewayAnalysis, params, entry_time: float)
                                     layout=result.kind, start_positions=-result.offsets, time_step=h,
                                     duration=tau_end + 0.5 * h)
     except Exception as exc:  # noqa: BLE001 - a reference, never the reason a report fails
-        result.notes.append(f"guideway: no moving-force reference ({exc})")
+        result.notes.append(f"guideway: no moving-force reference: it could not be computed for this run "
+                            f"({exc.__class__.__name__}: {exc})")
         return
     tau = t - entry_time
     mid = np.column_stack([np.interp(tau, ref.time, ref.midspan[:, i], left=0.0)

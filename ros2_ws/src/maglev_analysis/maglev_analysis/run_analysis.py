@@ -88,12 +88,12 @@ class RunAnalysis:
 
 def _sampling(t: np.ndarray, notes: list[str], what: str) -> float | None:
     if len(t) < 16:
-        notes.append(f"{what}: only {len(t)} samples, no spectrum")
+        notes.append(f"no spectra from {what}: it has {len(t)} sample(s), a spectrum needs at least 16")
         return None
     dt = np.diff(t)
     med = float(np.median(dt))
     if med <= 0:
-        notes.append(f"{what}: time stamps do not increase, no spectrum")
+        notes.append(f"no spectra from {what}: its time stamps do not increase")
         return None
     irregular = float(np.mean(np.abs(dt - med) > 0.01 * med))
     if irregular > 0.001:
@@ -303,8 +303,9 @@ def _body_acceleration(result: RunAnalysis, config: dict[str, Any], scen: dict[s
     for i in range(min(acc.shape[1], layout.n_cars if layout else acc.shape[1])):
         a = acc[:, i]
         if len(a) < 16 or not np.all(np.isfinite(a)):
-            notes.append(f"body acceleration of car {i + 1}: {'NaN/Inf in the record' if len(a) >= 16 else 'too short'}"
-                         f"; no PSD")
+            notes.append(f"no PSD of car {i + 1}: its body acceleration "
+                         + ("has NaN/Inf in the stationary part" if len(a) >= 16 else
+                            f"has {len(a)} sample(s) in the stationary part, a PSD needs at least 16"))
             continue
         psd = welch_psd(a, fs)
         psd_g = psd.scaled(1.0 / G0**2)
@@ -441,16 +442,26 @@ def _load_limit(limit_curve, result: RunAnalysis):
 
 
 def _ride_comfort(psd: Psd, limit, notes: list[str]) -> dict[str, Any] | None:
-    try:
-        from maglev_sim.ride_comfort import evaluate_ride_comfort
-    except ImportError as exc:
-        notes.append(f"ride comfort not evaluated: maglev_sim.ride_comfort unavailable ({exc})")
-        return None
+    """ISO 2631-1 and Sperling figures of a PSD [(m/s^2)^2/Hz], and the limit curve's verdict
+    (a limit curve that does not overlap the PSD is named in a note; the rest stays)."""
+    from maglev_sim.ride_comfort import evaluate_ride_comfort
+
     pos = psd.f_hz > 0
+    if pos.sum() < 2:
+        notes.append(f"ride comfort not evaluated: the PSD has {int(pos.sum())} bin(s) above 0 Hz, the weighted "
+                     f"r.m.s. needs at least 2")
+        return None
+    f, p = psd.f_hz[pos], psd.psd[pos]
+    if limit is not None:
+        inside = (f >= limit.frequency_hz[0]) & (f <= limit.frequency_hz[-1])
+        if not inside.any():
+            notes.append(f"limit curve {limit.name!r} not checked: it covers {limit.frequency_hz[0]:g}–"
+                         f"{limit.frequency_hz[-1]:g} Hz, the PSD {f[0]:.3g}–{f[-1]:.3g} Hz")
+            limit = None
     try:
-        rc = evaluate_ride_comfort(psd.f_hz[pos], psd.psd[pos], limit=limit)
-    except Exception as exc:  # noqa: BLE001 - report, do not lose the rest of the analysis
-        notes.append(f"ride comfort not evaluated: {exc}")
+        rc = evaluate_ride_comfort(f, p, limit=limit)
+    except ValueError as exc:  # noqa: BLE001 - say so, do not lose the rest of the analysis
+        notes.append(f"ride comfort not evaluated: the PSD cannot be weighted ({exc})")
         return None
     return rc.as_dict()
 

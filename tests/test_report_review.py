@@ -467,3 +467,21 @@ def test_a_limit_curve_outside_the_psd_is_named_and_the_comfort_kept(tmp_path: P
     assert rc["a_w"] == pytest.approx(weighted_rms(f[1:], p[1:]), rel=1e-9)
     assert rc["comfort"] == ["not uncomfortable"]
     assert any(x.startswith("limit curve 'high' not checked: it covers 150–300 Hz, the PSD") for x in result.notes)
+
+
+# ------------------------------------------------------------------ item 17: the title
+def test_the_report_is_titled_with_the_run(step_1s: Path, train_4x8_1s: Path, tmp_path: Path) -> None:
+    """Not 'Run analysis: bag' for every run: the run directory, design, scenario (and the
+    consist of a train); a bare .mcap copied elsewhere by its file name."""
+    import shutil
+
+    for run, extra in ((step_1s, ""), (train_4x8_1s, ", 4 x 8")):
+        md = write_report(analyze_run(run / "bag"), tmp_path / run.name).read_text(encoding="utf-8")
+        design = "active_primary_semiactive_secondary"
+        assert md.splitlines()[0] == f"# Run analysis: {run.parent.name}/{run.name} — {design}, step{extra}"
+    mcap = next((step_1s / "bag").glob("*.mcap"))
+    copy = tmp_path / "loose" / "my_recording.mcap"
+    copy.parent.mkdir()
+    shutil.copy(mcap, copy)
+    md = write_report(analyze_run(copy), tmp_path / "loose_out").read_text(encoding="utf-8")
+    assert md.splitlines()[0].startswith("# Run analysis: my_recording — active_primary_semiactive_secondary, step")

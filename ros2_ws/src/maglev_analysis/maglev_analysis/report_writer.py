@@ -56,7 +56,7 @@ def _header_md(result: RunAnalysis) -> list[str]:
     """Title, the run (bag, design, scenario, consist, guideway), warnings and message counts."""
     lay, gw = result.layout, result.guideway
     cfg = result.bag.run_config or {}
-    md: list[str] = [f"# Run analysis: {result.bag.path.name}", "",
+    md: list[str] = [f"# {report_title(result)}", "",
                      f"- bag: `{result.bag.path}` ({'every file complete' if result.bag.complete else 'INCOMPLETE'})",
                      run_status_md(result.numbers.get("run_status") or {}),
                      f"- design: {cfg.get('design', 'unknown')}; scenario: "
@@ -78,6 +78,28 @@ def _header_md(result: RunAnalysis) -> list[str]:
         md.append(f"| {topic} | {e['messages']} | {e['bulk_decoded']} | {e['fallback_decoded']} |")
     md.append("")
     return md
+
+
+def run_label(path: Path) -> str:
+    """The run a bag belongs to: '<time>-<design>/<scenario>' for a run directory of
+    run_graph.py / simulate.py (its bag/ or a file in it), else the bag's own name."""
+    path = Path(path)
+    bag_dir = path.parent if path.is_file() else path
+    if bag_dir.name.startswith("bag"):          # bag/, bag_1/ of a run directory
+        run = bag_dir.parent
+        if any((run / f).exists() for f in ("summary.json", "params.yaml", "run_config.json")):
+            return f"{run.parent.name}/{run.name}" if run.parent.name else run.name
+    return path.stem if path.is_file() else path.name
+
+
+def report_title(result: RunAnalysis) -> str:
+    """'Run analysis: <run> — <design>, <scenario>[, M x N]'."""
+    cfg = result.bag.run_config or {}
+    lay = result.layout
+    what = [str(cfg.get("design") or "unknown design"), str((cfg.get("scenario") or {}).get("kind") or "unknown scenario")]
+    if lay is not None and not lay.single:
+        what.append(f"{lay.n_cars} x {lay.magnets_per_car}")
+    return f"Run analysis: {run_label(result.bag.path)} — {', '.join(what)}"
 
 
 def run_status_md(rs: dict[str, Any]) -> str:

@@ -138,7 +138,11 @@ def _step_metrics_figure(step: StepAnalysis, out: Path, plt) -> bool:
     axes[0, 1].legend(loc="best", fontsize=7)
     axes[0, 0].set_title("magnets (vertical lines: car boundaries)", fontsize=9)
     axes[0, 1].set_title("car bodies", fontsize=9)
-    axes[1, 0].set_xlabel("magnet index j = car * N + magnet")
+    hidden = sum(1 for c in step.all_channels("y_p")
+                 if not (c.available("overshoot") and c.available("settling_time")))
+    axes[1, 0].set_xlabel("magnet index j = car * N + magnet"
+                          + (f"\n(not shown: {hidden} magnet(s) whose recorded window cannot give these; see the report)"
+                             if hidden else ""))
     axes[1, 1].set_xlabel("car")
     axes[1, 1].set_xticks(range(1, lay.n_cars + 1))
     axes[1, 0].set_xlim(-0.5, lay.n_magnets - 0.5)     # every magnet, also those without metrics

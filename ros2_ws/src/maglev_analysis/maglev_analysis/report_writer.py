@@ -304,15 +304,19 @@ def _psd_md(n: dict[str, Any]) -> list[str]:
     for ba in per_car:
         b = ba.get("band_rms") or {}
         rc = ba.get("ride_comfort") or {}
+        ratio = "—" if b.get("ratio") is None else f"{b['ratio']:.3f}"
+        wz = "—" if rc.get("sperling_wz") is None else f"{rc['sperling_wz']:.3g} ({_words(rc.get('sperling'))})"
         md.append(f"| {ba['car'] + 1} | {ba['rms_g']:.3g} | "
-                  f"{_num(b.get('measured_g'))} / {_num(b.get('model_g'))} | {_num(b.get('ratio'))} | "
-                  f"{_num(rc.get('a_w'))} | {_words(rc.get('comfort'))} | {_num(rc.get('sperling_wz'))} | "
-                  f"{_limit_text(rc.get('limit'))} |")
+                  f"{_num(b.get('measured_g'))} / {_num(b.get('model_g'))} | {ratio} | "
+                  f"{_num(rc.get('a_w'))} | {_words(rc.get('comfort'))} | {wz} | "
+                  f"{_limit_text(rc.get('limit'), named=False)} |")
     b = per_car[0].get("band_rms") or {}
+    lim = (per_car[0].get("ride_comfort") or {}).get("limit")
     md += ["", "Bands: the time-domain r.m.s. is of the whole stationary record (mean removed, 0 to "
            f"{per_car[0]['fs_hz'] / 2:g} Hz)"
            + (f"; the roughness-band r.m.s. integrates the PSD over {b['band_hz'][0]:g}–{b['band_hz'][1]:g} Hz"
-              if b else "") + "; a_w is the W_k-weighted r.m.s. of the PSD (ISO 2631-1 Annex A).", ""]
+              if b else "") + "; a_w is the W_k-weighted r.m.s. of the PSD (ISO 2631-1 Annex A)"
+           + (f"; limit curve: {lim['curve']}" if lim else "") + ".", ""]
     return md
 
 
@@ -350,7 +354,8 @@ def _comfort_table(ba: dict[str, Any]) -> list[str]:
     if b:
         inside = ba.get("model_inside_band_fraction")
         rows.append(f"| r.m.s. acceleration, roughness band | PSD integrated over {b['band_hz'][0]:g}–{b['band_hz'][1]:g} Hz "
-                    f"| {b['measured_g']:.3g} g | {b['model_g']:.3g} g (recorded / model {_num(b.get('ratio'))}"
+                    f"| {b['measured_g']:.3g} g | {b['model_g']:.3g} g (recorded / model "
+                    + ("—" if b.get("ratio") is None else f"{b['ratio']:.3f}")
                     + (f"; the model inside the {100 * ba['confidence']:g} % band at {100 * inside:.0f} % of its bins"
                        if inside is not None else "") + ") |")
     rc = ba.get("ride_comfort")

@@ -209,7 +209,7 @@ def _consist_of(config: Mapping[str, Any], n_cars: int | None, magnets_per_car: 
     return m, n, kv, cv
 
 
-def _left_out(config: Mapping[str, Any], kind: str | None) -> list[str]:
+def _left_out(config: Mapping[str, Any]) -> list[str]:
     """What of the run the LTI model does not contain."""
     out: list[str] = []
     pa = config.get("primary_actuator") or {}
@@ -266,7 +266,7 @@ def _build(config: Mapping[str, Any], n_cars: int | None, magnets_per_car: int |
     from maglev_sim.vehicle import vehicle_matrices
 
     m_cars, n_per, kv, cv = _consist_of(config, n_cars, magnets_per_car)
-    left = _left_out(config, None)
+    left = _left_out(config)
     vehicle = _section(config, "vehicle", VehicleParameters, "run_config.vehicle")
     if vehicle is None:   # a bag without the plant's per-magnet values: the car's, shared out as for Table 2
         car = _section(config, "vehicle_per_car", VehicleParameters, "run_config.vehicle_per_car")

@@ -24,51 +24,78 @@ def summary_lines(result: RunAnalysis) -> list[str]:
     gw = n.get("guideway")
     if gw:
         lines.extend(_guideway_summary(gw))
+    rs = n.get("run_status") or {}
+    if rs.get("stopped_by_loop"):
+        lines.append(f"  the loop stopped the run at step {rs['steps']} (t = {rs['time_s']:.6g} s): "
+                     f"{rs.get('stop_event') or rs.get('exit_name')}, exit code {rs['exit_code']}")
     lines += _loop_health_summary(n.get("loop_health", {}))
     for w in result.bag.warnings:
         lines.append(f"  WARNING: {w}")
     return lines
 
 
+def _metric(cs, key: str, unit: str) -> str:
+    """'recorded (model over the same window)', or 'n/a (model, complete: ...)' when the
+    recorded window cannot give the metric."""
+    pc = getattr(cs.predicted_complete, key) if cs.predicted_complete else None
+    if cs.measured is None or not cs.available(key):
+        return f"n/a (model, complete response: {fmt(pc, unit)})"
+    p = getattr(cs.predicted, key) if cs.predicted else None
+    return f"{fmt(getattr(cs.measured, key), unit)} (model {fmt(p, unit)})"
+
+
 def _step_summary(result: RunAnalysis) -> list[str]:
-    """Overshoot and settling time of the first magnet and car against the model, and
-    (M x N > 1) their range over every channel."""
+    """Overshoot and settling time of the first magnet and car against the model over the
+    recorded window, and (M x N > 1) their range over every channel."""
     lay = result.layout
     lines = []
     for name, cs in result.step.channels.items():
-        m, p = cs.measured, cs.predicted
         where = f" ({cs.label})" if lay and not lay.single else ""
-        lines.append(f"  step {name:8s} overshoot {fmt(m.overshoot, '%')} (model {fmt(p.overshoot if p else None, '%')}), "
-                     f"settling {fmt(m.settling_time, 's')} (model {fmt(p.settling_time if p else None, 's')}){where}")
+        if cs.measured is None:
+            lines.append(f"  step {name:8s} no metrics: {cs.missing}{where}")
+            continue
+        lines.append(f"  step {name:8s} overshoot {_metric(cs, 'overshoot', '%')}, "
+                     f"settling {_metric(cs, 'settling_time', 's')}{where}")
     if lay and not lay.single:
         for name in ("y_p", "air_gap", "y_s"):
             chans = result.step.all_channels(name)
             if len(chans) > 1:
                 what = "cars" if name == "y_s" else "magnets"
-                dev = [c.deviation.get("response_max_abs") for c in chans]
-                lines.append(f"    all {len(chans)} {what} {name}: overshoot "
-                             f"{value_range([c.measured.overshoot for c in chans], '%')}, settling "
-                             f"{value_range([c.measured.settling_time for c in chans], 's')}, max |recorded - model| "
-                             f"{value_range(dev, '')}")
+                have = [c for c in chans if c.measured is not None]
+                dev = [c.deviation.get("response_max_abs") for c in have]
+                gone = len(chans) - len(have)
+                lines.append(f"    all {len(chans)} {what} {name}"
+                             + (f" ({gone} without metrics, see the report)" if gone else "")
+                             + ": overshoot "
+                             + value_range([c.measured.overshoot for c in have if c.available("overshoot")], "%")
+                             + ", settling "
+                             + value_range([c.measured.settling_time for c in have if c.available("settling_time")],
+                                           "s")
+                             + f", max |recorded - model| {value_range(dev, '')}")
     return lines
 
 
 def _body_acceleration_summary(n: dict[str, Any]) -> list[str]:
-    """Body-acceleration r.m.s. (against the model in the roughness band) and ride comfort per car."""
+    """Body-acceleration r.m.s. (each with its band, against the model in the roughness
+    band) and ride comfort per car, in plain words and units."""
     lines = []
     per_car = n.get("body_acceleration_per_car") or ([n["body_acceleration"]] if n.get("body_acceleration") else [])
+    if not per_car and n.get("spectra_missing"):
+        lines.append(f"  {n['spectra_missing']['text']}")
     for ba in per_car:
         who = f" car {ba['car'] + 1}" if len(per_car) > 1 else ""
-        line = f"  body acceleration{who} r.m.s. {ba['rms_g']:.4g} g"
+        line = f"  body acceleration{who} r.m.s. {ba['rms_g']:.3g} g (time domain, 0–{ba['fs_hz'] / 2:g} Hz)"
         if ba.get("band_rms"):
-            line += f"; band r.m.s. / model {fmt(ba['band_rms']['ratio'])}"
-            if ba["band_rms"].get("ratio_superposed") is not None:
-                line += f" (/ model with magnet delays {fmt(ba['band_rms']['ratio_superposed'])})"
+            b = ba["band_rms"]
+            line += (f"; {b['band_hz'][0]:g}–{b['band_hz'][1]:g} Hz {b['measured_g']:.3g} g, "
+                     f"recorded / model {fmt(b['ratio'])}")
         lines.append(line)
         rc = ba.get("ride_comfort")
         if rc:
-            keys = [k for k in rc if isinstance(rc[k], (int, float)) and not isinstance(rc[k], bool)][:4]
-            lines.append(f"  ride comfort{who} " + ", ".join(f"{k} {fmt(float(rc[k]))}" for k in keys))
+            comfort = " or ".join(rc.get("comfort") or []) or "—"
+            lines.append(f"  ride comfort{who}: a_w {rc['a_w']:.3g} m/s² (ISO 2631-1 W_k): {comfort}; "
+                         f"a_rms {rc['a_rms']:.3g} m/s² (unweighted, {ba['lowest_bin_hz']:.3g}–{ba['fs_hz'] / 2:g} Hz); "
+                         f"Sperling W_z {rc['sperling_wz']:.3g} ({rc.get('sperling')})")
     return lines
 
 
@@ -105,7 +132,13 @@ def _guideway_summary(gw: dict[str, Any]) -> list[str]:
         line += f"; recorded vs moving-force reference {ref['max_relative_deviation']:.2g} (relative)"
     lines = [line]
     veh = gw.get("vehicle") or {}
-    if veh.get("below_limit"):
+    if gw.get("spans_not_reached"):
+        lines.append(f"  guideway: {len(gw['spans_not_reached'])} of {gw['n_spans']} span(s) not reached (left out "
+                     f"of the amplification)")
+    if veh.get("touched_down"):
+        lines.append(f"  guideway: a magnet touched the guideway: lowest air gap {mm(veh['min_air_gap_all_m'])} mm "
+                     f"(magnet {veh['min_air_gap_magnet']}) at {veh['min_air_gap_at_s']:.4g} s")
+    elif veh.get("below_limit"):
         lines.append(f"  guideway: min air gap {mm(veh['min_air_gap_all_m'])} mm (magnet "
                      f"{veh['min_air_gap_magnet']}) is below the limit {mm(veh.get('min_air_gap_limit_m'))} mm")
     return lines

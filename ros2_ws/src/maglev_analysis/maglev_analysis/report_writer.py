@@ -12,8 +12,8 @@ import numpy as np
 
 from .report_figures import draw_figures, draw_guideway_figures
 from .report_format import fmt, mm, shown_spans, value_range
-from .run_analysis import RunAnalysis
-from .step_analysis import ARRIVAL_THRESHOLD, StepAnalysis
+from .run_analysis import COHERENCE_MIN, RunAnalysis
+from .step_analysis import StepAnalysis
 
 #: the report's span table lists every span up to this many, else the first and last half of it
 GUIDEWAY_TABLE_ROWS = 24
@@ -37,7 +37,7 @@ def write_report(result: RunAnalysis, out_dir: str | Path) -> Path:
     n = result.numbers
     md = _header_md(result)
     if result.step:
-        md += _step_md(result.step)
+        md += _step_md(result.step, n.get("model"), (result.bag.run_config or {}).get("control_period"))
     md += _psd_md(n)
     md += _fr_md(n)
     if n.get("guideway"):
@@ -56,8 +56,9 @@ def _header_md(result: RunAnalysis) -> list[str]:
     """Title, the run (bag, design, scenario, consist, guideway), warnings and message counts."""
     lay, gw = result.layout, result.guideway
     cfg = result.bag.run_config or {}
-    md: list[str] = [f"# Run analysis: {result.bag.path.name}", "",
-                     f"- bag: `{result.bag.path}` ({'complete' if result.bag.complete else 'INCOMPLETE'})",
+    md: list[str] = [f"# {report_title(result)}", "",
+                     f"- bag: `{result.bag.path}` ({'every file complete' if result.bag.complete else 'INCOMPLETE'})",
+                     run_status_md(result.numbers.get("run_status") or {}),
                      f"- design: {cfg.get('design', 'unknown')}; scenario: "
                      f"{json.dumps(cfg.get('scenario')) if cfg.get('scenario') else 'unknown'}"]
     if lay is not None:
@@ -77,6 +78,49 @@ def _header_md(result: RunAnalysis) -> list[str]:
         md.append(f"| {topic} | {e['messages']} | {e['bulk_decoded']} | {e['fallback_decoded']} |")
     md.append("")
     return md
+
+
+def run_label(path: Path) -> str:
+    """The run a bag belongs to: '<time>-<design>/<scenario>' for a run directory of
+    run_graph.py / simulate.py (its bag/ or a file in it), else the bag's own name."""
+    path = Path(path)
+    bag_dir = path.parent if path.is_file() else path
+    if bag_dir.name.startswith("bag"):          # bag/, bag_1/ of a run directory
+        run = bag_dir.parent
+        if any((run / f).exists() for f in ("summary.json", "params.yaml", "run_config.json")):
+            return f"{run.parent.name}/{run.name}" if run.parent.name else run.name
+    return path.stem if path.is_file() else path.name
+
+
+def report_title(result: RunAnalysis) -> str:
+    """'Run analysis: <run> — <design>, <scenario>[, M x N]'."""
+    cfg = result.bag.run_config or {}
+    lay = result.layout
+    what = [str(cfg.get("design") or "unknown design"), str((cfg.get("scenario") or {}).get("kind") or "unknown scenario")]
+    if lay is not None and not lay.single:
+        what.append(f"{lay.n_cars} x {lay.magnets_per_car}")
+    return f"Run analysis: {run_label(result.bag.path)} — {', '.join(what)}"
+
+
+def run_status_md(rs: dict[str, Any]) -> str:
+    """How the run ended: complete, stopped by the loop (at which step, when, why), or unknown."""
+    planned = f" of {rs['steps_planned']}" if rs.get("steps_planned") else ""
+    code = rs.get("exit_code")
+    agree = ""
+    if rs.get("summary_exit_code") is not None:
+        agree = "; summary.json agrees" if rs["summary_exit_code"] == code else \
+            f"; summary.json says exit code {rs['summary_exit_code']}"
+    if not rs.get("finished"):
+        return ("- run: the bag has no run_finished event: how the run ended is not recorded"
+                + (f" (summary.json: exit code {code}, {rs.get('exit_meaning')})" if code is not None else ""))
+    at = f"step {rs['steps']}{planned} (t = {rs['time_s']:.6g} s)"
+    if rs.get("stopped_by_loop"):
+        why = f"{rs['stop_event']}: {rs['reason']}" if rs.get("stop_event") else rs.get("exit_meaning", "")
+        return (f"- run: **stopped by the loop at {at}**, {why}; exit code {code} ({rs.get('exit_name')}){agree}; "
+                f"everything below ends there")
+    if code:
+        return f"- run: ended at {at} with exit code {code} ({rs.get('exit_meaning')}){agree}"
+    return f"- run: complete, {at}, exit code 0{agree}"
 
 
 def _loop_health_md(lh: dict[str, Any]) -> list[str]:
@@ -126,61 +170,81 @@ def json_safe(x: Any) -> Any:
     return x
 
 
-_UNITS = {"overshoot": "%", "peak_time": "s", "settling_time": "s", "steady_state": ""}
+_UNITS = {"overshoot": "%", "peak_time": "s", "settling_time": "s", "steady_state": "m/m"}
+_METRIC_WORDS = {"overshoot": "overshoot", "peak_time": "peak time", "settling_time": "5 % settling time",
+                 "steady_state": "steady state"}
 
 
-def _step_md(s: StepAnalysis) -> list[str]:
-    """The step response: the first magnet and car against the model (and every channel for M x N > 1)."""
+def model_md(model: dict[str, Any] | None, period: float | None) -> str:
+    """What the model beside the recording is, and whether it is the run's loop or a reference."""
+    if not model:
+        return "Model: none (the run config has no vehicle to build it from)."
+    rate = f" at {1.0 / period:g} Hz" if period else ""
+    if model["exact"]:
+        return (f"Model: the run's loop, {model['description']}: it is what the run simulated, apart from the "
+                f"sampling of the laws{rate} (the run closes the loop once per control period).")
+    return (f"Model: {model['description']}. It leaves out " + "; ".join(model["left_out"])
+            + ": a **reference, not an exact prediction**.")
+
+
+def _step_md(s: StepAnalysis, model: dict[str, Any] | None = None, period: float | None = None) -> list[str]:
+    """The step response: the first magnet and car against the model over the recorded
+    window (and every channel for M x N > 1)."""
     lay = s.layout
     md = ["## Step response", "",
           f"Step of {s.amplitude:g} m at {s.start_time:g} s ({s.source}); responses divided by the amplitude"
-          + ("." if lay is None or lay.single else
+          + ("" if lay is None or lay.single else
              f"; each channel measured from the time its own input arrives (start_time + offset / speed, "
-             f"speed {fmt(lay.speed, 'm/s')})."), ""]
+             f"speed {fmt(lay.speed, 'm/s')})")
+          + f". The recording ends at {s.end_time:.4g} s, {s.end_time - s.start_time:.4g} s after the step: "
+          "recorded and model are compared over that window (the model's metrics computed with the same "
+          "definitions on the same window); the last column is the model's whole response.", "",
+          model_md(model, period), ""]
     if lay is not None and not lay.single:
-        if s.model_exact is None:
-            text = "Model: none (the run config has no vehicle)."
-        elif s.model_exact:
-            text = ("Model: the 2-DOF car of Section 3 (car-level values and laws); it is exact for this "
-                    "consist (every car's magnets at one position, no intercar coupling).")
-        else:
-            text = ("Model: the 2-DOF car of Section 3 (car-level values and laws); for this consist it is a "
-                    "**reference, not an exact prediction** (distributed magnets meet the input one after the "
-                    "other, or the cars are coupled); for a 1 x N car with all magnets at one position it is "
-                    "exact.")
         first = s.channels["y_p"].label if "y_p" in s.channels else "—"
-        md += [text, "", f"First magnet ({first}) and first car:", ""]
-    md += ["| channel | metric | recorded | model | deviation |", "|---|---|---|---|---|"]
+        md += [f"First magnet ({first}) and first car:", ""]
+    md += ["| channel | metric | recorded | model, same window | deviation | model, complete response |",
+           "|---|---|---|---|---|---|"]
+    reasons: list[str] = []
     for name, cs in s.channels.items():
+        if cs.measured is None:
+            md.append(f"| {name} | — | no metrics: {cs.missing} | | | |")
+            continue
         for key, unit in _UNITS.items():
-            md.append(f"| {name} | {key} | {fmt(getattr(cs.measured, key), unit)} | "
-                      f"{fmt(getattr(cs.predicted, key) if cs.predicted else None, unit)} | "
-                      f"{fmt(cs.deviation.get(key), unit)} |")
+            pc = getattr(cs.predicted_complete, key) if cs.predicted_complete else None
+            if cs.available(key):
+                md.append(f"| {name} | {_METRIC_WORDS[key]} | {fmt(getattr(cs.measured, key), unit)} | "
+                          f"{fmt(getattr(cs.predicted, key) if cs.predicted else None, unit)} | "
+                          f"{fmt(cs.deviation.get(key), unit)} | {fmt(pc, unit)} |")
+            else:
+                why = cs.not_available[key]
+                if why not in reasons:
+                    reasons.append(why)
+                md.append(f"| {name} | {_METRIC_WORDS[key]} | n/a [{reasons.index(why) + 1}] | n/a | — | "
+                          f"{fmt(pc, unit)} |")
         if "response_rms" in cs.deviation:
-            md.append(f"| {name} | response r.m.s. / max deviation | | | "
-                      f"{cs.deviation['response_rms']:.3g} / {cs.deviation['response_max_abs']:.3g} |")
+            md.append(f"| {name} | recorded − model, r.m.s. / max over the window | | | "
+                      f"{cs.deviation['response_rms']:.3g} / {cs.deviation['response_max_abs']:.3g} | |")
     md.append("")
+    if reasons:
+        md += [f"[{k + 1}] not available: {why}." for k, why in enumerate(reasons)] + [""]
     if lay is None or lay.single:
         return md
     return md + _step_channels_md(s)
 
 
 def _step_channels_md(s: StepAnalysis) -> list[str]:
-    """M x N > 1: the model's metrics, then every channel's, one table per car."""
+    """M x N > 1: every channel's metrics (recorded / model over the same window), one table per car."""
     lay = s.layout
     md = ["### Every channel, grouped by car", "",
-           "Arrival: run time at which the channel's input arrives (y_p: first sample past "
-           f"{100 * ARRIVAL_THRESHOLD:g} % of the step in brackets). Deviation: max |recorded − model| over the response "
-           "(car y_s: also against the superposition of its magnets' delayed 2-DOF responses).", ""]
-    pred = {k: (s.all_channels(k)[0].predicted if s.all_channels(k) else None) for k in ("y_p", "air_gap", "y_s")}
-    md += ["| model (2-DOF) | overshoot | peak time | settling time | steady state |", "|---|---|---|---|---|"]
-    for k, p in pred.items():
-        if p is not None:
-            md.append(f"| {k} | {fmt(p.overshoot, '%')} | {fmt(p.peak_time, 's')} | "
-                      f"{fmt(p.settling_time, 's')} | {fmt(p.steady_state)} |")
-    md.append("")
-    header = ("| channel | arrival [s] | overshoot | peak time | settling time | steady state | max deviation |",
-              "|---|---|---|---|---|---|---|")
+          "Each metric: recorded / model over the same window (n/a: the window cannot give it, see the Notes). "
+          "Arrival: run time at which the channel's input arrives, with the recorded input's step in brackets "
+          "(the first sample past half the step). Max deviation: max |recorded − model| over the window.", ""]
+    header = ("| channel | arrival [s] | overshoot [%] | peak time [s] | settling time [s] | steady state [m/m] | "
+              "max deviation |", "|---|---|---|---|---|---|---|")
+    count = {k: len(s.all_channels(k)) for k in ("y_p", "air_gap", "y_s")}
+    md += [f"Channels: {count['y_p']} magnets (y_p and air gap) and {count['y_s']} car(s) (y_s), every one listed.",
+           ""]
     for i in range(lay.n_cars):
         mags = list(lay.magnets_of(i))
         md += [f"#### Car {i + 1} (magnets {mags[0]}–{mags[-1]}, offsets "
@@ -195,60 +259,118 @@ def _step_channels_md(s: StepAnalysis) -> list[str]:
     return md
 
 
+def _pair(cs, key: str) -> str:
+    """'recorded / model' of one metric over the window, 'n/a' if the window cannot give it."""
+    if not cs.available(key):
+        return "n/a"
+    a = getattr(cs.measured, key)
+    b = getattr(cs.predicted, key) if cs.predicted is not None else None
+    return f"{fmt(a)} / {fmt(b)}"
+
+
 def _step_row(name: str, cs) -> str:
-    """One channel's row of a car's table: arrival, metrics, max deviation from the model."""
-    arr = f"{cs.arrival:.5g}" + (f" ({cs.arrival_measured:.5g})" if cs.arrival_measured is not None else "")
+    """One channel's row of a car's table: arrival, metrics against the model, max deviation."""
+    arr = f"{cs.arrival:.5g}" + (f" ({cs.input_arrival_measured:.5g})" if cs.input_arrival_measured is not None else "")
+    if cs.measured is None:
+        return f"| {name} {cs.label} | {arr} | no metrics: {cs.missing} | | | | |"
     dev = fmt(cs.deviation.get("response_max_abs"))
-    if cs.deviation.get("superposed_response_max_abs") is not None:
-        dev += f" (superposed {fmt(cs.deviation['superposed_response_max_abs'])})"
-    m = cs.measured
-    return (f"| {name} {cs.label} | {arr} | {fmt(m.overshoot, '%')} | {fmt(m.peak_time, 's')} | "
-            f"{fmt(m.settling_time, 's')} | {fmt(m.steady_state)} | {dev} |")
+    return (f"| {name} {cs.label} | {arr} | {_pair(cs, 'overshoot')} | {_pair(cs, 'peak_time')} | "
+            f"{_pair(cs, 'settling_time')} | {_pair(cs, 'steady_state')} | {dev} |")
 
 
 def _psd_md(n: dict[str, Any]) -> list[str]:
     """Welch PSD, band r.m.s. against the model and ride comfort (a table per car for M > 1)."""
     per_car = n.get("body_acceleration_per_car") or ([n["body_acceleration"]] if n.get("body_acceleration") else [])
     if not per_car:
-        return []
+        missing = n.get("spectra_missing")
+        return ["## Body acceleration and ride comfort", "", missing["text"][0].upper() + missing["text"][1:] + ".",
+                ""] if missing else []
     ba = per_car[0]
+    since = n.get("stationary_from_s") or 0.0
     md = ["## Body acceleration and ride comfort", "",
-          f"Welch PSD{' per car' if len(per_car) > 1 else ''}, {ba['segments']} segments of {ba['nperseg']} samples "
-          f"at {ba['fs_hz']:g} Hz, {ba['dof']:.3g} degrees of freedom, {100 * ba['confidence']:g} % chi-square band"
-          + (f"; r.m.s. {ba['rms_g']:.4g} g." if len(per_car) == 1 else "."), ""]
+          f"Welch PSD of the car-body accelerometer{' of each car' if len(per_car) > 1 else ''}"
+          + (f", t ≥ {since:.3g} s" if since else "") + f" ({ba['record_s']:.3g} s): {ba['segments']} segments of "
+          f"{ba['nperseg']} samples at {ba['fs_hz']:g} Hz (Δf = {ba['resolution_hz']:.3g} Hz), {ba['dof']:.3g} degrees "
+          f"of freedom, {100 * ba['confidence']:g} % chi-square band"
+          + ("" if ba.get("body_mode_hz") is None else
+             f"; body mode {ba['body_mode_hz']:.2f} Hz " + ("resolved" if ba["body_mode_resolved"] else
+                                                           f"**not resolved** (lowest bin {ba['lowest_bin_hz']:.3g} Hz)"))
+          + ".", ""]
     if len(per_car) == 1:
-        if ba.get("band_rms"):
-            b = ba["band_rms"]
-            md.append(f"- r.m.s. over {b['band_hz'][0]:g}–{b['band_hz'][1]:g} Hz: recorded {b['measured_g']:.4g} g, "
-                      f"model {b['model_g']:.4g} g (ratio {fmt(b['ratio'])}); model inside the band at "
-                      f"{fmt(100 * ba['model_inside_band_fraction'] if ba.get('model_inside_band_fraction') is not None else None, '%')} of bins")
-            if b.get("model_superposed_g") is not None:
-                md.append(f"- with the delays of the car's magnets: model {b['model_superposed_g']:.4g} g "
-                          f"(ratio {fmt(b['ratio_superposed'])})")
-        rc = ba.get("ride_comfort")
-        if rc:
-            md += ["", "| ride comfort | value |", "|---|---|"]
-            for k, v in json_safe(rc).items():
-                if not isinstance(v, (list, dict)):
-                    md.append(f"| {k} | {v} |")
-                elif isinstance(v, list) and len(v) <= 10:
-                    md.append(f"| {k} | {v} |")
-        md.append("")
-        return md
-    md += ["| car | r.m.s. [g] | band r.m.s. recorded / model [g] | ratio | ratio (magnet delays) | "
-           "a_w [m/s²] | comfort | Sperling W_z | limit |", "|---|---|---|---|---|---|---|---|---|"]
+        return md + _comfort_table(ba) + [""]
+    md += ["| car | r.m.s., time domain [g] | roughness-band r.m.s. recorded / model [g] | ratio | "
+           "a_w, ISO 2631-1 W_k [m/s²] | comfort (ISO 2631-1) | Sperling W_z | limit |",
+           "|---|---|---|---|---|---|---|---|"]
     for ba in per_car:
         b = ba.get("band_rms") or {}
         rc = ba.get("ride_comfort") or {}
-        lim = rc.get("limit") or {}
-        limit = "—" if not lim else ("passes" if lim.get("passes") else
-                                     f"exceeds (worst ×{fmt(lim.get('worst_ratio'))} at {fmt(lim.get('worst_frequency_hz'), 'Hz')})")
-        md.append(f"| {ba['car'] + 1} | {ba['rms_g']:.4g} | "
-                  f"{fmt(b.get('measured_g'))} / {fmt(b.get('model_g'))} | {fmt(b.get('ratio'))} | "
-                  f"{fmt(b.get('ratio_superposed'))} | {fmt(rc.get('a_w'))} | "
-                  f"{', '.join(rc.get('comfort') or []) or '—'} | {fmt(rc.get('sperling_wz'))} | {limit} |")
-    md.append("")
+        ratio = "—" if b.get("ratio") is None else f"{b['ratio']:.3f}"
+        wz = "—" if rc.get("sperling_wz") is None else f"{rc['sperling_wz']:.3g} ({_words(rc.get('sperling'))})"
+        md.append(f"| {ba['car'] + 1} | {ba['rms_g']:.3g} | "
+                  f"{_num(b.get('measured_g'))} / {_num(b.get('model_g'))} | {ratio} | "
+                  f"{_num(rc.get('a_w'))} | {_words(rc.get('comfort'))} | {wz} | "
+                  f"{_limit_text(rc.get('limit'), named=False)} |")
+    b = per_car[0].get("band_rms") or {}
+    lim = (per_car[0].get("ride_comfort") or {}).get("limit")
+    md += ["", "Bands: the time-domain r.m.s. is of the whole stationary record (mean removed, 0 to "
+           f"{per_car[0]['fs_hz'] / 2:g} Hz)"
+           + (f"; the roughness-band r.m.s. integrates the PSD over {b['band_hz'][0]:g}–{b['band_hz'][1]:g} Hz"
+              if b else "") + "; a_w is the W_k-weighted r.m.s. of the PSD (ISO 2631-1 Annex A)"
+           + (f"; limit curve: {lim['curve']}" if lim else "") + ".", ""]
     return md
+
+
+def _num(v: Any, digits: int = 3) -> str:
+    """A number with ``digits`` significant digits ('—' for None)."""
+    return "—" if v is None else f"{v:.{digits}g}"
+
+
+def _words(v: Any) -> str:
+    """A list of words as plain text ('not uncomfortable', 'a or b')."""
+    if not v:
+        return "—"
+    return " or ".join(str(x) for x in v) if isinstance(v, (list, tuple)) else str(v)
+
+
+def _limit_text(lim: dict[str, Any] | None, named: bool = True) -> str:
+    """Whether the PSD stays below a limit curve, and its closest approach."""
+    if not lim:
+        return "—"
+    name = f" {lim['curve']}" if named else ""
+    if lim.get("passes"):
+        return (f"passes{name} (at most {lim['worst_ratio']:.2g} × the limit, at "
+                f"{lim['worst_frequency_hz']:.3g} Hz)")
+    return f"exceeds{name}: up to {lim['worst_ratio']:.3g} × the limit, at {lim['worst_frequency_hz']:.3g} Hz"
+
+
+def _comfort_table(ba: dict[str, Any]) -> list[str]:
+    """One car: every r.m.s. figure with its band or weighting, recorded and model, and ride comfort."""
+    from maglev_sim.constants import STANDARD_GRAVITY as G0
+
+    rows = ["| quantity | band / weighting | recorded | model |", "|---|---|---|---|",
+            f"| r.m.s. acceleration, time domain | the whole stationary record, mean removed (0–{ba['fs_hz'] / 2:g} Hz) "
+            f"| {ba['rms_g']:.3g} g ({ba['rms_m_s2']:.3g} m/s²) | — |"]
+    b = ba.get("band_rms")
+    if b:
+        inside = ba.get("model_inside_band_fraction")
+        rows.append(f"| r.m.s. acceleration, roughness band | PSD integrated over {b['band_hz'][0]:g}–{b['band_hz'][1]:g} Hz "
+                    f"| {b['measured_g']:.3g} g | {b['model_g']:.3g} g (recorded / model "
+                    + ("—" if b.get("ratio") is None else f"{b['ratio']:.3f}")
+                    + (f"; the model inside the {100 * ba['confidence']:g} % band at {100 * inside:.0f} % of its bins"
+                       if inside is not None else "") + ") |")
+    rc = ba.get("ride_comfort")
+    if rc:
+        lo, hi = ba.get("lowest_bin_hz"), ba["fs_hz"] / 2
+        rows += [f"| a_rms, unweighted | PSD integrated over its bins, {lo:.3g}–{hi:g} Hz | {rc['a_rms']:.3g} m/s² "
+                 f"({rc['a_rms'] / G0:.3g} g) | — |",
+                 f"| a_w, weighted | ISO 2631-1 W_k (Annex A; band-limited 0.4–100 Hz) | "
+                 f"{rc['a_w']:.3g} m/s² | — |",
+                 f"| comfort | ISO 2631-1 Annex C.2.3, from a_w | {_words(rc.get('comfort'))} | — |",
+                 f"| Sperling ride index W_z, vertical | Sperling's F(f), 0.5–30 Hz | {rc['sperling_wz']:.3g}: "
+                 f"{_words(rc.get('sperling'))} | — |"]
+        if rc.get("limit"):
+            rows.append(f"| limit curve | {rc['limit']['curve']} | {_limit_text(rc['limit'], named=False)} | — |")
+    return rows
 
 
 def _fr_md(n: dict[str, Any]) -> list[str]:
@@ -257,7 +379,7 @@ def _fr_md(n: dict[str, Any]) -> list[str]:
     if not chans:
         return []
     md = ["## Frequency response (H1 estimate vs model)", "",
-          "| output | input | coherent band (γ² > 0.9) | median |H1/G − 1| | max |H1/G − 1| |",
+          f"| output | input | coherent band (γ² > {COHERENCE_MIN:g}) | median |H1/G − 1| | max |H1/G − 1| |",
           "|---|---|---|---|---|"]
     single = len(chans) <= 2 and all(e["index"] == 0 for e in chans)
     for e in chans:
@@ -330,16 +452,41 @@ def _guideway_spans_md(gw: dict[str, Any]) -> list[str]:
             md.append(f"| … {i - shown[k - 1] - 1} more | | | | | | | |")
         e = spans[i]
         r = ref_spans.get(i, {})
+        if not e.get("reached", True):
+            md.append(f"| {i + 1} | not reached | — | {mm(e['static_max_abs_m'])} ({e['static_peak_xi']:.3g}) | "
+                      f"— | — | — | — |")
+            continue
         at = "—" if e.get("peak_front_position_m") is None else \
             f"{e['peak_front_position_m']:.4g} ({e['peak_xi']:.3g})"
+        if not e.get("crossed", True):
+            at += " (partly crossed)"
         md.append(f"| {i + 1} | {mm(e.get('max_abs_m'))} | {at} | {mm(e['static_max_abs_m'])} "
                   f"({e['static_peak_xi']:.3g}) | {fmt(e.get('amplification'))} | {fmt(r.get('amplification'))} | "
                   f"{mm(e.get('max_m'))} | {mm(e.get('free_vibration_max_abs_m'))} |")
     amp = gw.get("amplification")
+    gone, partly = gw.get("spans_not_reached") or [], gw.get("spans_partly_crossed") or []
     if amp:
-        md += ["", f"Amplification over the spans: {amp['min']:.4g} … {amp['max']:.4g} (mean {amp['mean']:.4g}, "
-               f"largest on span {amp['span_of_max'] + 1})."]
+        n = len(amp.get("over_spans") or spans)
+        md += ["", f"Amplification on the one span the vehicle reached: {amp['max']:.4g}." if n == 1 else
+               f"Amplification over the {n} spans the vehicle reached: {amp['min']:.4g} … {amp['max']:.4g} "
+               f"(mean {amp['mean']:.4g}, largest on span {amp['span_of_max'] + 1})."]
+    if gone:
+        md.append(f"Not reached (no magnet got onto them before the recording ends): {len(gone)} span(s), "
+                  f"{_spans_text(gone)}; left out of the amplification.")
+    if partly:
+        md.append(f"Partly crossed (the recording ends with a magnet still on them): {_spans_text(partly)}; their "
+                  f"largest deflection may still have been to come (a lower bound).")
     return md
+
+
+def _spans_text(spans: list[int]) -> str:
+    """'span 2', 'spans 2–4' or 'spans 2, 5, 7' (1-based)."""
+    k = [i + 1 for i in spans]
+    if len(k) == 1:
+        return f"span {k[0]}"
+    if k == list(range(k[0], k[-1] + 1)):
+        return f"spans {k[0]}–{k[-1]}"
+    return "spans " + ", ".join(str(x) for x in k)
 
 
 def _guideway_vehicle_md(gw: dict[str, Any]) -> list[str]:
@@ -359,9 +506,15 @@ def _guideway_vehicle_md(gw: dict[str, Any]) -> list[str]:
                  for m in veh.get("magnets", [])]
         parts += [f"{c['label']} max |body acceleration| {c['max_abs_body_acceleration_m_s2']:.4g} m/s² "
                   f"({c['max_abs_body_acceleration_g']:.3g} g)" for c in veh.get("cars", [])]
-        md += ["", "Vehicle during the run: " + "; ".join(parts) + "."
-               + (f" **The air gap fell below the limit {mm(veh.get('min_air_gap_limit_m'))} mm** (lowest "
-                  f"{mm(veh['min_air_gap_all_m'])} mm, magnet {veh['min_air_gap_magnet']})."
-                  if veh.get("below_limit") else "")]
+        low = ""
+        if veh.get("touched_down"):
+            low = (f" **A magnet touched the guideway**: the lowest air gap is {mm(veh['min_air_gap_all_m'])} mm "
+                   f"(magnet {veh['min_air_gap_magnet']}, at {veh['min_air_gap_at_s']:.4g} s).")
+        elif veh.get("below_limit"):
+            low = (f" **The air gap fell below the limit {mm(veh.get('min_air_gap_limit_m'))} mm** (lowest "
+                   f"{mm(veh['min_air_gap_all_m'])} mm, magnet {veh['min_air_gap_magnet']}, at "
+                   f"{veh['min_air_gap_at_s']:.4g} s).")
+        src = f" Air gaps from {veh['air_gap_source']}." if veh.get("air_gap_source") else ""
+        md += ["", "Vehicle during the run: " + "; ".join(parts) + "." + low + src]
     return md
 

@@ -16,6 +16,13 @@ of its magnets). ``analysis.json`` keeps the 2-DOF keys of a single magnet and c
 magnet / first car) and adds ``step_response.magnets`` / ``.cars``,
 ``body_acceleration_per_car`` and ``frequency_response_channels``.
 
+The model beside every recorded number is the run's own M x N loop (:mod:`.model`, from
+what the run config says the plant and the controllers used), with each magnet meeting the
+input offset_j / speed after the front: the step responses, the PSD of every car
+(2 pi A v w^2 |Y_s|^2 of the delayed inputs) and the H1 of every channel (Y / its input:
+for a car, Y_s over the mean of its magnets' delayed inputs). ``numbers['model']`` says
+what it is and what of the run it leaves out.
+
 A flexible guideway (run config ``guideway.kind`` single_span / two_span) adds
 ``guideway`` (:mod:`.guideway_analysis`: midspan deflection of every span against the
 vehicle position, the closed-form static value, the dynamic amplification per span, the
@@ -42,6 +49,9 @@ from .step_analysis import ConsistLayout, StepAnalysis, analyze_step, consist_la
 from maglev_sim.constants import STANDARD_GRAVITY as G0  # PSDs are reported in g^2/Hz
 from maglev_sim.topics import EVENTS, SENSORS, STATE
 STATIONARY_KINDS = ("roughness", "sine")
+#: H1 bins with a magnitude-squared coherence below this are not compared with the model
+#: (and drawn grey): the output is not explained by the input there
+COHERENCE_MIN = 0.9
 
 
 @dataclass
@@ -50,8 +60,7 @@ class CarPsd:
 
     car: int
     psd_g2: Psd
-    model_g2: np.ndarray | None = None          # 2-DOF analytic PSD
-    superposed_g2: np.ndarray | None = None     # 2-DOF with the car's magnet delays (N > 1)
+    model_g2: np.ndarray | None = None          # the run's model, the car's own PSD
 
 
 @dataclass
@@ -62,7 +71,7 @@ class RunAnalysis:
     numbers: dict[str, Any]
     step: StepAnalysis | None = None
     psd_g2: Psd | None = None                   # first car (the 2-DOF key)
-    psd_model_g2: np.ndarray | None = None
+    psd_model_g2: np.ndarray | None = None      # first car
     h1: dict[str, tuple[FrequencyResponseEstimate, np.ndarray | None]] = field(default_factory=dict)
     limit_curve: Any = None
     psd_band_hz: tuple[float, float] | None = None   # the roughness band the input covers
@@ -73,16 +82,18 @@ class RunAnalysis:
     h1_channels: dict[str, tuple[FrequencyResponseEstimate, np.ndarray | None]] = field(default_factory=dict)
     #: the flexible guideway (None for a rigid guideway): .guideway_analysis.GuidewayAnalysis
     guideway: Any = None
+    #: the run's LTI model (.model.LoopModel), None without a vehicle in the run config
+    model: Any = None
 
 
 def _sampling(t: np.ndarray, notes: list[str], what: str) -> float | None:
     if len(t) < 16:
-        notes.append(f"{what}: only {len(t)} samples, no spectrum")
+        notes.append(f"no spectra from {what}: it has {len(t)} sample(s), a spectrum needs at least 16")
         return None
     dt = np.diff(t)
     med = float(np.median(dt))
     if med <= 0:
-        notes.append(f"{what}: time stamps do not increase, no spectrum")
+        notes.append(f"no spectra from {what}: its time stamps do not increase")
         return None
     irregular = float(np.mean(np.abs(dt - med) > 0.01 * med))
     if irregular > 0.001:
@@ -116,17 +127,6 @@ def _cols(a: np.ndarray) -> np.ndarray:
     return a.reshape(len(a), -1) if a.ndim != 2 else a
 
 
-def delay_gain(f_hz: np.ndarray, delays_s: list[float]) -> np.ndarray:
-    """|mean_n exp(-j w d_n)|^2: how N magnets meeting one input at delays d_n filter it
-    on the way to the car body (1 for equal delays)."""
-    f = np.asarray(f_hz, dtype=float)
-    d = np.asarray(delays_s, dtype=float)
-    if d.size == 0:
-        return np.ones_like(f)
-    h = np.mean(np.exp(-2j * math.pi * f[:, None] * d[None, :]), axis=1)
-    return np.abs(h) ** 2
-
-
 def analyze_run(path: str | Path, limit_curve: str | Path | None = None, bag: Bag | None = None) -> RunAnalysis:
     """Read a run and compute step, PSD/ride comfort, H1 and loop-health results."""
     bag = bag if bag is not None else read_bag(path)
@@ -136,16 +136,13 @@ def analyze_run(path: str | Path, limit_curve: str | Path | None = None, bag: Ba
     layout = consist_layout(config, bag)
     numbers: dict[str, Any] = {"bag": _bag_numbers(bag), "run_config": bag.run_config, "consist": layout.as_dict()}
     result = RunAnalysis(bag, numbers, notes=[], layout=layout)
-    exact = _step_response(result, config, kind)
+    _model(result, config)
+    _step_response(result, kind)
     stationary_from = _stationary_start(result, scen, kind)
     _spectra(result, config, scen, kind, stationary_from, limit_curve)
-    if exact is False and (numbers["body_acceleration"] or numbers["frequency_response"]):
-        result.notes.append("PSD and H1 are compared with the 2-DOF model as a reference; the per-car "
-                            "'model_superposed' PSD includes the delays of the car's magnets (exact for the "
-                            "linear ideal loop without intercar coupling), and a car's H1 uses the mean y_i of its "
-                            "magnets as input, for which G_s is exact in that case")
     _guideway(result, config)
     numbers["loop_health"] = loop_health(bag)
+    numbers["run_status"] = run_status(bag)
     numbers["faults"] = [{"start_s": a, "end_s": b, "fault": label} for a, b, label in fault_windows(bag)]
     numbers["notes"] = result.notes
     return result
@@ -159,9 +156,25 @@ def _bag_numbers(bag: Bag) -> dict[str, Any]:
                        for k, v in sorted(bag.topics.items())}}
 
 
-def _step_response(result: RunAnalysis, config: dict[str, Any], kind: str | None) -> bool | None:
-    """The step response (``numbers['step_response']``); returns whether the 2-DOF model is
-    exact for this consist (None: no model)."""
+def _model(result: RunAnalysis, config: dict[str, Any]) -> None:
+    """The run's LTI model (``numbers['model']``; None, with a note, when it cannot be built)."""
+    result.numbers["model"] = None
+    if not model.has_model(config):
+        return
+    lay = result.layout
+    try:
+        lm = model.loop_model(config, lay.n_cars, lay.magnets_per_car)
+    except BagError as exc:
+        result.notes.append(f"no model: {exc}")
+        return
+    result.model = lm
+    result.numbers["model"] = {"description": lm.description, "exact": lm.exact, "left_out": list(lm.left_out),
+                               "body_mode_hz": lm.body_mode_hz(),
+                               "delays_s": [lay.delay(j) for j in range(lay.n_magnets)]}
+
+
+def _step_response(result: RunAnalysis, kind: str | None) -> None:
+    """The step response (``numbers['step_response']``)."""
     bag, notes, layout = result.bag, result.notes, result.layout
     step = analyze_step(bag, bag.run_config)
     result.step = step
@@ -170,11 +183,6 @@ def _step_response(result: RunAnalysis, config: dict[str, Any], kind: str | None
         notes.extend(step.notes)
     elif layout.notes:
         notes.extend(layout.notes)
-    exact, why = (model.exactness(config, layout.offsets, layout.magnets_per_car, layout.n_cars)
-                  if model.has_model(config) else (None, ""))
-    if why and not step and kind in STATIONARY_KINDS:
-        notes.append(why)
-    return exact
 
 
 def _stationary_start(result: RunAnalysis, scen: dict[str, Any], kind: str | None) -> float:
@@ -183,10 +191,42 @@ def _stationary_start(result: RunAnalysis, scen: dict[str, Any], kind: str | Non
     last_delay = max((layout.delay(j) for j in range(layout.n_magnets)), default=0.0)
     stationary_from = _stationary_from(scen, last_delay) if kind in STATIONARY_KINDS else 0.0
     if stationary_from > 0:
-        result.notes.append(f"PSD, ride comfort and H1 use t >= {stationary_from:.2f} s (after the input's start"
-                            f"{' at the last magnet' if last_delay > 0 else ''}, fade-in and 3 s of settling)")
+        result.notes.append(f"PSD, ride comfort and H1 use t >= {stationary_from:.3g} s ({_why_from(scen, last_delay)})")
     result.numbers["stationary_from_s"] = stationary_from
     return stationary_from
+
+
+def _why_from(scen: dict[str, Any], last_delay: float) -> str:
+    """How the stationary part's start is made up (the words of _stationary_from)."""
+    parts = [f"the input's start {float(scen.get('start_time', 0.0) or 0.0):g} s"]
+    if last_delay > 0:
+        parts.append(f"{last_delay:.3g} s until it reaches the last magnet")
+    if scen.get("kind") == "roughness" and scen.get("fade_in"):
+        parts.append(f"its fade-in {float(scen['fade_in']):g} s")
+    parts.append("3 s of settling")
+    return " + ".join(parts)
+
+
+def _short_run_note(result: RunAnalysis, scen: dict[str, Any], stationary_from: float, t_end: float,
+                    fs: float | None) -> str:
+    """What a stationary run too short for the spectra misses, and the durations that give them."""
+    from .spectra import LOWEST_HZ, nperseg_to_resolve, samples_to_resolve
+
+    layout = result.layout
+    last_delay = max((layout.delay(j) for j in range(layout.n_magnets)), default=0.0)
+    text = (f"no PSD, ride comfort or H1: they use the stationary part of the run, from {stationary_from:.3g} s "
+            f"({_why_from(scen, last_delay)}), and the recording ends at {t_end:.3g} s")
+    if fs:
+        from .spectra import default_nperseg
+
+        need = samples_to_resolve(fs)
+        body = result.model.body_mode_hz() if result.model is not None else None
+        one_s = fs / default_nperseg(int(round(fs)), fs)
+        text += (f"; a run of more than {stationary_from + 16 / fs:.3g} s gives them, coarsely (a 1 s stationary part "
+                 f"has its lowest PSD bin at {one_s:.3g} Hz), one of at least {stationary_from + need / fs:.3g} s "
+                 f"resolves down to {fs / nperseg_to_resolve(fs):.3g} Hz"
+                 + (f", below half the body mode ({body:.2f} Hz)" if body else f" (below {LOWEST_HZ:g} Hz)"))
+    return text
 
 
 def _spectra(result: RunAnalysis, config: dict[str, Any], scen: dict[str, Any], kind: str | None,
@@ -198,6 +238,17 @@ def _spectra(result: RunAnalysis, config: dict[str, Any], scen: dict[str, Any], 
     sensors = _after(bag.topic(SENSORS), stationary_from)
     numbers["body_acceleration"] = None
     numbers["body_acceleration_per_car"] = None
+    numbers["frequency_response"] = None
+    numbers["frequency_response_channels"] = None
+    whole = bag.topic(SENSORS) if bag.topic(SENSORS) is not None else bag.topic(STATE)
+    if kind in STATIONARY_KINDS and whole is not None and len(whole) and (sensors is None or len(sensors) < 16):
+        period = config.get("control_period")
+        fs = 1.0 / float(period) if period else None
+        text = _short_run_note(result, scen, stationary_from, float(whole.stamp[-1]), fs)
+        notes.append(text)
+        numbers["spectra_missing"] = {"stationary_from_s": stationary_from, "recording_ends_s": float(whole.stamp[-1]),
+                                      "text": text}
+        return
     if sensors is not None and len(sensors) and (kind in STATIONARY_KINDS or kind is None):
         fs = _sampling(sensors.stamp, notes, SENSORS)
         acc = _cols(sensors["body_acceleration"])
@@ -209,8 +260,6 @@ def _spectra(result: RunAnalysis, config: dict[str, Any], scen: dict[str, Any], 
     elif kind not in STATIONARY_KINDS and kind is not None:
         notes.append(f"scenario '{kind}' is not stationary: no PSD / ride comfort / H1 (they need a "
                      f"roughness or sine run)")
-    numbers["frequency_response"] = None
-    numbers["frequency_response_channels"] = None
     state = _after(bag.topic(STATE), stationary_from)
     if state is not None and len(state) >= 16 and (kind in STATIONARY_KINDS or kind is None):
         fs = _sampling(state.stamp, [], STATE)
@@ -238,60 +287,61 @@ def _body_acceleration(result: RunAnalysis, config: dict[str, Any], scen: dict[s
     limit = _load_limit(limit_curve, result)
     pm = None
     band = None
-    if model.has_model(config) and model.roughness_of(config) is not None and kind == "roughness":
-        try:
-            f_probe = welch_psd(acc[:, 0], fs).f_hz if acc.shape[0] >= 16 and np.all(np.isfinite(acc[:, 0])) \
-                else None
-            if f_probe is not None:
-                pm = model.body_acceleration_psd_g2(config, f_probe)
-                result.psd_model_g2 = pm
-                from maglev_sim.roughness import DEFAULT_F_MAX_HZ, DEFAULT_F_MIN_HZ
-                # the band the recorded roughness profile covers (the run's own settings)
-                lo = float(scen.get("f_min") or DEFAULT_F_MIN_HZ)
-                hi = min(float(scen.get("f_max") or DEFAULT_F_MAX_HZ), fs / 2)
-                band = (lo, hi)
-                result.psd_band_hz = band
-        except Exception as exc:  # noqa: BLE001
-            notes.append(f"no analytic PSD: {exc}")
-            pm = None
+    rough = model.roughness_of(config) if result.model is not None and kind == "roughness" else None
+    if rough is not None and acc.shape[0] >= 16 and np.all(np.isfinite(acc[:, 0])):
+        from maglev_sim.roughness import DEFAULT_F_MAX_HZ, DEFAULT_F_MIN_HZ
+
+        f_probe = welch_psd(acc[:, 0], fs).f_hz
+        pm = model.body_acceleration_psd_g2(result.model, rough, f_probe, _delays(layout))
+        result.psd_model_g2 = pm[:, 0]
+        # the band the recorded roughness profile covers (the run's own settings)
+        lo = float(scen.get("f_min") or DEFAULT_F_MIN_HZ)
+        hi = min(float(scen.get("f_max") or DEFAULT_F_MAX_HZ), fs / 2)
+        band = (lo, hi)
+        result.psd_band_hz = band
     out: list[dict[str, Any]] = []
     for i in range(min(acc.shape[1], layout.n_cars if layout else acc.shape[1])):
         a = acc[:, i]
         if len(a) < 16 or not np.all(np.isfinite(a)):
-            notes.append(f"body acceleration of car {i + 1}: {'NaN/Inf in the record' if len(a) >= 16 else 'too short'}"
-                         f"; no PSD")
+            notes.append(f"no PSD of car {i + 1}: its body acceleration "
+                         + ("has NaN/Inf in the stationary part" if len(a) >= 16 else
+                            f"has {len(a)} sample(s) in the stationary part, a PSD needs at least 16"))
             continue
         psd = welch_psd(a, fs)
         psd_g = psd.scaled(1.0 / G0**2)
         cp = CarPsd(i, psd_g)
+        body = result.model.body_mode_hz() if result.model is not None else None
+        lowest = float(psd.f_hz[1]) if len(psd.f_hz) > 1 else float("nan")
         entry: dict[str, Any] = {
             "car": i, "label": f"car {i + 1}",
             "unit": "g^2/Hz", "fs_hz": fs, "nperseg": psd.nperseg, "segments": psd.n_segments,
-            "dof": psd.dof, "confidence": psd.confidence,
+            "dof": psd.dof, "confidence": psd.confidence, "record_s": len(a) / fs,
+            "resolution_hz": fs / psd.nperseg, "lowest_bin_hz": lowest, "body_mode_hz": body,
+            "body_mode_resolved": None if body is None else bool(lowest <= body / 2),
             "rms_m_s2": float(np.std(a)), "rms_g": float(np.std(a) / G0),
             "f_hz": psd.f_hz, "psd_g2_hz": psd_g.psd, "lower_g2_hz": psd_g.lower,
             "upper_g2_hz": psd_g.upper}
-        if pm is not None and band is not None and len(pm) == len(psd.f_hz):
+        if pm is not None and band is not None and pm.shape[0] == len(psd.f_hz) and i < pm.shape[1]:
             lo, hi = band
-            cp.model_g2 = pm
-            entry["model_psd_g2_hz"] = pm
+            cp.model_g2 = pm[:, i]
+            entry["model_psd_g2_hz"] = pm[:, i]
             meas = _band_rms(psd.f_hz, psd_g.psd, lo, hi)
-            pred = _band_rms(psd.f_hz, pm, lo, hi)
+            pred = _band_rms(psd.f_hz, pm[:, i], lo, hi)
             entry["band_rms"] = {"band_hz": [lo, hi], "measured_g": meas, "model_g": pred,
                                  "ratio": meas / pred if pred > 0 else None}
             inside = (psd.f_hz >= lo) & (psd.f_hz <= hi)
-            cover = (pm[inside] >= psd_g.lower[inside]) & (pm[inside] <= psd_g.upper[inside])
+            cover = (pm[inside, i] >= psd_g.lower[inside]) & (pm[inside, i] <= psd_g.upper[inside])
             entry["model_inside_band_fraction"] = float(np.mean(cover)) if cover.size else None
-            delays = [layout.delay(j) for j in layout.magnets_of(i)] if layout else [0.0]
-            if max(delays) - min(delays) > 0:
-                sp = pm * delay_gain(psd.f_hz, delays)
-                cp.superposed_g2 = sp
-                entry["model_superposed_psd_g2_hz"] = sp
-                pred_s = _band_rms(psd.f_hz, sp, lo, hi)
-                entry["band_rms"]["model_superposed_g"] = pred_s
-                entry["band_rms"]["ratio_superposed"] = meas / pred_s if pred_s > 0 else None
-                cover = (sp[inside] >= psd_g.lower[inside]) & (sp[inside] <= psd_g.upper[inside])
-                entry["model_superposed_inside_band_fraction"] = float(np.mean(cover)) if cover.size else None
+        if i == 0 and entry["body_mode_resolved"] is False:
+            from .spectra import FEWEST_SEGMENTS, nperseg_to_resolve, samples_to_resolve
+
+            need = samples_to_resolve(fs)
+            notes.append(f"PSD: its lowest bin is {lowest:.3g} Hz ({psd.n_segments} segments of {psd.nperseg} "
+                         f"samples: the stationary part is {len(a) / fs:.3g} s), above half the body mode "
+                         f"({body:.2f} Hz): the body mode is not resolved; a run of at least "
+                         f"{float(result.numbers.get('stationary_from_s') or 0.0) + need / fs:.3g} s resolves it "
+                         f"(lowest bin {fs / nperseg_to_resolve(fs):.3g} Hz, "
+                         f"{FEWEST_SEGMENTS} segments)")
         entry["ride_comfort"] = _ride_comfort(psd, limit, notes)
         result.psd_per_car.append(cp)
         out.append(entry)
@@ -318,16 +368,14 @@ def _frequency_responses(result: RunAnalysis, config: dict[str, Any], state: Top
             jobs.append(("y_s", i, layout.car_label(i), x, ys[:, i], what))
     fr: dict[str, Any] = {}
     channels: list[dict[str, Any]] = []
+    cache: dict[str, Any] = {}
     for name, index, label, x, y, what in jobs:
         if np.std(x) == 0 or not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
             continue
         est = h1_estimate(x, y, fs)
         g = None
-        if model.has_model(config):
-            try:
-                g = model.frequency_responses(config, est.f_hz)[name]
-            except Exception as exc:  # noqa: BLE001
-                notes.append(f"no model G for {name}: {exc}")
+        if result.model is not None:
+            g = _model_h1(result, name, index, est.f_hz, cache)
         e: dict[str, Any] = {"channel": name, "index": index, "label": label, "input": what,
                              "f_hz": est.f_hz, "h1_abs": np.abs(est.h), "h1_phase_deg":
                              np.degrees(np.angle(est.h)), "coherence": est.coherence,
@@ -338,10 +386,10 @@ def _frequency_responses(result: RunAnalysis, config: dict[str, Any], state: Top
             # judged where the input has power (a band-limited profile has none
             # above its band) and the output is coherent with it
             excited = est.pxx > 1e-3 * np.max(est.pxx)
-            good = (est.coherence > 0.9) & (est.f_hz > 0) & excited
+            good = (est.coherence > COHERENCE_MIN) & (est.f_hz > 0) & excited
             if good.any():
                 rel = np.abs(est.h[good] / g[good] - 1.0)
-                e["coherent_band"] = {"coherence_min": 0.9, "input_psd_min_rel": 1e-3,
+                e["coherent_band"] = {"coherence_min": COHERENCE_MIN, "input_psd_min_rel": 1e-3,
                                       "bins": int(good.sum()),
                                       "f_min_hz": float(est.f_hz[good].min()),
                                       "f_max_hz": float(est.f_hz[good].max()),
@@ -356,6 +404,27 @@ def _frequency_responses(result: RunAnalysis, config: dict[str, Any], state: Top
     if fr:
         result.numbers["frequency_response"] = fr
         result.numbers["frequency_response_channels"] = channels
+
+
+def _delays(layout) -> np.ndarray:
+    """[s] after the front magnet at which each magnet meets the input."""
+    return np.array([layout.delay(j) for j in range(layout.n_magnets)])
+
+
+def _model_h1(result: RunAnalysis, name: str, index: int, f_hz: np.ndarray, cache: dict[str, Any]) -> np.ndarray:
+    """The model's H1 of a channel under inputs that are one profile met at each magnet's
+    delay: y_p of magnet j over its own y_i, y_s of car i over the mean y_i of its magnets."""
+    layout = result.layout
+    d = _delays(layout)
+    key = f_hz.tobytes()
+    if cache.get("key") != key:
+        cache["key"], cache["resp"] = key, result.model.frequency_response(f_hz, d)
+    resp = cache["resp"]
+    s = 2j * math.pi * np.asarray(f_hz, dtype=float)
+    if name == "y_p":
+        return resp["y_p"][:, index] / np.exp(-s * d[index])
+    mags = list(layout.magnets_of(index))
+    return resp["y_s"][:, index] / np.mean(np.exp(-s[:, None] * d[None, mags]), axis=1)
 
 
 def _load_limit(limit_curve, result: RunAnalysis):
@@ -373,18 +442,88 @@ def _load_limit(limit_curve, result: RunAnalysis):
 
 
 def _ride_comfort(psd: Psd, limit, notes: list[str]) -> dict[str, Any] | None:
-    try:
-        from maglev_sim.ride_comfort import evaluate_ride_comfort
-    except ImportError as exc:
-        notes.append(f"ride comfort not evaluated: maglev_sim.ride_comfort unavailable ({exc})")
-        return None
+    """ISO 2631-1 and Sperling figures of a PSD [(m/s^2)^2/Hz], and the limit curve's verdict
+    (a limit curve that does not overlap the PSD is named in a note; the rest stays)."""
+    from maglev_sim.ride_comfort import evaluate_ride_comfort
+
     pos = psd.f_hz > 0
+    if pos.sum() < 2:
+        notes.append(f"ride comfort not evaluated: the PSD has {int(pos.sum())} bin(s) above 0 Hz, the weighted "
+                     f"r.m.s. needs at least 2")
+        return None
+    f, p = psd.f_hz[pos], psd.psd[pos]
+    if limit is not None:
+        inside = (f >= limit.frequency_hz[0]) & (f <= limit.frequency_hz[-1])
+        if not inside.any():
+            notes.append(f"limit curve {limit.name!r} not checked: it covers {limit.frequency_hz[0]:g}–"
+                         f"{limit.frequency_hz[-1]:g} Hz, the PSD {f[0]:.3g}–{f[-1]:.3g} Hz")
+            limit = None
     try:
-        rc = evaluate_ride_comfort(psd.f_hz[pos], psd.psd[pos], limit=limit)
-    except Exception as exc:  # noqa: BLE001 - report, do not lose the rest of the analysis
-        notes.append(f"ride comfort not evaluated: {exc}")
+        rc = evaluate_ride_comfort(f, p, limit=limit)
+    except ValueError as exc:  # noqa: BLE001 - say so, do not lose the rest of the analysis
+        notes.append(f"ride comfort not evaluated: the PSD cannot be weighted ({exc})")
         return None
     return rc.as_dict()
+
+
+def _summary_json(bag: Bag) -> dict[str, Any] | None:
+    """The run's summary.json beside its bag/ (a run directory of run_graph.py / simulate.py), or None."""
+    import json
+
+    path = Path(bag.path)
+    for d in (path.parent, path.parent.parent):
+        f = d / "summary.json"
+        if f.is_file() and (d / "bag").exists():
+            try:
+                doc = json.loads(f.read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                return None
+            return doc if isinstance(doc, dict) else None
+    return None
+
+
+def run_status(bag: Bag) -> dict[str, Any]:
+    """How the run ended, from its events (``run_finished`` with its exit code and steps, and
+    the loop's stop event: touchdown, divergence) and summary.json when it is beside the bag."""
+    import json
+
+    from maglev_sim.exit_codes import LOOP_STOPS, ExitCode, STOP_EVENTS, meaning
+
+    events = bag.topic(EVENTS)
+    out: dict[str, Any] = {"finished": False, "stopped_by_loop": False, "exit_code": None, "steps": None,
+                           "time_s": None, "stop_event": None, "reason": None}
+    if events is not None:
+        for k in range(len(events)):
+            code, detail = str(events["code"][k]), str(events["detail"][k])
+            if code in STOP_EVENTS and out["stop_event"] is None:
+                out.update(stop_event=code, reason=detail, stop_step=int(events["step"][k]),
+                           stop_time_s=float(events.stamp[k]))
+            elif code == "run_finished":
+                out.update(finished=True, time_s=float(events.stamp[k]), steps=int(events["step"][k]))
+                try:
+                    doc = json.loads(detail)
+                    out["exit_code"] = int(doc.get("exit_code", 0))
+                    out["steps"] = int(doc.get("steps", out["steps"]))
+                except (ValueError, TypeError, AttributeError):
+                    pass
+    summary = _summary_json(bag)
+    if summary is not None:
+        out["summary_exit_code"] = summary.get("exit_code")
+        out["steps_planned"] = summary.get("steps_planned")
+        if out["exit_code"] is None and summary.get("exit_code") is not None:
+            out["exit_code"] = int(summary["exit_code"])
+    cfg = bag.run_config or {}
+    if out.get("steps_planned") is None and cfg.get("duration") and cfg.get("control_period"):
+        out["steps_planned"] = int(round(float(cfg["duration"]) / float(cfg["control_period"])))
+    code = out["exit_code"]
+    if code is not None:
+        try:
+            out["exit_name"] = ExitCode(code).name.lower()
+        except ValueError:
+            out["exit_name"] = None
+        out["exit_meaning"] = meaning(code)
+        out["stopped_by_loop"] = code in LOOP_STOPS
+    return out
 
 
 def fault_windows(bag: Bag) -> list[tuple[float, float | None, str]]:

@@ -27,6 +27,7 @@ from typing import Any, Callable, NamedTuple
 import numpy as np
 
 from .command_gate import STATUS_OK, CommandChannel
+from .stats import LogHistogram
 from .exit_codes import ExitCode
 from .faults import Fault, FaultInjector
 from .finite import vector_min
@@ -43,6 +44,10 @@ CHANNELS = ("primary", "secondary")
 EXIT_OK, EXIT_STARTUP_TIMEOUT, EXIT_DIVERGED, EXIT_TOUCHDOWN = (ExitCode.OK, ExitCode.STARTUP_TIMEOUT,
                                                                ExitCode.DIVERGED, ExitCode.TOUCHDOWN)
 TOUCHDOWN_MODES = ("stop", "continue")
+#: events the summary lists (the first ones, and run_finished); all are counted by code and
+#: published on /maglev/events, so a bag holds every one (an hour of a late controller is
+#: 3.6 million command_late events)
+MAX_EVENTS_KEPT = 10_000
 DIVERGED_GAPS = 10.0   # |y_p - y_i| beyond this many nominal air gaps: the loop has diverged
 
 
@@ -76,14 +81,6 @@ class Event:
 def _no_clock() -> float:
     """The clock of a loop without one (``clock=None``): every time is NaN."""
     return math.nan
-
-
-def _stats(values: list[float]) -> dict[str, float | int]:
-    if not values:
-        return {"count": 0}
-    a = np.asarray(values)
-    return {"count": int(a.size), "p50": float(np.percentile(a, 50)), "p90": float(np.percentile(a, 90)),
-            "p99": float(np.percentile(a, 99)), "max": float(a.max()), "mean": float(a.mean())}
 
 
 @dataclass
@@ -125,11 +122,13 @@ class ControlLoop:
         self.channels = {"primary": CommandChannel("primary", plant.n_magnets, settings.dead_after),
                          "secondary": CommandChannel("secondary", plant.n_magnets, settings.dead_after)}
         self.events: list[Event] = []
+        self.event_counts: dict[str, int] = {}   # every event, by code (events: the first MAX_EVENTS_KEPT)
         self.finished = False
         self.exit_code: int | None = None
         self._t_read = math.nan
-        self._round_trips: dict[str, list[float]] = {"primary": [], "secondary": []}
-        self._step_wall: list[float] = []
+        #: distributions in bounded memory (maglev_sim.stats): no statistic is kept per step
+        self._round_trips = {"primary": LogHistogram(), "secondary": LogHistogram()}
+        self._step_wall = LogHistogram()
         self.min_gap = math.inf
         self.gap_violations = 0
         self.deadline_misses = 0
@@ -169,7 +168,9 @@ class ControlLoop:
     def event(self, level: int, code: str, detail: str) -> Event:
         """Record an event at the current step (and hand it to ``on_event``)."""
         ev = Event(self.plant.step_index, self.plant.time, int(level), code, detail)
-        self.events.append(ev)
+        self.event_counts[code] = self.event_counts.get(code, 0) + 1
+        if len(self.events) < MAX_EVENTS_KEPT or code == "run_finished":   # (every one is published)
+            self.events.append(ev)
         if self.on_event is not None:
             self.on_event(ev)
         return ev
@@ -327,7 +328,7 @@ class ControlLoop:
         if self._timed:
             wall = self.clock() - self._t_read
             if wall == wall:
-                self._step_wall.append(wall)
+                self._step_wall.add(wall)
         # tuple.__new__: the named tuple without its Python-level constructor (the hot path)
         return _new(StepRecord, (k, (st_p, st_s), (trip_p, trip_s), wall, missed, plant.truth(), f_p, f_s,
                                  plant.guideway_snapshot() if self._flexible else None))
@@ -346,7 +347,7 @@ class ControlLoop:
             return math.nan
         trip = arrival - self._t_read
         if trip == trip and trip not in (math.inf, -math.inf):
-            self._round_trips[channel.name].append(trip)
+            self._round_trips[channel.name].add(trip)
         return trip
 
     def _diverged(self) -> bool:
@@ -398,8 +399,8 @@ class ControlLoop:
             "steps_per_second": steps / wall if wall > 0 else None,
             "consist": {"n_cars": self.plant.n_cars, "n_magnets": self.plant.n_magnets,
                         "magnets_per_car": self.plant.consist.magnets_per_car},
-            "round_trip_s": {n: _stats(v) for n, v in self._round_trips.items()},
-            "step_wall_time_s": _stats(self._step_wall),
+            "round_trip_s": {n: h.summary() for n, h in self._round_trips.items()},
+            "step_wall_time_s": self._step_wall.summary(),
             "deadline_misses": self.deadline_misses,
             "deadline_miss_fraction": self.deadline_misses / steps if steps else 0.0,
             "late_cycle_starts": self.late_starts,
@@ -412,6 +413,8 @@ class ControlLoop:
             "published": dict(self.published),
             "exit_code": self.exit_code,
             "events": [e.as_dict() for e in self.events],
+            "event_counts": dict(self.event_counts),
+            "events_not_kept": sum(self.event_counts.values()) - len(self.events),
         }
 
 

@@ -21,6 +21,7 @@ from typing import IO, Any
 from maglev_sim.parameters import ParameterError
 from maglev_sim.exit_codes import LOOP_STOPS, STOP_EVENTS, meaning
 
+from .rotating_log import RotatingLog
 from .graph_config import RunConfig, node_parameters, write_parameter_file, write_run_config
 from .realtime_priority import fifo_prefix
 
@@ -74,7 +75,7 @@ def graph_env(domain_id: int | None = None) -> dict[str, str]:
     return env
 
 
-def _pump(stream: IO[bytes], sinks: list[IO[str]], prefix: str, echo_filter) -> None:
+def _pump(stream: IO[bytes], sinks: list[RotatingLog], prefix: str, echo_filter) -> None:
     for raw in iter(stream.readline, b""):
         line = raw.decode(errors="replace")
         for sink in sinks:
@@ -118,7 +119,7 @@ class _Process:
         self.name = name
         self.cmd, self.env, self.echo = cmd, env, echo
         self.log_path = log_path
-        self.log = open(log_path, "a" if append else "w", encoding="utf-8")
+        self.log = RotatingLog(log_path, append=append)   # bounded however long the run
         self.proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, start_new_session=True)
         self.thread = threading.Thread(target=_pump, args=(self.proc.stdout, [self.log], f"[{name}] ", echo),

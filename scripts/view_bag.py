@@ -39,6 +39,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)")
     ap.add_argument("--wait", type=float, default=0.0, help="wait up to this many seconds for a client to "
                                                             "subscribe before playing (default 0)")
+    ap.add_argument("--linger", type=float, default=5.0,
+                    help="after the last message, keep serving up to this many seconds while a client is "
+                         "still subscribed, so it receives what is queued (default 5)")
     args = ap.parse_args(argv)
     from maglev_analysis.bag_reader import resolve_bag
     from maglev_analysis.errors import BagError
@@ -68,7 +71,8 @@ def main(argv: list[str] | None = None) -> int:
               f"Foxglove WebSocket -> ws://{host}:{server.port}", file=sys.stderr, flush=True)
     try:
         res = play_bag(bag, args.host, args.port, rate=args.rate, loop=args.loop, wait_for_client=args.wait,
-                       stop=stop, on_start=started, loaded=(schemas, msgs))
+                       stop=stop, on_start=started, loaded=(schemas, msgs),
+                       linger=args.linger)
     except BridgeError as err:
         print(f"view_bag: {err}", file=sys.stderr)
         return ExitCode.BAD_INPUT

@@ -18,6 +18,7 @@ from rosbags.rosbag2 import Reader
 
 from maglev_msgs.msg import PlantStateBatch, RunEvent, SuspensionSensors
 from maglev_sim import topics
+from maglev_sim.exit_codes import ExitCode
 from maglev_analysis import BagError, read_bag
 from maglev_sim.msg_types import maglev_typestore
 from maglev_sim.recorder_node import RecorderNode
@@ -123,7 +124,7 @@ def test_sigint_closes_a_bag_rosbags_reads_with_every_message(ros_domain: int, t
         wait_readable(s, bag, {topics.SENSORS: n_s, topics.STATE: n_p, topics.EVENTS: len(events)})
         assert rec.poll() is None, rec.stderr()
         rec.send_signal(signal.SIGINT)
-        assert rec.wait(timeout=20) == 0, rec.stderr()
+        assert rec.wait(timeout=20) == ExitCode.INTERRUPTED, rec.stderr()   # 130: stopped, bag closed
 
     assert sorted(p.name for p in bag.iterdir()) == ["bag_0.mcap", "metadata.yaml"]
     meta = yaml.safe_load((bag / "metadata.yaml").read_text(encoding="utf-8"))["rosbag2_bagfile_information"]

@@ -259,6 +259,11 @@ class FoxgloveServer:
         if not self._stopped:
             self.server.clear_session()
 
+    def active_subscriptions(self) -> int:
+        """Subscriptions held now (a client that disconnects drops its own)."""
+        with self.listener.lock:
+            return sum(self.listener.subscriptions.values())
+
     def stats(self) -> ServerStats:
         with self.listener.lock:
             clients, subs = len(self.listener.clients), self.listener.subscribed_total
@@ -276,6 +281,9 @@ class FoxgloveServer:
 
 
 # ---------------------------------------------------------------- replay of a recorded bag
+#: [s] after a replay's last message, how long the server stays up for a subscribed client
+LINGER = 5.0
+
 @dataclass
 class PlayResult:
     messages: int
@@ -327,13 +335,18 @@ def bag_messages(path: str | Path) -> tuple[dict[str, Schema], list[tuple[int, s
 def play_bag(path: str | Path, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, rate: float = 1.0,
              loop: bool = False, wait_for_client: float = 0.0, stop: threading.Event | None = None,
              on_start: Callable[[FoxgloveServer], None] | None = None,
-             backlog: int = DEFAULT_BACKLOG, wait_subscriptions: int = 1, loaded: tuple[dict[str, Schema], list] | None = None) -> PlayResult:
+             backlog: int = DEFAULT_BACKLOG, wait_subscriptions: int = 1, loaded: tuple[dict[str, Schema], list] | None = None,
+             linger: float = LINGER) -> PlayResult:
     """Serve a bag's messages at ``rate`` x their recorded rate (``loop``: again and again,
     each pass a new session so clients start over). ``wait_for_client``: hold the first
     message up to that many seconds until clients made ``wait_subscriptions`` subscriptions.
-    Returns when done or ``stop``."""
+    ``linger``: after the last message, keep serving up to that many seconds while a client
+    is still subscribed (the SDK sends from its own queue: stopping at once cut a client off
+    before it had the last messages). Returns when done or ``stop``."""
     if not (rate > 0 and rate < float("inf")):
         raise BridgeError(f"--rate {rate!r}: expected a finite number > 0 (1 = the recorded rate)")
+    if not (linger >= 0 and linger < float("inf")):
+        raise BridgeError(f"--linger {linger!r}: expected a finite number of seconds >= 0")
     schemas, msgs = loaded if loaded is not None else bag_messages(path)[:2]
     server = FoxgloveServer(schemas, host, port, backlog=backlog)
     stop = stop or threading.Event()
@@ -360,6 +373,9 @@ def play_bag(path: str | Path, host: str = DEFAULT_HOST, port: int = DEFAULT_POR
                 sent += 1
             if not loop:
                 break
+        end = time.monotonic() + linger
+        while server.active_subscriptions() and time.monotonic() < end and not stop.is_set():
+            stop.wait(0.02)
     finally:
         result = PlayResult(sent, loops, time.monotonic() - t_start, server.stats())
         server.stop()

@@ -288,7 +288,7 @@ def test_live_graph_to_a_websocket_client_matches_the_bag(tmp_path: Path) -> Non
     while port_b == port_a:
         port_b = free_port()
     graph_a = _start_graph(tmp_path, "a", port_a, next_domain(),
-                           ["--cars", "2", "--magnets-per-car", "2", "--duration", "2"])
+                           ["--cars", "2", "--magnets-per-car", "2", "--duration", "2", "--bag-layout", "batched"])
     graph_b = _start_graph(tmp_path, "b", port_b, next_domain(), ["--duration", "1"])
     seen: dict[str, Any] = {}
     try:

@@ -46,7 +46,8 @@ def test_numeric_bags_with_any_batch_size_read_back_the_same_steps(tmp_path) -> 
 
     got = {}
     for k in (1, 7, 50):
-        res = simulate_run(RunConfig(scenario="step", duration=0.1, batch_steps=k), tmp_path / f"k{k}")
+        res = simulate_run(RunConfig(scenario="step", duration=0.1, batch_steps=k, bag_layout="batched"),
+                           tmp_path / f"k{k}")
         scan = scan_mcap(next(res.bag_path.glob("*.mcap")))
         counts = {ch.topic: len(scan.positions.get(cid, [])) for cid, ch in scan.channels.items()}
         assert counts["/maglev/state_batch"] == counts["/maglev/loop_status_batch"] == -(-100 // k), counts

@@ -111,7 +111,7 @@ def test_sigint_closes_a_bag_rosbags_reads_with_every_message(ros_domain: int, t
     events = [event_msg(0, "run_started", "graph connected"),
               event_msg(5, "air_gap_violation", "gap 1.9 mm < 2 mm; Δ = 100 µm"),
               event_msg(9, "note", json.dumps({"a": [1, 2], "b": "x"}))]
-    with NodeProcess(MODULE, {"bag_path": str(bag), "flush_period": 0.2}, tmp_path) as rec, \
+    with NodeProcess(MODULE, {"bag_path": str(bag), "flush_period": 0.2, "bag_layout": "batched"}, tmp_path) as rec, \
             RosSession() as s:
         probe = start_probe(s)
         for k in range(n_s):
@@ -225,8 +225,10 @@ def test_closes_and_exits_after_run_finished_with_the_published_counts(ros_domai
                        topics.LOOP_STATUS_BATCH: 0}}))
     (tmp_path / "p").mkdir()
     (tmp_path / "h").mkdir()
-    with NodeProcess(MODULE, {"bag_path": str(patient), "drain_timeout": 10.0}, tmp_path / "p") as rec_p, \
-            NodeProcess(MODULE, {"bag_path": str(hasty), "drain_timeout": 0.5}, tmp_path / "h") as rec_h, \
+    with NodeProcess(MODULE, {"bag_path": str(patient), "drain_timeout": 10.0, "bag_layout": "batched"},
+                     tmp_path / "p") as rec_p, \
+            NodeProcess(MODULE, {"bag_path": str(hasty), "drain_timeout": 0.5, "bag_layout": "batched"},
+                        tmp_path / "h") as rec_h, \
             RosSession() as s:
         probe = start_probe(s, n_recorders=2)
         for k in range(n_early):

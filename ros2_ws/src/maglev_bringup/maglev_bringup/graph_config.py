@@ -157,7 +157,7 @@ def node_parameters(cfg: Any, bag_path: str = "", summary_path: str = "",
                                   "required_command_subscribers": readers},
     }
     if expect_recorder:
-        nodes[NODE_NAMES["recorder"]] = {"bag_path": bag_path, "executor": cfg.executor}
+        nodes[NODE_NAMES["recorder"]] = {"bag_path": bag_path, "executor": cfg.executor, "bag_layout": cfg.bag_layout}
     if cfg.foxglove:   # a viewer only: the plant never waits for it (maglev_analysis.foxglove_bridge_node)
         nodes[NODE_NAMES["foxglove"]] = {"host": cfg.foxglove_host, "port": int(cfg.foxglove_port),
                                          "stats_path": foxglove_stats_path, "executor": cfg.executor}

@@ -1,7 +1,7 @@
 """A numeric run's output in memory: one row per step (no bag needed; what sweeps read).
 
 :class:`StateArrays` holds the ground truth after each completed step (the /maglev/state
-fields, maglev_sim.step_batch.STATE_ARRAYS, plus the loop statuses and, on a flexible
+fields, maglev_sim.step_batch.STATE_ARRAYS, plus the step's loop status and, on a flexible
 guideway, the beam's), :class:`SensorArrays` each step's sensor sample (the
 SuspensionSensors channels, maglev_sim.sensors.CHANNELS). The step records and samples
 (named tuples) are kept for ``CHUNK`` steps, then transposed and moved into the
@@ -26,6 +26,7 @@ _TRUTH = {"guideway_displacement": "y_i", "guideway_velocity": "dy_i", "primary_
           "primary_velocity": "v_p", "secondary_displacement": "y_s", "secondary_velocity": "v_s",
           "primary_force": "f_p", "secondary_force": "f_s"}
 _COMMANDS = {"primary_force_command": "f_p_command", "secondary_force_command": "f_s_command"}
+_STATUS_VALUES = ("primary_round_trip", "secondary_round_trip", "step_wall_time", "deadline_missed")
 _RECORD = StepRecord._fields
 _TRUTH_FIELDS = PlantTruth._fields
 _SAMPLE = SensorSample._fields
@@ -88,6 +89,10 @@ class StateArrays(_Rows):
             arrays["front_position"] = np.zeros(n_steps)
         arrays["primary_status"] = np.zeros(n_steps, dtype=np.uint8)
         arrays["secondary_status"] = np.zeros(n_steps, dtype=np.uint8)
+        for name in _STATUS_VALUES:   # the rest of the step's loop status (LoopStatus)
+            arrays[name] = np.zeros(n_steps, dtype=np.bool_ if name == "deadline_missed" else np.float64)
+        #: each step's loaded spans (flexible guideway; ragged, so a list of arrays)
+        self.loaded_spans: list[np.ndarray] = []
         super().__init__(arrays)
 
     def add(self, rec: StepRecord) -> None:
@@ -104,6 +109,10 @@ class StateArrays(_Rows):
         a["time"][rows] = step * self.period
         statuses = np.array(col["statuses"], dtype=np.uint8).reshape(n, 2)
         a["primary_status"][rows], a["secondary_status"][rows] = statuses[:, 0], statuses[:, 1]
+        trips = np.array(col["round_trips"], dtype=np.float64).reshape(n, 2)
+        a["primary_round_trip"][rows], a["secondary_round_trip"][rows] = trips[:, 0], trips[:, 1]
+        a["step_wall_time"][rows] = col["wall_time"]
+        a["deadline_missed"][rows] = col["deadline_missed"]
         truth = dict(zip(_TRUTH_FIELDS, zip(*col["truth"])))
         for name, field in _TRUTH.items():
             _fill(a[name][rows], truth[field])
@@ -114,6 +123,7 @@ class StateArrays(_Rows):
             snapshots = col["guideway"]
             _fill(a["midspan_deflection_all"][rows], [g.midspan for g in snapshots])
             a["front_position"][rows] = [g.front_position for g in snapshots]
+            self.loaded_spans.extend(g.spans for g in snapshots)
 
 
 class SensorArrays(_Rows):

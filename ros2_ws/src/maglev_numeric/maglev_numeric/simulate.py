@@ -31,11 +31,12 @@ from maglev_sim.exit_codes import ExitCode
 from maglev_sim.loop import write_summary
 from maglev_sim.loop_messages import LoopMessages
 from maglev_sim.pacing import Lockstep
-from maglev_sim.plant_setup import build_loop, build_output, make_setup, parameter_spec
+from maglev_sim.plant_setup import build_loop, make_setup, parameter_spec
 from maglev_sim.run_params import flatten
 from maglev_sim.recording import RecordingError, SafeBagWriter
 from maglev_sim.runner import LoopRunner
 
+from .bag_output import bulk_output
 from .in_process import InProcessPort
 from .run_arrays import SensorArrays, StateArrays
 
@@ -104,20 +105,20 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
     loop = build_loop(setup, on_event=None, clock=None)   # no wall clock: round trips and cycle times NaN
     plant = loop.plant
     n = setup.n_steps
+    state = StateArrays(plant.n_magnets, plant.n_cars, n, n_spans=plant.beam.n_spans if plant.beam is not None else 0,
+                        period=plant.period)
+    sensors = SensorArrays(n, plant.n_magnets, plant.n_cars)
     writer = output = None
     if bag is not None:
         messages = LoopMessages()
-        writer = SafeBagWriter(bag, topics.TOPIC_TYPES, messages.typestore)
-        output = build_output(setup, writer.write, messages, NODE_NAMES["plant"])
+        writer = SafeBagWriter(bag, topics.recorded_topic_types(cfg.bag_layout), messages.typestore)
+        output = bulk_output(setup, writer, messages, NODE_NAMES["plant"], state, sensors, cfg.bag_layout)
         output.run_config(setup.run_config_document())
-        loop.published = output.published   # run_finished names what the bag holds
+        loop.published = output.published   # run_finished names what the plant publishes (as the graph's)
     makers = {"primary": make_primary, "secondary": make_secondary}
 
     def make_controller(name: str):
         return makers[name](params[NODE_NAMES[name]]["ros__parameters"])
-    state = StateArrays(plant.n_magnets, plant.n_cars, n, n_spans=plant.beam.n_spans if plant.beam is not None else 0,
-                        period=plant.period)
-    sensors = SensorArrays(n, plant.n_magnets, plant.n_cars)
     port = InProcessPort(make_controller, state, sensors, output,
                          {name: NODE_NAMES[name] for name in ("primary", "secondary")},
                          between_steps=raise_if_signalled)   # Ctrl-C stops the run between two steps
@@ -141,7 +142,10 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
         raise
     finally:
         if writer is not None:
-            writer.close()
+            try:
+                output.drain()   # what the last chunk holds (run_finished among it)
+            finally:
+                writer.close()
     return result()
 
 

@@ -94,8 +94,47 @@ def _base_field(typename: str, path: str, tname: str) -> FieldDef:
     return FieldDef(path, "scalar", code, size)
 
 
-def _pad(pos: int, size: int) -> int:
-    return -pos % size
+@dataclass(frozen=True)
+class Slot:
+    """One piece of a message's CDR bytes at a fixed offset, for one set of lengths."""
+
+    path: str          # the leaf field it belongs to
+    how: str           # "value" | "elements" | "count" (a sequence's uint32) | "strlen" | "string" (bytes + NUL)
+    offset: int        # [bytes] from the message's first byte (the encapsulation header included)
+    code: str          # struct code of one element ("" for the bytes of a string)
+    count: int         # elements (a scalar: 1; a string's bytes: its UTF-8 length + 1)
+    nbytes: int        # [bytes] the slot's length
+
+
+def layout(fields: list[FieldDef], lengths: Mapping[str, int]) -> tuple[tuple[Slot, ...], int]:
+    """Where every byte of a message goes, for these sequence and string lengths (strings:
+    UTF-8 bytes without the NUL): the slots in wire order and the message's size [bytes],
+    encapsulation header included. The one statement of the CDR rules the project writes
+    (the module docstring): MessageEncoder compiles it into a ``struct``, and
+    maglev_sim.cdr_bulk_encode into a numpy structured dtype."""
+    slots: list[Slot] = []
+    pos = 0    # relative to the byte after the encapsulation header: CDR aligns from there
+
+    def put(path: str, how: str, code: str, align: int, nbytes: int, count: int) -> None:
+        nonlocal pos
+        pos += -pos % align
+        slots.append(Slot(path, how, pos + len(ENCAPSULATION), code, count, nbytes))
+        pos += nbytes
+
+    for f in fields:
+        if f.kind == "scalar":
+            put(f.path, "value", f.code, f.size, f.size, 1)
+        elif f.kind == "string":
+            n = lengths[f.path] + 1
+            put(f.path, "strlen", "I", 4, 4, 1)
+            put(f.path, "string", "", 1, n, n)
+        else:
+            n = f.count if f.kind == "array" else lengths[f.path]
+            if f.kind == "sequence":
+                put(f.path, "count", "I", 4, 4, 1)
+            if n:   # an empty sequence aligns nothing after its count
+                put(f.path, "elements", f.code, f.size, n * f.size, n)
+    return tuple(slots), pos + len(ENCAPSULATION)
 
 
 class MessageEncoder:
@@ -152,38 +191,29 @@ class MessageEncoder:
 
     def _compile(self, key: tuple[int, ...]) -> tuple[struct.Struct, tuple[tuple[str, str], ...]]:
         """The Struct and argument plan of the layout with these sequence / string lengths."""
-        lengths = dict(zip((f.path for f in self._variable), key))
+        slots, _ = layout(self.fields, dict(zip((f.path for f in self._variable), key)))
         fmt = ["<4s"]
         plan: list[tuple[str, str]] = []
-        pos = 0
-
-        def put(code: str, align: int, nbytes: int, path: str, how: str) -> None:
-            nonlocal pos
-            pad = _pad(pos, align)
-            if pad:
-                fmt.append(f"{pad}x")
-            fmt.append(code)
-            plan.append((path, how))
-            pos += pad + nbytes
-
-        for f in self.fields:
-            if f.kind == "scalar":
-                put(f.code, f.size, f.size, f.path, "value")
-            elif f.kind == "string":
-                n = lengths[f.path] + 1
-                put("I", 4, 4, f.path, "strlen")
-                put(f"{n}s", 1, n, f.path, "string")   # 's' pads with the NUL
-            else:
-                n = f.count if f.kind == "array" else lengths[f.path]
-                if f.kind == "sequence":
-                    put("I", 4, 4, f.path, "count")
-                if n:
-                    if n <= _EXPAND_UP_TO:
-                        put(f"{n}{f.code}", f.size, n * f.size, f.path, "expand")
-                    else:
-                        put(f"{n * f.size}s", f.size, n * f.size, f.path, f.code)
-        layout = (struct.Struct("".join(fmt)), tuple(plan))
-        self._cache[key] = layout
+        pos = len(ENCAPSULATION)
+        for s in slots:
+            if s.offset > pos:
+                fmt.append(f"{s.offset - pos}x")
+            if s.how == "elements":
+                if s.count <= _EXPAND_UP_TO:
+                    fmt.append(f"{s.count}{s.code}")
+                    plan.append((s.path, "expand"))
+                else:   # as its bytes; the plan names the element's struct code
+                    fmt.append(f"{s.nbytes}s")
+                    plan.append((s.path, s.code))
+            elif s.how == "string":
+                fmt.append(f"{s.nbytes}s")   # 's' pads with the NUL
+                plan.append((s.path, "string"))
+            else:   # value, count, strlen
+                fmt.append(s.code)
+                plan.append((s.path, s.how))
+            pos = s.offset + s.nbytes
+        compiled = (struct.Struct("".join(fmt)), tuple(plan))
+        self._cache[key] = compiled
         if len(self._cache) > _CACHE_SIZE:
             self._cache.popitem(last=False)
-        return layout
+        return compiled

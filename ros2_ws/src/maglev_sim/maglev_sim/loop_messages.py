@@ -17,9 +17,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from .cdr_bulk_encode import BulkEncoder
 from .cdr_encode import MessageEncoder
-from .step_batch import stamp_parts
-from .topics import READABLE_TOPIC_TYPES
+from .step_batch import rows_reader, stamp_parts
+from .topics import BATCHED, READABLE_TOPIC_TYPES, STATE, TOPIC_TYPES
 
 SENSORS_TYPE = "maglev_msgs/msg/SuspensionSensors"
 COMMAND_TYPE = "maglev_msgs/msg/ActuatorCommand"
@@ -54,10 +55,18 @@ class LoopMessages:
             typestore = maglev_typestore()
         self.typestore = typestore
         self._encoders = {t: MessageEncoder(typestore, t) for t in sorted(set(READABLE_TOPIC_TYPES.values()))}
+        self._bulk: dict[str, BulkEncoder] = {}
 
     def encode(self, typename: str, values: Mapping[str, Any]) -> bytes:
         """Any message type of the project from its leaf fields (maglev_sim.cdr_encode)."""
         return self._encoders[typename].encode(values)
+
+    def bulk(self, typename: str) -> BulkEncoder:
+        """The bulk encoder of a message type (maglev_sim.cdr_bulk_encode; the same field list)."""
+        enc = self._bulk.get(typename)
+        if enc is None:
+            enc = self._bulk[typename] = BulkEncoder(self._encoders[typename])
+        return enc
 
     def fields(self, typename: str) -> tuple[str, ...]:
         """The leaf field paths of a message type, in wire order (from its definition)."""
@@ -126,3 +135,39 @@ class LoopMessages:
     def loop_status(self, step: int, sec: int, nanosec: int, values: Mapping[str, Any], frame_id: str = "") -> bytes:
         """A per-step LoopStatus (a batch's row; the bags before batching; synthetic bags)."""
         return self._encoders[STATUS_TYPE].encode({**values, **header_of_stamp(sec, nanosec, frame_id), "step": step})
+
+    # ------------------------------------------------------------------ per-step rows in bulk
+    def plant_states(self, rows: Mapping[str, Any]) -> list[bytes]:
+        """The per-step PlantState of every row of ``rows``: the per-step columns of
+        maglev_sim.step_batch.state_rows (stamps, ``step``, the arrays as (K, width), the
+        loaded spans and their midspan deflections as K rows); the beam fields may be left out
+        on a rigid guideway, ``header.frame_id`` too (""). Bytes equal :meth:`plant_state`'s."""
+        n = len(rows["step"])
+        empty = np.zeros((n, 0))
+        return self.bulk(STATE_TYPE).encode({"header.frame_id": "", "beam_deflection": empty, "midspan_deflection": empty,
+                                             "loaded_spans": np.zeros((n, 0), dtype=np.uint32), **rows}, n)
+
+    def loop_statuses(self, rows: Mapping[str, Any]) -> list[bytes]:
+        """The per-step LoopStatus of every row of ``rows`` (maglev_sim.step_batch.status_rows's
+        columns; ``header.frame_id`` may be left out: ""). Bytes equal :meth:`loop_status`'s."""
+        n = len(rows["step"])
+        return self.bulk(STATUS_TYPE).encode({"header.frame_id": "", **rows}, n)
+
+    def batch_rows(self, batch_topic: str, data: bytes | memoryview) -> tuple[str, list[int], list[bytes]]:
+        """The rows of one batch message (``data``: its CDR bytes, ``batch_topic`` one of
+        topics.BATCHED) as the per-step messages a bag of the per-step layout holds instead:
+        (their topic, their log times [ns]: each row's stamp, their CDR bytes).
+
+        Raises:
+            ValueError: the bytes are not such a batch, or its lengths do not fit its rows.
+        """
+        typename = TOPIC_TYPES[batch_topic]
+        try:
+            msg = self.typestore.deserialize_cdr(bytes(data), typename)
+        except Exception as exc:  # noqa: BLE001 - any decoding failure is the same bad input
+            raise ValueError(f"{batch_topic}: not a readable {typename} ({exc.__class__.__name__}: {exc})") from None
+        rows = rows_reader(batch_topic)(msg)
+        per_step = BATCHED[batch_topic]
+        times = rows["header.stamp.sec"].astype(np.int64) * 1_000_000_000 + rows["header.stamp.nanosec"]
+        encode = self.plant_states if per_step == STATE else self.loop_statuses
+        return per_step, times.tolist(), encode(rows)

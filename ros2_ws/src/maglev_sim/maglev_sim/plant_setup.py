@@ -165,12 +165,16 @@ def make_setup(values: dict[str, Any]) -> PlantSetup:
 
 def build_output(setup: PlantSetup, send: Send, messages: LoopMessages, source: str,
                  publish_state: bool = True) -> LoopOutput:
-    """The run's LoopOutput (batches of ``batch_steps``, /clock every ``clock_every``, the
-    guideway's state on a flexible guideway) sending through ``send``."""
+    """The run's LoopOutput (:func:`output_settings`) sending through ``send``."""
+    return LoopOutput(send, messages, source=source, publish_state=publish_state, **output_settings(setup))
+
+
+def output_settings(setup: PlantSetup) -> dict[str, Any]:
+    """What a run's output is made of: its StepBatcher (batches of ``batch_steps``), /clock
+    every ``clock_every`` steps, the beam (span length, modes) of a flexible guideway or None."""
     p, c, g = setup.values, setup.consist, setup.guideway
-    batcher = StepBatcher(p["batch_steps"], p["control_period"], c.n_magnets, c.n_cars, g.flexible)
-    beam = (g.beam.span_length, g.beam.n_modes) if g.flexible else None
-    return LoopOutput(send, messages, batcher, p["clock_every"], source, beam=beam, publish_state=publish_state)
+    return {"batcher": StepBatcher(p["batch_steps"], p["control_period"], c.n_magnets, c.n_cars, g.flexible),
+            "clock_every": p["clock_every"], "beam": (g.beam.span_length, g.beam.n_modes) if g.flexible else None}
 
 
 def build_loop(setup: PlantSetup, on_event: Callable[[Event], None] | None = None,

@@ -2,7 +2,11 @@
 
 Messages are stamped with their simulated time (the header stamp inside the CDR bytes),
 so the bag's time axis is the simulation's; messages without a stamp (run config) get the
-latest seen. SIGINT/SIGTERM close the bag cleanly; SIGKILL loses at most the last
+latest seen. With ``bag_layout`` "per_step" (the default run's) each state / loop-status
+batch is written as the per-step PlantState / LoopStatus messages of its rows, each at its
+own stamp (maglev_sim.loop_messages.batch_rows, encoded in bulk): the file holds
+/maglev/state and /maglev/loop_status instead of the batches; "batched" writes the batches
+as they arrive. SIGINT/SIGTERM close the bag cleanly; SIGKILL loses at most the last
 ``flush_period`` seconds (maglev_sim.recording).
 
 When the plant announces ``run_finished`` with its publish counts, the recorder waits
@@ -24,6 +28,7 @@ from rclpy.task import Future
 from maglev_msgs.msg import RunEvent
 
 from . import topics
+from .loop_messages import LoopMessages
 from .msg_types import maglev_typestore
 from .recording import SafeBagWriter
 from .ros_common import declare, message_class, qos_for, run_node
@@ -49,6 +54,8 @@ class RecorderNode(Node):
             ("joins_late", False, "started mid-run (a recorder_restart fault): it cannot have every message "
                                   "the plant published; close 1 s after run_finished"),
             ("executor", "events", "events | single"),
+            ("bag_layout", topics.DEFAULT_BAG_LAYOUT, "per_step: the state / loop-status batches written as one "
+                                                      "message per step; batched: as they arrive"),
         ])
         from .parameters import ParameterError
         if not p["bag_path"]:
@@ -58,9 +65,17 @@ class RecorderNode(Node):
         for name in ("flush_period", "drain_timeout"):
             if not (math.isfinite(p[name]) and p[name] > 0):
                 raise ParameterError(f"parameter '{name}' = {p[name]!r}: expected a finite value > 0 s")
+        if p["bag_layout"] not in topics.BAG_LAYOUTS:
+            raise ParameterError(f"parameter 'bag_layout' = {p['bag_layout']!r}: expected one of "
+                                 f"{list(topics.BAG_LAYOUTS)}")
         self.executor_kind = p["executor"]
         self.p = p
-        self.writer = SafeBagWriter(p["bag_path"], topics.TOPIC_TYPES, maglev_typestore(), p["flush_period"])
+        store = maglev_typestore()
+        self.writer = SafeBagWriter(p["bag_path"], topics.recorded_topic_types(p["bag_layout"]), store,
+                                    p["flush_period"])
+        self._messages = LoopMessages(store) if p["bag_layout"] == "per_step" else None
+        #: messages received per topic (what the drain after run_finished counts)
+        self.received = {topic: 0 for topic in topics.TOPIC_TYPES}
         self._last_stamp = 0
         self._expected: dict[str, int] | None = None
         self._drain_deadline = 0.0
@@ -86,15 +101,34 @@ class RecorderNode(Node):
                                          detail=f"all {len(self._subs)} topics matched"))
 
     def _make_callback(self, topic: str, stamped: bool):
-        write = self.writer.write
+        write, received = self.writer.write, self.received
+        if self._messages is not None and topic in topics.BATCHED:
+            return self._make_expanding_callback(topic)
 
         def on_message(data: bytes) -> None:
             if stamped:
                 self._last_stamp = stamp_ns(data)
             write(topic, self._last_stamp, data)
+            received[topic] += 1
             if topic == topics.EVENTS:
                 self._on_event(data)
         return on_message
+
+    def _make_expanding_callback(self, topic: str):
+        """A batch topic of the per-step layout: the batch's rows as per-step messages."""
+        rows, write_many, received = self._messages.batch_rows, self.writer.write_many, self.received
+
+        def on_batch(data: bytes) -> None:
+            self._last_stamp = stamp_ns(data)
+            received[topic] += 1
+            try:
+                per_step, times, messages = rows(topic, data)
+            except ValueError as err:   # not the plant's batch: say so, keep recording
+                self.get_logger().error(f"{topic}: a batch whose rows cannot be written ({err}); its steps are "
+                                        "missing from the bag")
+                return
+            write_many(per_step, times, messages)
+        return on_batch
 
     def _on_event(self, data: bytes) -> None:
         event = deserialize_message(data, RunEvent)
@@ -112,8 +146,8 @@ class RecorderNode(Node):
     def _check_drained(self) -> None:
         if self._expected is None or self.done.done():
             return
-        missing = {t: n - self.writer.counts.get(t, 0) for t, n in self._expected.items()
-                   if self.writer.counts.get(t, 0) < n}
+        missing = {t: n - self.received.get(t, 0) for t, n in self._expected.items()
+                   if self.received.get(t, 0) < n}
         if (missing or self.p["joins_late"]) and time.monotonic() < self._drain_deadline:
             return
         if missing:

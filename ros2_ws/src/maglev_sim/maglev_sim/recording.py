@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import os
 import time
+from collections import Counter
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -101,6 +102,28 @@ class SafeBagWriter:
             raise RecordingError(f"topic {topic!r} was not registered; known: {sorted(self._conns)}")
         self._writer.write(conn, int(timestamp_ns), data)
         self.counts[topic] += 1
+        if time.monotonic() - self._last_flush >= self.flush_period:
+            self.flush()
+
+    def write_many(self, topic: str | Sequence[str], times: Sequence[int], data: Sequence[bytes]) -> None:
+        """Many messages in the order given (``topic``: one for all, or one per message; log
+        times [ns]): each through rosbags' writer as ``write`` does, the flush check once."""
+        if isinstance(topic, str):
+            conn = self._conns.get(topic)
+            if conn is None:
+                raise RecordingError(f"topic {topic!r} was not registered; known: {sorted(self._conns)}")
+            conns: Sequence[Any] = [conn] * len(data)
+            self.counts[topic] += len(data)
+        else:
+            unknown = set(topic) - set(self._conns)
+            if unknown:
+                raise RecordingError(f"topic {sorted(unknown)[0]!r} was not registered; known: {sorted(self._conns)}")
+            conns = [self._conns[t] for t in topic]
+            for t, n in Counter(topic).items():
+                self.counts[t] += n
+        write = self._writer.write
+        for conn, t, d in zip(conns, times, data):
+            write(conn, t, d)
         if time.monotonic() - self._last_flush >= self.flush_period:
             self.flush()
 

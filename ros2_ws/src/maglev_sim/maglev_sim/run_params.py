@@ -32,6 +32,7 @@ from .pacing import MODES
 from .parameters import ParameterError, VehicleParameters, did_you_mean, load_study_parameters, short_repr
 from .sensors import SensorConfig
 from .step_batch import DEFAULT_BATCH_STEPS
+from .topics import BAG_LAYOUTS, DEFAULT_BAG_LAYOUT
 
 #: default duration [s] of each scenario (crossing: until the train has left the last span)
 DEFAULT_DURATION = {"step": 3.0, "sine": 5.0, "bump": 3.0, "roughness": 30.0}
@@ -211,6 +212,11 @@ PLANT_PARAMS: tuple[Param, ...] = (
           exclusive=True),
     Param("executor", "events", "rclpy executor", choices=EXECUTORS),
     Param("record", True, "record the bag", cli=None),
+    Param("bag_layout", DEFAULT_BAG_LAYOUT, "what the bag holds of the ground truth and the loop status: per_step, one "
+                                    "/maglev/state and /maglev/loop_status message per step (expanded from the "
+                                    "batches that travel on the wire; Foxglove and PlotJuggler plot them as they "
+                                    "are), or batched, the /maglev/state_batch and /maglev/loop_status_batch "
+                                    "messages as they travel (docs/viewing-bags.md)", choices=BAG_LAYOUTS),
     Param("clock_every", 10, "publish /clock on every this many steps (tools only: the lockstep handshake keys on "
                              "the step index in the messages)", "steps", minimum=1),
     Param("batch_steps", DEFAULT_BATCH_STEPS, "steps of ground truth and loop status per message "

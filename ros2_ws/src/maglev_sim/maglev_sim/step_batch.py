@@ -56,6 +56,14 @@ def stamp_parts(t: float) -> tuple[int, int]:
     return int(sec), int(round((t - sec) * 1e9)) % 1_000_000_000
 
 
+def stamp_arrays(t: Any) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`stamp_parts` of every element of ``t`` [s] at once: (sec, nanosec) as int64
+    arrays, the same values (the same floor, the same round half to even)."""
+    t = np.asarray(t, dtype=np.float64)
+    sec = np.floor(t)
+    return sec.astype(np.int64), (np.round((t - sec) * 1e9) % 1e9).astype(np.int64)
+
+
 def check_batch_steps(value: Any) -> int:
     """``batch_steps`` as an int >= 1, or ValueError naming what was expected."""
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:

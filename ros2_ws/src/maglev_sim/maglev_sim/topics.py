@@ -1,7 +1,8 @@
 """Topic names and types of a run, and its node names: the one place they are written down (no rclpy).
 
-A run publishes and records TOPIC_TYPES; the ground truth and the loop status travel in
-batches of K steps (maglev_sim.step_batch). QoS (see ros_common.qos_for): data topics
+A run publishes TOPIC_TYPES; the ground truth and the loop status travel in batches of K
+steps (maglev_sim.step_batch), and a bag holds them per step or as batches
+(``recorded_topic_types``, run parameter ``bag_layout``). QoS (see ros_common.qos_for): data topics
 reliable/keep-all, /clock best-effort depth 1, /maglev/run_config and /maglev/events
 transient-local so late joiners get them.
 """
@@ -49,6 +50,30 @@ BATCHED: dict[str, str] = {STATE_BATCH: STATE, LOOP_STATUS_BATCH: LOOP_STATUS}
 PER_STEP_TOPIC_TYPES: dict[str, str] = {STATE: "maglev_msgs/msg/PlantState", LOOP_STATUS: "maglev_msgs/msg/LoopStatus"}
 #: every topic a bag of this project may have
 READABLE_TOPIC_TYPES: dict[str, str] = {**TOPIC_TYPES, **PER_STEP_TOPIC_TYPES}
+
+#: what a bag holds of the ground truth and the loop status (run parameter ``bag_layout``):
+#: "per_step" one PlantState / LoopStatus per step (the recorder and the numeric path
+#: expand the batches that travel on the wire), "batched" the batch messages as they travel
+BAG_LAYOUTS = ("per_step", "batched")
+DEFAULT_BAG_LAYOUT = "per_step"   # the default run's (run parameter bag_layout, the recorder node)
+
+
+def recorded_topic_types(bag_layout: str) -> dict[str, str]:
+    """Topic -> type of every topic a bag of ``bag_layout`` holds (TOPIC_TYPES in their order,
+    with "per_step" each batch topic replaced by the per-step topic of its rows)."""
+    if bag_layout not in BAG_LAYOUTS:
+        raise ValueError(f"bag_layout = {bag_layout!r}: expected one of {list(BAG_LAYOUTS)}")
+    if bag_layout == "batched":
+        return dict(TOPIC_TYPES)
+    out: dict[str, str] = {}
+    for topic, typename in TOPIC_TYPES.items():
+        per_step = BATCHED.get(topic)
+        if per_step is None:
+            out[topic] = typename
+        else:
+            out[per_step] = PER_STEP_TOPIC_TYPES[per_step]
+    return out
+
 
 LATCHED_TOPICS = (RUN_CONFIG, EVENTS)
 BEST_EFFORT_TOPICS = (CLOCK,)

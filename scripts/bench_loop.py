@@ -4,7 +4,7 @@ minimal baseline measured in the same run; print a table, save JSON and a PNG fi
 
     python scripts/dev.py exec python scripts/bench_loop.py [--quick] [--steps 10000]
         [--rt-seconds 10] [--repeat 3] [--out out/bench/loop.json] [--domain-base 150]
-        [--only baseline,lockstep,single,realtime] [--no-micro] [--no-figure]
+        [--only baseline,lockstep,single,realtime,bag] [--no-micro] [--no-figure]
 
 Measurements (each repeated ``--repeat`` times, interleaved; medians reported):
   baseline          three processes written the obvious way: plant publishes
@@ -36,6 +36,13 @@ Measurements (each repeated ``--repeat`` times, interleaved; medians reported):
   floor_mp/_sp      the floor: a bare callback-driven ping-pong with this project's message
                     types under EventsExecutor, 3 processes and 1 (maglev_bench.floor_loop);
                     the table gives each graph row as a fraction of the floor of its kind
+  simulate_2dof_bag_{batched,per_step}
+                    the numeric loop as simulate_2dof writing its bag (scripts/simulate.py's), the
+                    batches or one state / loop-status message per step (bag_layout), with its
+                    CPU steps/s beside (issue 20)
+  lockstep_mp_rec_{batched,per_step}
+                    lockstep_mp_rec with each bag layout: what the per-step topics cost the
+                    recorder's row (issue 20: the default if < 10 %)
   levers            (only with --only ...,levers) the recorder rows again with /clock every
                     step (clock_every 1, as before issue 12), with a state / loop-status
                     message per step (batch_steps 1) and with SCHED_FIFO 50
@@ -45,8 +52,10 @@ Targets (issue 12): lockstep one process per node with the recorder >= 2x baseli
 --single-process with the recorder >= 5,000 steps/s; real time 1 kHz with the recorder p99
 round trip < 1 ms and < 1 % missed deadlines (and the highest rate that holds). Issue 8: the
 numeric loop >= 100,000 steps/s for the 2-DOF and >= 10,000 for 4 x 8. Issue 9: flexible
-guideway, numeric 2-DOF coupled single spans >= 5,000 steps/s, 4 x 8 coupled two-span >= 500. The script says
-which are met on this machine. Every graph gets its own ROS_DOMAIN_ID (from --domain-base
+guideway, numeric 2-DOF coupled single spans >= 5,000 steps/s, 4 x 8 coupled two-span >= 500.
+Issue 20: the numeric loop with its bag >= 25,000 steps/s where the one-process floor makes
+2,723 (scaled by this run's floor), the per-step topics costing the recorder's row < 10 %.
+The script says which are met on this machine. Every graph gets its own ROS_DOMAIN_ID (from --domain-base
 upwards) and discovery stays on localhost. A row that cannot be measured (and the micro
 table, and the figure) says so on stderr and makes the exit code 1. The measuring code is
 the package maglev_bench (ros2_ws/src/maglev_bench).
@@ -68,7 +77,7 @@ import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: 
 
 ROOT = _checkout.ROOT
 
-from maglev_bench.loop_report import make_figure, print_report  # noqa: E402
+from maglev_bench.loop_report import make_figure, print_report, write_markdown  # noqa: E402
 from maglev_bench.loop_runs import Domains, MeasurementError, loadavg  # noqa: E402
 from maglev_bench.micro import micro_costs  # noqa: E402
 from maglev_bench.plan import DEFAULT_ONLY, build_plan, run_plan  # noqa: E402
@@ -81,11 +90,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rt-seconds", type=float, default=10.0, help="real-time run length [s] (default 10)")
     ap.add_argument("--repeat", type=int, default=3, help="repeats of every measurement; medians reported")
     ap.add_argument("--quick", action="store_true", help="short run: 2000 steps, 2 s real time, 1 repeat")
-    ap.add_argument("--out", default=str(ROOT / "out" / "bench" / "loop.json"), help="JSON path (PNG beside it)")
+    ap.add_argument("--out", default=str(ROOT / "out" / "bench" / "loop.json"),
+                    help="JSON path (the Markdown table and the PNG beside it)")
     ap.add_argument("--domain-base", type=int, default=150, help="first ROS_DOMAIN_ID used (default 150)")
     ap.add_argument("--only", default=DEFAULT_ONLY,
-                    help="comma list of: foxglove, baseline, floor, lockstep, single, realtime, simulate, flexible, levers "
-                         "(levers: the recorder rows again with /clock every step and with SCHED_FIFO, and "
+                    help="comma list of: foxglove, baseline, floor, lockstep, single, realtime, simulate, flexible, bag, "
+                         "levers (bag: the numeric path with its bag and the recorder's row, each bag layout; "
+                         "levers: the recorder rows again with /clock every step and with SCHED_FIFO, and "
                          "1 kHz real time with SCHED_FIFO; the micro table runs unless --no-micro, so "
                          "--only micro makes it alone)")
     ap.add_argument("--no-micro", action="store_true", help="skip the in-process per-step cost table")
@@ -112,9 +123,10 @@ def main(argv: list[str] | None = None) -> int:
             res["micro_error"] = str(err)
     res["verdicts"] = verdicts(res)
     out.write_text(json.dumps(res, indent=2, default=float), encoding="utf-8")
+    write_markdown(res, out.with_suffix(".md"))
     print_report(res)
     figure_ok = args.no_figure or _figure(res, out.with_suffix(".png"))
-    print(f"results: {out}")
+    print(f"results: {out}, {out.with_suffix('.md')}")
     if args.keep:
         print(f"run directories: {workdir}")
     else:

@@ -28,6 +28,10 @@ LABELS = {"baseline": "baseline (3 proc, SingleThreaded spin_once)",
           "realtime_1000_fifo": "real time 1 kHz, SCHED_FIFO 50",
           "simulate_2dof": "numeric loop (no DDS), 2-DOF",
           "simulate_4x8": "numeric loop (no DDS), 4 cars x 8 magnets",
+          "simulate_2dof_bag_batched": "numeric 2-DOF + bag, batched",
+          "simulate_2dof_bag_per_step": "numeric 2-DOF + bag, per-step topics",
+          "lockstep_mp_rec_batched": "lockstep, 5 proc + rec, bag batched",
+          "lockstep_mp_rec_per_step": "lockstep, 5 proc + rec, bag per step",
           "flex_2dof": "numeric, flexible: 2-DOF, single spans",
           "flex_4x8": "numeric, flexible: 4x8, two-span beams",
           "flex_graph_2dof": "graph (4 proc + rec), flexible 2-DOF",
@@ -71,6 +75,34 @@ def print_report(res: dict[str, Any]) -> None:
         print("\nper-step costs in one process, us per call (what one lockstep step is made of):")
         for k, v in mc.items():
             print(f"  {k:<44}{v:>9.1f}")
+
+
+def write_markdown(res: dict[str, Any], path: Path) -> None:
+    """The table (every row: median steps/s, each repeat, CPU steps/s of the numeric rows,
+    the row over the floor of its kind) and the verdicts as Markdown, into ``path``."""
+    m = res["measurements"]
+    floors = {"mp": m.get("floor_mp", {}).get("steps_per_second"), "sp": m.get("floor_sp", {}).get("steps_per_second")}
+    lines = [f"# bench_loop {res['created']}", "",
+             f"{res['machine']['cpu_count']} CPUs, load average {res['machine']['loadavg_start']} -> "
+             f"{res['machine']['loadavg_end']}; {res['config']['repeat']} repeat(s), interleaved, medians; "
+             f"{res['config']['steps']} lockstep steps per graph row", "",
+             "| loop | steps/s | repeats | CPU steps/s | x floor |", "|---|---|---|---|---|"]
+    for key, label in LABELS.items():
+        a = m.get(key)
+        if not a or "steps_per_second" not in a:
+            continue
+        kind = "sp" if "_sp" in key or key.startswith("simulate") else \
+            "mp" if key.startswith(("baseline", "lockstep", "flex_graph")) else None
+        floor = floors.get(kind) if kind else None
+        reps = ", ".join(fmt(v) for v in a.get("steps_per_second_all", []))
+        to_floor = f"{a['steps_per_second'] / floor:.2f}" if floor else "-"
+        lines.append(f"| {label.strip()} | {fmt(a['steps_per_second'])} | {reps} | "
+                     f"{fmt(a.get('cpu_steps_per_second'))} | {to_floor} |")
+    lines += ["", "Numeric rows: steps/s of the loop (its set-up excluded, closing the bag included); CPU steps/s "
+              "over the whole call (set-up included); x floor: over the floor of its kind (the numeric rows: the "
+              "one-process floor).", "", "## Targets", ""]
+    lines += [f"- **{'met' if v['met'] else 'not met'}**: {v['target']}: {v['measured']}" for v in res["verdicts"]]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
 def make_figure(res: dict[str, Any], path: Path) -> None:

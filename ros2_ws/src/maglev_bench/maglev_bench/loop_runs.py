@@ -90,18 +90,28 @@ def run_floor(steps: int, domain: int, workdir: Path, single: bool) -> dict[str,
     return r
 
 
-def run_numeric(cfg: RunConfig) -> dict[str, Any]:
-    """The numeric loop in this process; steps/s of the loop (set-up excluded)."""
+def run_numeric(cfg: RunConfig, workdir: Path | None = None) -> dict[str, Any]:
+    """The numeric loop in this process: steps/s of the loop (set-up excluded, closing the
+    bag included) and over the CPU time of the whole call (set-up included); with
+    ``cfg.record`` it writes its bag into ``workdir``."""
     from maglev_numeric.simulate import simulate
 
-    s = simulate(cfg).summary
+    bag = None
+    if cfg.record:
+        if workdir is None:
+            raise MeasurementError("a numeric row with a bag needs the benchmark's work directory")
+        bag = workdir / f"numeric_bag_{cfg.bag_layout}_{time.monotonic_ns()}"
+    cpu0 = time.process_time()
+    s = simulate(cfg, bag=bag).summary
+    cpu = time.process_time() - cpu0
     if s.get("exit_code", EXIT_OK) != EXIT_OK:   # the loop stopped the run (touchdown, divergence): part of it
         stops = [e for e in s.get("events", []) if e.get("level") == ERROR and e.get("code") != "run_finished"]
         why = f", {stops[0]['code']} at step {stops[0]['step']}: {stops[0]['detail']}" if stops else ""
         raise MeasurementError(f"the numeric loop stopped the run after {s.get('steps')} of "
                                f"{round(cfg.duration * cfg.control_rate)} steps (exit code {s.get('exit_code')}{why})")
     return {"steps_per_second": s["steps_per_second"], "steps": s["steps"], "wall_time_s": s["wall_time"],
-            "round_trip_s": {}}
+            "cpu_steps_per_second": s["steps"] / cpu if cpu > 0 else None, "round_trip_s": {},
+            "bag_bytes": sum(f.stat().st_size for f in bag.iterdir()) if bag is not None else None}
 
 
 def _channel(s: dict[str, Any], name: str) -> dict[str, Any]:

@@ -11,11 +11,12 @@ from typing import Any, Callable
 
 from maglev_bringup.graph_config import RunConfig
 from maglev_bringup.graph_runner import GraphRunError
+from maglev_sim.topics import BAG_LAYOUTS
 
 from .foxglove_runs import run_foxglove
 from .loop_runs import Domains, loadavg, run_baseline, run_floor, run_numeric, run_project
 
-DEFAULT_ONLY = "baseline,floor,lockstep,single,realtime,simulate,flexible"
+DEFAULT_ONLY = "baseline,floor,lockstep,single,realtime,simulate,flexible,bag"
 PERIOD = 1.0e-3          # lockstep control period [s] (1 kHz)
 
 Measurement = Callable[[int], dict[str, Any]]   # domain id -> the numbers of one repeat
@@ -40,6 +41,8 @@ def build_plan(only: set[str], steps: int, rt_seconds: float, workdir: Path) -> 
         for tag, extra in (("2dof", {}), ("4x8", {"cars": 4, "magnets_per_car": 8})):
             cfg = RunConfig(scenario="roughness", duration=max(steps * PERIOD, 5.0), record=False, **extra)
             plan.append((f"simulate_{tag}", lambda d, c=cfg: run_numeric(c)))
+    if "bag" in only:
+        plan += _bag_rows(steps, workdir, floor="floor" not in only, in_memory="simulate" not in only)
     if "flexible" in only:
         plan += _flexible_rows(steps, workdir)
     if "realtime" in only:
@@ -64,6 +67,27 @@ def _flexible_rows(steps: int, workdir: Path) -> list[tuple[str, Measurement]]:
     return [("flex_2dof", lambda d, c=cfg_2: run_numeric(c)),
             ("flex_4x8", lambda d, c=cfg_48: run_numeric(c)),
             ("flex_graph_2dof", lambda d, c=cfg_2.replace(record=True): run_project(c, False, d, workdir))]
+
+
+def _bag_rows(steps: int, workdir: Path, floor: bool, in_memory: bool) -> list[tuple[str, Measurement]]:
+    """Issue 20: what a bag costs. The numeric path (2-DOF roughness, as simulate_2dof) with
+    its bag in each layout, and the recorder's lockstep row (5 processes) writing the batches
+    or their rows per step, each pair side by side in every repeat; with the one-process
+    floor and the numeric path in memory unless the plan has them already."""
+    rows: list[tuple[str, Measurement]] = []
+    if floor:
+        rows.append(("floor_sp", lambda d: run_floor(steps, d, workdir, single=True)))
+    mem = RunConfig(scenario="roughness", duration=max(steps * PERIOD, 5.0), record=False)
+    if in_memory:
+        rows.append(("simulate_2dof", lambda d, c=mem: run_numeric(c)))
+    graph = RunConfig(duration=steps * PERIOD, record=True)
+    for layout in BAG_LAYOUTS[::-1]:   # batched, per_step
+        rows.append((f"simulate_2dof_bag_{layout}",
+                     lambda d, c=mem.replace(record=True, bag_layout=layout): run_numeric(c, workdir)))
+    for layout in BAG_LAYOUTS[::-1]:
+        rows.append((f"lockstep_mp_rec_{layout}",
+                     lambda d, c=graph.replace(bag_layout=layout): run_project(c, False, d, workdir)))
+    return rows
 
 
 def _lever_rows(steps: int, rt_seconds: float, workdir: Path) -> list[tuple[str, Measurement]]:

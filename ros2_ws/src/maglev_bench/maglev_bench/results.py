@@ -14,7 +14,11 @@ from .loop_runs import loadavg
 
 TARGETS = {"mp_ratio": 2.0, "sp_steps_per_second": 5_000.0, "rt1k_p99_s": 1.0e-3, "rt1k_miss_fraction": 0.01,
            "simulate_2dof_steps_per_second": 100_000.0, "simulate_4x8_steps_per_second": 10_000.0,
-           "flex_2dof_steps_per_second": 5_000.0, "flex_4x8_steps_per_second": 500.0}
+           "flex_2dof_steps_per_second": 5_000.0, "flex_4x8_steps_per_second": 500.0,
+           # issue 20: simulate.py with its bag, at the machine speed where the one-process floor made 2,723
+           "simulate_2dof_bag_steps_per_second": 25_000.0, "floor_sp_reference": 2_723.0,
+           # the per-step topics in the recorder's file may cost the 5-process row less than this share
+           "per_step_recorder_cost": 0.10}
 
 
 def bench_result(runs: dict[str, list[dict[str, Any]]], config: dict[str, Any], load_start: list[float] | None,
@@ -58,6 +62,8 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
         return agg
     agg["steps_per_second"] = median([r.get("steps_per_second") for r in ok])
     agg["steps_per_second_all"] = [r.get("steps_per_second") for r in ok]
+    if ok[0].get("cpu_steps_per_second") is not None:
+        agg["cpu_steps_per_second"] = median([r.get("cpu_steps_per_second") for r in ok])
     if "deadline_miss_fraction" in ok[0]:
         agg["deadline_miss_fraction"] = median([r.get("deadline_miss_fraction") for r in ok])
         agg["late_command_fraction"] = median([r.get("late_command_fraction") for r in ok])
@@ -99,6 +105,7 @@ def verdicts(res: dict[str, Any]) -> list[dict[str, Any]]:
         if sps:
             out.append({"target": f"numeric loop, {label} >= {goal:,.0f} steps/s", "measured": f"{sps:,.0f} steps/s",
                         "value": sps, "met": sps >= goal})
+    out += bag_verdicts(m)
     for key in ("realtime_1000", "realtime_1000_fifo"):
         out += _rt_verdicts(m.get(key, {}), "" if key == "realtime_1000" else " (SCHED_FIFO)")
     for tag, label in (("", ""), ("_fifo", ", SCHED_FIFO")):
@@ -109,6 +116,29 @@ def verdicts(res: dict[str, Any]) -> list[dict[str, Any]]:
         out.append({"target": f"real time{label}: the highest rate that holds < 1 % missed deadlines (recorder on)",
                     "measured": f"{max(held)} Hz" if held else f"none of {', '.join(map(str, tried))} Hz",
                     "value": max(held or [0]), "met": bool(held) and max(held) >= 1000})
+    return out
+
+
+def bag_verdicts(m: dict[str, Any]) -> list[dict[str, Any]]:
+    """Issue 20: the numeric path with its bag against the target scaled by this run's
+    one-process floor, and what the per-step topics cost the recorder's 5-process row."""
+    out: list[dict[str, Any]] = []
+    floor = m.get("floor_sp", {}).get("steps_per_second")
+    for layout in ("per_step", "batched"):
+        sps = m.get(f"simulate_2dof_bag_{layout}", {}).get("steps_per_second")
+        if sps and floor:
+            goal = TARGETS["simulate_2dof_bag_steps_per_second"] * floor / TARGETS["floor_sp_reference"]
+            out.append({"target": f"simulate with its bag ({layout}), 2-DOF >= 25,000 steps/s x floor "
+                                  f"{floor:,.0f} / 2,723 = {goal:,.0f}",
+                        "measured": f"{sps:,.0f} steps/s", "value": sps, "met": sps >= goal})
+    batched = m.get("lockstep_mp_rec_batched", {}).get("steps_per_second")
+    per_step = m.get("lockstep_mp_rec_per_step", {}).get("steps_per_second")
+    if batched and per_step:
+        cost = 1.0 - per_step / batched
+        out.append({"target": f"per-step topics in the recorder's file cost the 5-process row "
+                              f"< {TARGETS['per_step_recorder_cost']:.0%}",
+                    "measured": f"{per_step:,.0f} vs {batched:,.0f} steps/s batched: {cost:+.1%}",
+                    "value": cost, "met": cost < TARGETS["per_step_recorder_cost"]})
     return out
 
 

@@ -1,6 +1,7 @@
 """Where the project's .msg definitions are, and a rosbags typestore with them registered."""
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -36,8 +37,11 @@ def maglev_types(directory: Path | None = None) -> dict[str, Any]:
     return types
 
 
+@lru_cache(maxsize=4)
 def maglev_typestore(directory: Path | None = None):
-    """rosbags typestore (ROS 2 Humble std types) with the project's messages registered."""
+    """rosbags typestore (ROS 2 Humble std types) with the project's messages registered;
+    built once per process and directory (a numeric run or a recorder takes ~40 ms to build
+    one): callers read it, none registers more types into it."""
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS2_HUMBLE)

@@ -20,6 +20,7 @@ from typing import Any, Sequence
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.enums import CompressionMode
 
 from . import topics
 
@@ -87,6 +88,12 @@ class SafeBagWriter:
             raise RecordingError("rosbags' MCAP writer has no close_chunk()/bio: time-bounded flushing "
                                  "needs the rosbags version pinned in requirements/lock.txt")
         self._storage = storage
+        # write_many hands each message to the MCAP storage's own write and does the Writer's
+        # per-message bookkeeping (message counts, first / last log time) once per call
+        self._direct = (all(hasattr(self._writer, a) for a in ("counts", "min_timestamp", "max_timestamp"))
+                        and hasattr(storage, "write")
+                        and getattr(self._writer, "compression_mode", None) in (CompressionMode.NONE,
+                                                                                 CompressionMode.STORAGE))
         self._conns = {}
         for topic, msgtype in topic_types.items():
             self._conns[topic] = self._writer.add_connection(
@@ -107,7 +114,9 @@ class SafeBagWriter:
 
     def write_many(self, topic: str | Sequence[str], times: Sequence[int], data: Sequence[bytes]) -> None:
         """Many messages in the order given (``topic``: one for all, or one per message; log
-        times [ns]): each through rosbags' writer as ``write`` does, the flush check once."""
+        times [ns]): each through rosbags' MCAP storage writer, the rosbag2 Writer's
+        bookkeeping (message counts, time range for metadata.yaml) and the flush check once
+        for all (Writer.write itself when the pinned rosbags lacks what that needs)."""
         if isinstance(topic, str):
             conn = self._conns.get(topic)
             if conn is None:
@@ -121,9 +130,21 @@ class SafeBagWriter:
             conns = [self._conns[t] for t in topic]
             for t, n in Counter(topic).items():
                 self.counts[t] += n
-        write = self._writer.write
-        for conn, t, d in zip(conns, times, data):
-            write(conn, t, d)
+        if not data:
+            return
+        if self._direct:   # what Writer.write does around the storage's write, for all at once
+            write = self._storage.write
+            for conn, t, d in zip(conns, times, data):
+                write(conn, t, d)
+            w = self._writer
+            for conn_id, n in Counter(c.id for c in conns).items():
+                w.counts[conn_id] += n
+            w.min_timestamp = min(w.min_timestamp, min(times))
+            w.max_timestamp = max(w.max_timestamp, max(times))
+        else:
+            write = self._writer.write
+            for conn, t, d in zip(conns, times, data):
+                write(conn, t, d)
         if time.monotonic() - self._last_flush >= self.flush_period:
             self.flush()
 

@@ -99,3 +99,36 @@ def test_simulate_run_writes_a_run_directory_the_tools_read(tmp_path) -> None:
     bag = read_bag(tmp_path / "run")            # the run directory itself: its bag/ is read
     assert_state_identical(tmp_path / "run" / "bag", result)
     assert bag.topic("/maglev/state")["primary_displacement"].shape == (200, 4)
+
+
+@pytest.mark.parametrize("single_process", [True, False])
+def test_the_recorders_per_step_bag_is_the_numeric_paths_message_for_message(single_process: bool,
+                                                                             ros_domain: int, tmp_path) -> None:
+    """The default bag layout: the graph's recorder expands the plant's batches, the numeric
+    path writes the rows in bulk from its arrays; /maglev/state, the samples and the commands
+    are the same messages (bytes, log times) in both bags, and /maglev/loop_status the same
+    steps, stamps and statuses (its round trips and cycle times are the graph's wall clock)."""
+    from maglev_analysis.bag_reader import raw_messages
+
+    cfg = RunConfig(design="active_primary_semiactive_secondary", scenario="roughness", duration=0.3, fade_in=0.1,
+                    start_time=0.0, cars=2, magnets_per_car=2, semi_active=True, batch_steps=7)
+    assert cfg.bag_layout == "per_step"
+    graph = run_graph(cfg, tmp_path / "graph", single_process=single_process, domain_id=ros_domain, quiet=True)
+    simulate(cfg, bag=tmp_path / "numeric")
+
+    def by_topic(path):
+        out: dict[str, list] = {}
+        for m in raw_messages(path)[0]:
+            out.setdefault(m.topic, []).append((m.log_time, m.data))
+        return out
+    g, n = by_topic(graph.bag_path), by_topic(tmp_path / "numeric")
+    assert "/maglev/state_batch" not in g and "/maglev/loop_status_batch" not in g
+    for topic in ("/maglev/state", "/maglev/sensors", "/maglev/primary/command", "/maglev/secondary/command"):
+        assert len(g[topic]) == len(n[topic]) == 300, topic
+        assert g[topic] == n[topic], f"{topic}: the graph's and the numeric path's messages differ"
+    gs, ns = read_bag(graph.bag_path).topic("/maglev/loop_status"), read_bag(tmp_path / "numeric").topic(
+        "/maglev/loop_status")
+    np.testing.assert_array_equal(gs.log_time, ns.log_time)
+    for name in ("step", "header.stamp.sec", "header.stamp.nanosec", "primary_status", "secondary_status"):
+        np.testing.assert_array_equal(gs[name], ns[name], err_msg=name)
+    assert np.isfinite(gs["step_wall_time"]).all() and np.isnan(ns["step_wall_time"]).all()

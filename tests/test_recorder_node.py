@@ -280,3 +280,54 @@ def test_more_bad_parameters_raise_naming_the_parameter(ros_domain: int, tmp_pat
         params = {"bag_path": str(tmp_path / "b1"), **params}
     assert word in parameter_error(RecorderNode, params)
     assert not (tmp_path / "b1").exists()
+
+
+def test_per_step_layout_writes_each_batch_as_its_rows(ros_domain: int, tmp_path: Path) -> None:
+    """The default layout: every PlantStateBatch becomes one /maglev/state message per row, at
+    the row's own stamp, with the bytes of the per-message encoder's PlantState of that row; the file has no batch topic; the drain after run_finished counts
+    the batches received (the plant's counts), and the recorder exits 0."""
+    from maglev_sim.loop_messages import LoopMessages
+
+    bag = tmp_path / "bag"
+    n_s, n_batches = 20, 8
+    batches = [state_batch([3 * b, 3 * b + 1, 3 * b + 2]) for b in range(n_batches)]
+    finished = event_msg(n_s, "run_finished", json.dumps(
+        {"steps": n_s, "exit_code": 0, "published": {topics.SENSORS: n_s, topics.STATE_BATCH: n_batches,
+                                                       topics.LOOP_STATUS_BATCH: 0}}))
+    with NodeProcess(MODULE, {"bag_path": str(bag), "drain_timeout": 20.0}, tmp_path) as rec, RosSession() as s:
+        probe = start_probe(s)
+        for k in range(n_s):
+            probe.pubs[topics.SENSORS].publish(sensor_msg(k))
+        for m in batches:
+            probe.pubs[topics.STATE_BATCH].publish(m)
+        probe.pubs[topics.EVENTS].publish(finished)
+        assert s.spin_until(lambda: rec.poll() is not None, timeout=60.0), \
+            "waited 60 s for the recorder to drain and exit after run_finished"
+        assert rec.poll() == 0, rec.stderr()
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    assert set(counts) == set(topics.recorded_topic_types("per_step"))
+    assert topics.STATE_BATCH not in counts and topics.LOOP_STATUS_BATCH not in counts
+    assert counts[topics.STATE] == 3 * n_batches and counts[topics.SENSORS] == n_s
+    for t in meta["topics_with_message_count"]:
+        assert t["topic_metadata"]["type"] == topics.recorded_topic_types("per_step")[t["topic_metadata"]["name"]]
+    per_message = LoopMessages()   # the per-message encoder, row by row: PlantState of step k
+    want = []
+    for k in range(3 * n_batches):
+        st = stamp(T0 + k * 1e-3)
+        want.append((st.sec * 10**9 + st.nanosec,
+                     per_message.plant_state(k, st.sec, st.nanosec, {f: np.asarray(v) for f, v in state_row(k).items()})))
+    with Reader(bag) as reader:
+        got = [(t, bytes(raw)) for conn, t, raw in reader.messages() if conn.topic == topics.STATE]
+    assert got == want
+    state = read_bag(bag).topics[topics.STATE]
+    assert state["step"].tolist() == list(range(3 * n_batches))
+    np.testing.assert_array_equal(state.stamp, [T0 + k * 1e-3 for k in range(3 * n_batches)])
+    for f in STATE_FIELDS:
+        assert state[f].tolist() == [state_row(k)[f] for k in range(3 * n_batches)], f
+
+
+def test_a_bad_bag_layout_exits_2_naming_it(ros_domain: int, tmp_path: Path) -> None:
+    assert "bag_layout" in parameter_error(RecorderNode, {"bag_path": str(tmp_path / "b"), "bag_layout": "rows"})
+    assert not (tmp_path / "b").exists()

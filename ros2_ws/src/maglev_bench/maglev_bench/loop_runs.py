@@ -90,20 +90,27 @@ def run_floor(steps: int, domain: int, workdir: Path, single: bool) -> dict[str,
     return r
 
 
-def run_numeric(cfg: RunConfig, workdir: Path | None = None) -> dict[str, Any]:
+def run_numeric(cfg: RunConfig, workdir: Path | None = None, per_message: bool = False) -> dict[str, Any]:
     """The numeric loop in this process: steps/s of the loop (set-up excluded, closing the
     bag included) and over the CPU time of the whole call (set-up included); with
-    ``cfg.record`` it writes its bag into ``workdir``."""
-    from maglev_numeric.simulate import simulate
+    ``cfg.record`` it writes its bag into ``workdir``, in bulk (maglev_numeric.bag_output)
+    or, ``per_message``, as before issue 20: the plant's LoopOutput, one message at a time."""
+    import maglev_numeric.simulate as numeric
 
     bag = None
     if cfg.record:
         if workdir is None:
             raise MeasurementError("a numeric row with a bag needs the benchmark's work directory")
         bag = workdir / f"numeric_bag_{cfg.bag_layout}_{time.monotonic_ns()}"
-    cpu0 = time.process_time()
-    s = simulate(cfg, bag=bag).summary
-    cpu = time.process_time() - cpu0
+    bulk = numeric.bulk_output
+    if per_message:
+        numeric.bulk_output = _per_message_output
+    try:
+        cpu0 = time.process_time()
+        s = numeric.simulate(cfg, bag=bag).summary
+        cpu = time.process_time() - cpu0
+    finally:
+        numeric.bulk_output = bulk
     if s.get("exit_code", EXIT_OK) != EXIT_OK:   # the loop stopped the run (touchdown, divergence): part of it
         stops = [e for e in s.get("events", []) if e.get("level") == ERROR and e.get("code") != "run_finished"]
         why = f", {stops[0]['code']} at step {stops[0]['step']}: {stops[0]['detail']}" if stops else ""
@@ -112,6 +119,16 @@ def run_numeric(cfg: RunConfig, workdir: Path | None = None) -> dict[str, Any]:
     return {"steps_per_second": s["steps_per_second"], "steps": s["steps"], "wall_time_s": s["wall_time"],
             "cpu_steps_per_second": s["steps"] / cpu if cpu > 0 else None, "round_trip_s": {},
             "bag_bytes": sum(f.stat().st_size for f in bag.iterdir()) if bag is not None else None}
+
+
+def _per_message_output(setup: Any, writer: Any, messages: Any, source: str, *_: Any) -> Any:
+    """The plant node's LoopOutput writing the numeric bag one message at a time (the bag
+    writer of the numeric path before issue 20), with the bulk output's ``drain``."""
+    from maglev_sim.plant_setup import build_output
+
+    out = build_output(setup, writer.write, messages, source)
+    out.drain = lambda: None
+    return out
 
 
 def _channel(s: dict[str, Any], name: str) -> dict[str, Any]:

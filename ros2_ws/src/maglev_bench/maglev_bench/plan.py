@@ -42,7 +42,7 @@ def build_plan(only: set[str], steps: int, rt_seconds: float, workdir: Path) -> 
             cfg = RunConfig(scenario="roughness", duration=max(steps * PERIOD, 5.0), record=False, **extra)
             plan.append((f"simulate_{tag}", lambda d, c=cfg: run_numeric(c)))
     if "bag" in only:
-        plan += _bag_rows(steps, workdir, floor="floor" not in only, in_memory="simulate" not in only)
+        plan += _bag_rows(steps, workdir, floor="floor" not in only)
     if "flexible" in only:
         plan += _flexible_rows(steps, workdir)
     if "realtime" in only:
@@ -69,21 +69,23 @@ def _flexible_rows(steps: int, workdir: Path) -> list[tuple[str, Measurement]]:
             ("flex_graph_2dof", lambda d, c=cfg_2.replace(record=True): run_project(c, False, d, workdir))]
 
 
-def _bag_rows(steps: int, workdir: Path, floor: bool, in_memory: bool) -> list[tuple[str, Measurement]]:
-    """Issue 20: what a bag costs. The numeric path (2-DOF roughness, as simulate_2dof) with
-    its bag in each layout, and the recorder's lockstep row (5 processes) writing the batches
-    or their rows per step, each pair side by side in every repeat; with the one-process
-    floor and the numeric path in memory unless the plan has them already."""
+def _bag_rows(steps: int, workdir: Path, floor: bool) -> list[tuple[str, Measurement]]:
+    """Issue 20: what a bag costs. The numeric path (2-DOF roughness, 20 s or ``steps``) in
+    memory, with its bag written message by message as before (LoopOutput, batched), and in
+    bulk in each layout; the recorder's lockstep row (5 processes) writing the batches or
+    their rows per step; all side by side in every repeat, with the one-process floor unless
+    the plan has it already."""
     rows: list[tuple[str, Measurement]] = []
     if floor:
         rows.append(("floor_sp", lambda d: run_floor(steps, d, workdir, single=True)))
-    mem = RunConfig(scenario="roughness", duration=max(steps * PERIOD, 5.0), record=False)
-    if in_memory:
-        rows.append(("simulate_2dof", lambda d, c=mem: run_numeric(c)))
-    graph = RunConfig(duration=steps * PERIOD, record=True)
+    mem = RunConfig(scenario="roughness", duration=max(steps * PERIOD, 20.0), record=False)
+    rows.append(("simulate_2dof_nobag", lambda d, c=mem: run_numeric(c)))
+    rows.append(("simulate_2dof_bag_per_message", lambda d, c=mem.replace(record=True, bag_layout="batched"):
+                 run_numeric(c, workdir, per_message=True)))
     for layout in BAG_LAYOUTS[::-1]:   # batched, per_step
         rows.append((f"simulate_2dof_bag_{layout}",
                      lambda d, c=mem.replace(record=True, bag_layout=layout): run_numeric(c, workdir)))
+    graph = RunConfig(duration=steps * PERIOD, record=True)
     for layout in BAG_LAYOUTS[::-1]:
         rows.append((f"lockstep_mp_rec_{layout}",
                      lambda d, c=graph.replace(bag_layout=layout): run_project(c, False, d, workdir)))

@@ -4,10 +4,12 @@
     python scripts/unbatch_bag.py runs/<time>-<design>/step/bag /tmp/step_per_step
     python scripts/unbatch_bag.py BAG.mcap OUT_DIR
 
-A run records the ground truth and the loop status K steps per message
-(/maglev/state_batch, /maglev/loop_status_batch). The analysis, the live Foxglove bridge
-and view_bag.py give the rows back as per-step /maglev/state and /maglev/loop_status;
-a tool that opens the file itself (PlotJuggler with viewers/plotjuggler_layout.xml,
+The ground truth and the loop status travel K steps per message (/maglev/state_batch,
+/maglev/loop_status_batch). Bags record them one message per step by default (bag_layout
+per_step: nothing to do here, a per-step bag is copied as it is); a bag recorded with
+bag_layout batched, or before issue 20, holds the batches. The analysis, the live Foxglove
+bridge and view_bag.py give their rows back as per-step /maglev/state and
+/maglev/loop_status; a tool that opens the file itself (PlotJuggler with viewers/plotjuggler_layout.xml,
 ros2 bag play into per-step consumers) needs this copy: a rosbag2/MCAP directory with
 every other topic's bytes unchanged and the rows as PlantState / LoopStatus messages at
 their own times. Exit codes: 0 done, 2 not a readable bag or OUT_DIR exists.

@@ -94,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="JSON path (the Markdown table and the PNG beside it)")
     ap.add_argument("--domain-base", type=int, default=150, help="first ROS_DOMAIN_ID used (default 150)")
     ap.add_argument("--only", default=DEFAULT_ONLY,
-                    help="comma list of: foxglove, baseline, floor, lockstep, single, realtime, simulate, flexible, bag, "
+                    help="comma list of: foxglove, baseline, floor, lockstep, single, realtime, simulate, flexible, "
+                         "bag, "
                          "levers (bag: the numeric path with its bag and the recorder's row, each bag layout; "
                          "levers: the recorder rows again with /clock every step and with SCHED_FIFO, and "
                          "1 kHz real time with SCHED_FIFO; the micro table runs unless --no-micro, so "

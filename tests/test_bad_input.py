@@ -410,7 +410,8 @@ def test_node_parameter_files_name_only_declared_parameters(ros_domain: int) -> 
             names = set(flat(params[NODE_NAMES[key]]["ros__parameters"]))
             assert names <= declared[key], (key, sorted(names - declared[key]))
         assert set(params[NODE_NAMES["recorder"]]["ros__parameters"]) <= {"bag_path", "executor", "flush_period",
-                                                                           "drain_timeout", "exit_on_run_finished"}
+                                                                           "drain_timeout", "exit_on_run_finished",
+                                                                           "bag_layout"}
 
 
 def test_undeclared_ros_parameter_stops_the_node_with_exit_2(ros_domain: int, tmp_path: Path) -> None:

@@ -110,6 +110,8 @@ def test_the_per_step_bag_holds_the_batches_rows(bags, case: str, tmp_path) -> N
         assert got[topic] == ref[topic], f"{topic}: the bytes or log times differ"
     n_state = len(got[topics.STATE])
     assert n_state == len(got[topics.LOOP_STATUS]) and n_state >= 300
+    unbatch_bag(bags[case]["per_step"], tmp_path / "again")   # a per-step bag: copied as it is
+    assert by_topic(tmp_path / "again") == got
 
 
 def test_the_run_finished_event_and_metadata_are_the_per_message_bags(bags) -> None:

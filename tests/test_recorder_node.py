@@ -284,7 +284,8 @@ def test_more_bad_parameters_raise_naming_the_parameter(ros_domain: int, tmp_pat
 
 def test_per_step_layout_writes_each_batch_as_its_rows(ros_domain: int, tmp_path: Path) -> None:
     """The default layout: every PlantStateBatch becomes one /maglev/state message per row, at
-    the row's own stamp, with the bytes of the per-message encoder's PlantState of that row; the file has no batch topic; the drain after run_finished counts
+    the row's own stamp, with the bytes of the per-message encoder's PlantState of that row;
+    the file has no batch topic; the drain after run_finished counts
     the batches received (the plant's counts), and the recorder exits 0."""
     from maglev_sim.loop_messages import LoopMessages
 
@@ -317,7 +318,8 @@ def test_per_step_layout_writes_each_batch_as_its_rows(ros_domain: int, tmp_path
     for k in range(3 * n_batches):
         st = stamp(T0 + k * 1e-3)
         want.append((st.sec * 10**9 + st.nanosec,
-                     per_message.plant_state(k, st.sec, st.nanosec, {f: np.asarray(v) for f, v in state_row(k).items()})))
+                     per_message.plant_state(k, st.sec, st.nanosec,
+                                             {f: np.asarray(v) for f, v in state_row(k).items()})))
     with Reader(bag) as reader:
         got = [(t, bytes(raw)) for conn, t, raw in reader.messages() if conn.topic == topics.STATE]
     assert got == want

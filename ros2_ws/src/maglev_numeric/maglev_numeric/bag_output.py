@@ -193,8 +193,9 @@ class BulkBagOutput(LoopOutput):
             state["midspan_deflection"] = [mid[i][s] for i, s in enumerate(spans)]
         step = after - 1
         sec, ns = stamp_arrays(step * period)
+        both = {**a, **self.state.loop_status}
         status = {"header.stamp.sec": sec, "header.stamp.nanosec": ns, "step": step,
-                  **{name: a[name][r0:r1] for name in _STATUS_NAMES}}
+                  **{name: both[name][r0:r1] for name in _STATUS_NAMES}}
         return state, status
 
     def _step_parts(self, r0: int, r1: int) -> list[tuple[str, np.ndarray, list[bytes]]]:

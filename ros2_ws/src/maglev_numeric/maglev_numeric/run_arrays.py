@@ -1,8 +1,8 @@
 """A numeric run's output in memory: one row per step (no bag needed; what sweeps read).
 
 :class:`StateArrays` holds the ground truth after each completed step (the /maglev/state
-fields, maglev_sim.step_batch.STATE_ARRAYS, plus the step's loop status and, on a flexible
-guideway, the beam's), :class:`SensorArrays` each step's sensor sample (the
+fields, maglev_sim.step_batch.STATE_ARRAYS, plus the loop statuses and, on a flexible
+guideway, the beam's; the rest of the loop status and the loaded spans beside them, for the bag), :class:`SensorArrays` each step's sensor sample (the
 SuspensionSensors channels, maglev_sim.sensors.CHANNELS). The step records and samples
 (named tuples) are kept for ``CHUNK`` steps, then transposed and moved into the
 preallocated arrays field by field: one numpy conversion per field and chunk instead of
@@ -89,9 +89,11 @@ class StateArrays(_Rows):
             arrays["front_position"] = np.zeros(n_steps)
         arrays["primary_status"] = np.zeros(n_steps, dtype=np.uint8)
         arrays["secondary_status"] = np.zeros(n_steps, dtype=np.uint8)
-        for name in _STATUS_VALUES:   # the rest of the step's loop status (LoopStatus)
-            arrays[name] = np.zeros(n_steps, dtype=np.bool_ if name == "deadline_missed" else np.float64)
-        #: each step's loaded spans (flexible guideway; ragged, so a list of arrays)
+        #: the rest of each step's loop status (LoopStatus; for the bag, not in ``trimmed()``: the
+        #: numeric path has no wall clock, so round trips and cycle times are NaN)
+        self.loop_status = {name: np.zeros(n_steps, dtype=np.bool_ if name == "deadline_missed" else np.float64)
+                            for name in _STATUS_VALUES}
+        #: each step's loaded spans (flexible guideway; ragged, so a list of arrays; for the bag)
         self.loaded_spans: list[np.ndarray] = []
         super().__init__(arrays)
 
@@ -109,10 +111,10 @@ class StateArrays(_Rows):
         a["time"][rows] = step * self.period
         statuses = np.array(col["statuses"], dtype=np.uint8).reshape(n, 2)
         a["primary_status"][rows], a["secondary_status"][rows] = statuses[:, 0], statuses[:, 1]
-        trips = np.array(col["round_trips"], dtype=np.float64).reshape(n, 2)
-        a["primary_round_trip"][rows], a["secondary_round_trip"][rows] = trips[:, 0], trips[:, 1]
-        a["step_wall_time"][rows] = col["wall_time"]
-        a["deadline_missed"][rows] = col["deadline_missed"]
+        trips, st = np.array(col["round_trips"], dtype=np.float64).reshape(n, 2), self.loop_status
+        st["primary_round_trip"][rows], st["secondary_round_trip"][rows] = trips[:, 0], trips[:, 1]
+        st["step_wall_time"][rows] = col["wall_time"]
+        st["deadline_missed"][rows] = col["deadline_missed"]
         truth = dict(zip(_TRUTH_FIELDS, zip(*col["truth"])))
         for name, field in _TRUTH.items():
             _fill(a[name][rows], truth[field])

@@ -29,6 +29,8 @@ import numpy as np
 from .cdr_encode import _LITTLE, ENCAPSULATION, EncodeError, MessageEncoder, Slot, layout
 
 _CACHE_SIZE = 64
+#: (lowest, highest) value of each integer struct code
+_RANGE = {code: (int(np.iinfo(dt).min), int(np.iinfo(dt).max)) for code, dt in _LITTLE.items() if dt.kind in "iu"}
 
 
 class BulkEncoder:
@@ -59,7 +61,8 @@ class BulkEncoder:
         if missing:
             raise EncodeError(f"{self.typename}: no value for field {missing[0]!r}")
         strings = {f.path: self._string(f.path, columns[f.path], n) for f in self._variable if f.kind == "string"}
-        ragged = [f.path for f in self._variable if f.kind == "sequence" and not isinstance(columns[f.path], np.ndarray)]
+        ragged = [f.path for f in self._variable
+                  if f.kind == "sequence" and not isinstance(columns[f.path], np.ndarray)]
         if not ragged:
             return self._uniform(columns, strings, n, None)
         lengths = np.empty((n, len(ragged)), dtype=np.int64)
@@ -68,10 +71,10 @@ class BulkEncoder:
             if len(rows) != n:
                 raise EncodeError(f"{self.typename}.{path}: {len(rows)} rows, expected {n}")
             lengths[:, j] = [len(r) for r in rows]
+        if (lengths == lengths[0]).all():   # every row of one length after all: one layout
+            return self._uniform(self._stacked(columns, ragged, None, lengths[0]), strings, n, None)
         keys, group = np.unique(lengths, axis=0, return_inverse=True)
         group = group.reshape(-1)
-        if len(keys) == 1:
-            return self._uniform(self._stacked(columns, ragged, None, keys[0]), strings, n, None)
         out: list[bytes] = [b""] * n
         for g, key in enumerate(keys):
             idx = np.nonzero(group == g)[0]
@@ -84,11 +87,12 @@ class BulkEncoder:
     def _string(self, path: str, value: Any, n: int) -> bytes:
         if isinstance(value, str):
             return value.encode("utf-8")
-        values = list(value) if isinstance(value, (list, tuple, np.ndarray)) else [value]
-        if len(values) != n or not all(isinstance(v, str) for v in values) or len(set(values)) != 1:
+        values = np.asarray(value, dtype=object).reshape(-1) if isinstance(value, (list, tuple, np.ndarray)) \
+            else np.array([value], dtype=object)
+        if len(values) != n or not isinstance(values[0], str) or not (values == values[0]).all():
             raise EncodeError(f"{self.typename}.{path}: a string field takes one str for every message of a bulk "
                               f"encode (or {n} equal ones)")
-        return values[0].encode("utf-8")
+        return str(values[0]).encode("utf-8")
 
     def _stacked(self, columns: Mapping[str, Any], ragged: list[str], idx: np.ndarray | None,
                  key: np.ndarray) -> dict[str, Any]:
@@ -178,11 +182,11 @@ class BulkEncoder:
             if kind not in "iub":
                 raise EncodeError(f"{where}: a value does not fit its field (expected integers, got {v.dtype})")
             if v.size and kind != "b":
-                info = np.iinfo(target)
+                low, high = _RANGE[s.code]
                 lo, hi = v.min(), v.max()
-                if lo < info.min or hi > info.max:
-                    raise EncodeError(f"{where}: a value does not fit its field ({lo if lo < info.min else hi} "
-                                      f"outside {info.min}..{info.max})")
+                if lo < low or hi > high:
+                    raise EncodeError(f"{where}: a value does not fit its field ({lo if lo < low else hi} "
+                                      f"outside {low}..{high})")
         elif target.kind == "f":
             if kind not in "fiub":
                 raise EncodeError(f"{where}: a value does not fit its field (expected numbers, got {v.dtype})")

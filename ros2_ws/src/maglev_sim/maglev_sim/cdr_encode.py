@@ -13,8 +13,9 @@ encapsulation header ``00 01 00 00``, then the fields in order, each aligned to 
 relative to the byte after the header; a sequence is a uint32 count (aligned 4) and its
 elements, aligned to their size only when there are any; a string is a uint32 length
 including its NUL, the UTF-8 bytes and the NUL. For one set of sequence and string
-lengths the layout is fixed: it is compiled once into a single ``struct.Struct`` and
-cached, so encoding a message is one ``pack`` call (tests/test_cdr_encode.py holds the
+lengths the layout is fixed (:func:`layout`: every slot's offset, the one statement of
+these rules; maglev_sim.cdr_bulk_encode lays N messages out with it): it is compiled once
+into a single ``struct.Struct`` and cached, so encoding a message is one ``pack`` call (tests/test_cdr_encode.py holds the
 bytes against rosbags' and rclpy's serialisers).
 """
 from __future__ import annotations
@@ -165,10 +166,10 @@ class MessageEncoder:
             raise EncodeError(f"{self.typename}: no value for field {err.args[0]!r}") from None
         except (AttributeError, TypeError) as err:
             raise EncodeError(f"{self.typename}: {err}") from None
-        layout = self._cache.get(key)
-        if layout is None:
-            layout = self._compile(key)
-        packer, plan = layout
+        compiled = self._cache.get(key)
+        if compiled is None:
+            compiled = self._compile(key)
+        packer, plan = compiled
         args: list[Any] = [ENCAPSULATION]
         for path, how in plan:
             if how == "value":

@@ -144,7 +144,8 @@ class LoopMessages:
         on a rigid guideway, ``header.frame_id`` too (""). Bytes equal :meth:`plant_state`'s."""
         n = len(rows["step"])
         empty = np.zeros((n, 0))
-        return self.bulk(STATE_TYPE).encode({"header.frame_id": "", "beam_deflection": empty, "midspan_deflection": empty,
+        return self.bulk(STATE_TYPE).encode({"header.frame_id": "", "beam_deflection": empty,
+                                             "midspan_deflection": empty,
                                              "loaded_spans": np.zeros((n, 0), dtype=np.uint32), **rows}, n)
 
     def loop_statuses(self, rows: Mapping[str, Any]) -> list[bytes]:
@@ -167,6 +168,7 @@ class LoopMessages:
         except Exception as exc:  # noqa: BLE001 - any decoding failure is the same bad input
             raise ValueError(f"{batch_topic}: not a readable {typename} ({exc.__class__.__name__}: {exc})") from None
         rows = rows_reader(batch_topic)(msg)
+        rows["header.frame_id"] = msg.header.frame_id   # every row's is the batch's
         per_step = BATCHED[batch_topic]
         times = rows["header.stamp.sec"].astype(np.int64) * 1_000_000_000 + rows["header.stamp.nanosec"]
         encode = self.plant_states if per_step == STATE else self.loop_statuses

@@ -36,8 +36,25 @@ def vehicle_key(config: Mapping[str, Any]) -> str:
 
 
 def has_model(config: Mapping[str, Any] | None) -> bool:
-    """Whether the run config carries a vehicle to build the model from."""
-    return bool(config) and bool(config.get("vehicle_per_car") or config.get("vehicle"))
+    """Whether the run config carries a vehicle to build the model from, and a model of every
+    law that ran (``why_no_model``)."""
+    return bool(config) and bool(config.get("vehicle_per_car") or config.get("vehicle")) and not why_no_model(config)
+
+
+def why_no_model(config: Mapping[str, Any] | None) -> str:
+    """'' when every controller of the run has a known linear model, else why not: an external
+    controller (docs/controller-protocol.md), or a plug-in law that supplies none (docs/control-laws.md)."""
+    for channel, entry in ((config or {}).get("controllers") or {}).items():
+        kind = (entry or {}).get("kind")
+        if kind == "external":
+            return (f"no model is known for this run: the {channel} controller is external (a node outside the "
+                    f"project on {entry.get('topic', 'its command topic')}), so the recording is shown without a "
+                    "model")
+        if kind == "plugin" and not entry.get("linear_model"):
+            return (f"no model is known for this run: the {channel} law is the plug-in {entry.get('law')}, which "
+                    "supplies no linear model (linear_model(), docs/control-laws.md), so the recording is shown "
+                    "without a model")
+    return ""
 
 
 def exactness(config: Mapping[str, Any], offsets: np.ndarray, magnets_per_car: int, n_cars: int) -> tuple[bool, str]:
@@ -102,13 +119,19 @@ def roughness_of(config: Mapping[str, Any]) -> RoughnessParameters | None:
 def closed_loop_of(config: Mapping[str, Any]):
     """python-control StateSpace of the run's 2-DOF closed loop (input y_i), built from the
     car-level vehicle (:func:`vehicle_key`) and laws; cached per parameter set."""
+    controllers = config.get("controllers") or {}
     key = json.dumps([config.get(vehicle_key(config)), config.get("primary_control"),
-                      config.get("secondary_control")], sort_keys=True, default=str)
+                      config.get("secondary_control"), controllers], sort_keys=True, default=str)
     sys = _CLOSED_LOOPS.get(key)
     if sys is None:
         from maglev_control.designs import closed_loop
+        from maglev_control.law_models import run_closed_loop
 
-        sys = closed_loop(*run_parameters(config))
+        if any((c or {}).get("kind") == "plugin" for c in controllers.values()):   # a plug-in's own linear model
+            per_car = int((config.get("consist") or {}).get("magnets_per_car") or 1)
+            sys = run_closed_loop(*run_parameters(config), controllers, per_car)
+        else:
+            sys = closed_loop(*run_parameters(config))
         if len(_CLOSED_LOOPS) > 16:
             _CLOSED_LOOPS.clear()
         _CLOSED_LOOPS[key] = sys

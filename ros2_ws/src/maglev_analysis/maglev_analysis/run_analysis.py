@@ -136,6 +136,8 @@ def analyze_run(path: str | Path, limit_curve: str | Path | None = None, bag: Ba
     layout = consist_layout(config, bag)
     numbers: dict[str, Any] = {"bag": _bag_numbers(bag), "run_config": bag.run_config, "consist": layout.as_dict()}
     result = RunAnalysis(bag, numbers, notes=[], layout=layout)
+    if model.why_no_model(config):   # an external controller, or a plug-in without a linear model
+        result.notes.append(model.why_no_model(config))
     exact = _step_response(result, config, kind)
     stationary_from = _stationary_start(result, scen, kind)
     _spectra(result, config, scen, kind, stationary_from, limit_curve)

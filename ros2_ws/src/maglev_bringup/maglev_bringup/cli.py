@@ -3,8 +3,9 @@ declarations of ``maglev_bringup.graph_config.RunConfig``.
 
 Every RunConfig field with ``cli='auto'`` becomes ``--field-name`` (type, choices, unit and
 help from its declaration); a few fields have a custom flag (``--primary-actuator MODEL``,
-``--secondary-actuator MODEL``, ``--sensor-noise SCALE``); ``--scenario`` takes a
-comma-separated list (one run per scenario). A YAML ``--config`` holds the same keys as
+``--secondary-actuator MODEL``, ``--sensor-noise SCALE``, ``--external primary,secondary``
+(repeatable), ``--primary-law-param NAME=VALUE`` / ``--secondary-law-param NAME=VALUE``
+(repeatable)); ``--scenario`` takes a comma-separated list (one run per scenario). A YAML ``--config`` holds the same keys as
 the fields; flags given on the command line override it.
 """
 from __future__ import annotations
@@ -97,6 +98,28 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sensor-noise", type=_typed(float), help="scale: gap 1e-6 m, accelerometers 1e-2 m/s^2 per unit")
     p.add_argument("--faults", type=Path, help="YAML file with a fault schedule (a list, or a mapping with "
                                                "'faults:'); docs/faults.md")
+    p.add_argument("--external", action="append", metavar="primary|secondary",
+                   help="do not start that project controller: wait for any node speaking "
+                        "docs/controller-protocol.md (comma list or repeated; external_timeout)")
+    for channel in ("primary", "secondary"):
+        p.add_argument(f"--{channel}-law-param", action="append", metavar="NAME=VALUE", type=_law_param,
+                       help=f"a parameter of the {channel} plug-in law (--{channel}-law; repeated)")
+
+
+def _law_param(text: str) -> tuple[str, Any]:
+    """NAME=VALUE of a plug-in's parameter (VALUE read as the run YAML reads it: 1e8 a number, true a bool)."""
+    import yaml
+
+    from .yaml_input import RunYamlLoader
+
+    name, eq, value = text.partition("=")
+    if not eq or not name.strip().isidentifier():
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=VALUE (a parameter of the plug-in law)")
+    try:
+        parsed = yaml.load(value, Loader=RunYamlLoader) if value.strip() else value
+    except yaml.YAMLError:
+        parsed = value
+    return name.strip(), parsed
 
 
 def configs_from_args(args: argparse.Namespace) -> list[RunConfig]:
@@ -126,6 +149,15 @@ def configs_from_args(args: argparse.Namespace) -> list[RunConfig]:
         s = args.sensor_noise
         base["sensors"] = {**base.get("sensors", {}), "air_gap_noise": 1e-6 * s, "guideway_deflection_noise": 1e-6 * s,
                            "magnet_acceleration_noise": 1e-2 * s, "body_acceleration_noise": 1e-2 * s}
+    if getattr(args, "external", None):
+        base["external"] = [name.strip() for value in args.external for name in value.split(",") if name.strip()]
+    for channel in ("primary", "secondary"):
+        given = getattr(args, f"{channel}_law_param", None)
+        if given:
+            key = f"{channel}_law_params"
+            if key in base and not isinstance(base[key], dict):
+                raise ParameterError(f"{args.config}: {key} = {short_repr(base[key])}: expected a mapping")
+            base[key] = {**base.get(key, {}), **dict(given)}
     if args.faults is not None:
         raw = read_yaml_list_or_key(args.faults, "faults")
         base["faults"] = raw

@@ -31,7 +31,7 @@ from maglev_control.law_params import (LAW_PARAMS, LawRun, primary_node_paramete
 from maglev_control.run_stability import check_loop_stability, loop_poles  # noqa: F401 (loop_poles: a run's poles)
 from maglev_sim.parameters import ParameterError, did_you_mean, short_repr
 from maglev_sim.run_params import PLANT_PARAMS, Param, PlantRun, plant_node_parameters
-from maglev_sim.topics import NODE_NAMES, RUN_CONFIG_FORMAT
+from maglev_sim.topics import COMMAND_TOPICS, CONTROLLER_PROTOCOL, NODE_NAMES, RUN_CONFIG_FORMAT
 
 from .yaml_input import read_yaml_mapping
 
@@ -49,6 +49,11 @@ ORCHESTRATION_PARAMS: tuple[Param, ...] = (
     Param("foxglove_port", 8765, "TCP port of the Foxglove bridge (0: any free port)", minimum=0),
     Param("foxglove_host", "127.0.0.1", "address the Foxglove bridge listens on (127.0.0.1: this machine only; "
                                         "0.0.0.0: every interface)"),
+    Param("external", [], "controllers the project does not start (primary, secondary; --external primary,secondary "
+                          "or repeated): the graph waits for any node speaking docs/controller-protocol.md instead",
+          kind=list, cli="--external"),
+    Param("external_timeout", 60.0, "how long the plant waits for the external controller(s) to appear (then exit 3, "
+                                    "naming the topic)", "s", minimum=0.0, exclusive=True),
 )
 #: every run parameter, in the order of --help and of a run's as_dict(): the design, the physics,
 #: the laws' options, the loop's settings, the orchestration
@@ -63,8 +68,12 @@ class _RunConfigBase(PlantRun, LawRun):
     def __post_init__(self) -> None:
         self.check_laws()
         self.check_plant()
+        if isinstance(self.external, str):   # 'primary,secondary' (a YAML string or one flag value)
+            self.external = [name.strip() for name in self.external.split(",") if name.strip()]
         for p in ORCHESTRATION_PARAMS:
             setattr(self, p.name, p.check(getattr(self, p.name)))
+        self._check_external()
+        self.check_plugins()
         from .realtime_priority import check_priority
         check_priority(self.realtime_priority)
         if self.foxglove_port > 65535:
@@ -75,6 +84,22 @@ class _RunConfigBase(PlantRun, LawRun):
                                  "e.g. 127.0.0.1")
         if not self.allow_unstable:
             check_loop_stability(self)
+
+    def _check_external(self) -> None:
+        """``external``: each a controller channel, once, and not also given a plug-in law."""
+        for name in self.external:
+            if name not in COMMAND_TOPICS:
+                raise ParameterError(f"external = {short_repr(self.external)}: {short_repr(name)} is not a controller"
+                                     + did_you_mean(str(name), list(COMMAND_TOPICS))
+                                     + f": expected some of {', '.join(COMMAND_TOPICS)}")
+            if self.external.count(name) > 1:
+                raise ParameterError(f"external = {short_repr(self.external)}: {name} given twice: expected each "
+                                     "controller once")
+            if getattr(self, f"{name}_law"):
+                raise ParameterError(f"external = {short_repr(self.external)} and {name}_law = "
+                                     f"{short_repr(getattr(self, f'{name}_law'))}: the {name} controller is either "
+                                     f"an external node or the project's node running a plug-in law: expected one "
+                                     "of the two")
 
     @classmethod
     def fields_declared(cls) -> tuple[dataclasses.Field, ...]:
@@ -115,9 +140,10 @@ RunConfig = dataclasses.make_dataclass(
 def run_config_document(cfg: Any) -> dict[str, Any]:
     """The orchestrator's part of /maglev/run_config (the plant adds its resolved values:
     maglev_sim.plant_setup.PlantSetup.run_config_document)."""
-    vehicle_car, primary, secondary = cfg.control_laws()
+    vehicle_car, primary, secondary = cfg.project_laws()   # None where a plug-in or an external node runs it
     return {
-        "format": RUN_CONFIG_FORMAT, "design": cfg.design,
+        "format": RUN_CONFIG_FORMAT, "controller_protocol": CONTROLLER_PROTOCOL, "design": cfg.design,
+        "controllers": cfg.controllers_document(),
         "primary_control": primary.as_dict() if primary else None,
         "secondary_control": secondary.as_dict() if secondary else None,
         "vehicle_per_car": vehicle_car.as_dict(), "vehicle_set": cfg.vehicle,
@@ -144,18 +170,23 @@ def node_parameters(cfg: Any, bag_path: str = "", summary_path: str = "",
     law_p, law_s = cfg.node_laws()
     readers = 2 if expect_recorder else 1    # command readers: the plant (and the recorder)
     plant = plant_node_parameters(cfg, vehicle, json.dumps(run_config_document(cfg)))
+    ours = [name for name in COMMAND_TOPICS if name not in cfg.external]   # an external node sends no node_ready
     plant.update({
         "required_sensor_subscribers": 3 if expect_recorder else 2,
-        "required_ready_nodes": [NODE_NAMES["primary"], NODE_NAMES["secondary"]]
+        "required_ready_nodes": [NODE_NAMES[name] for name in ours]
         + ([NODE_NAMES["recorder"]] if expect_recorder else []),
         "required_subscribers_all_topics": 1 if expect_recorder else 0,
         "summary_path": summary_path, "requests_path": requests_path})
+    if cfg.external:
+        plant.update({"external_controllers": list(cfg.external), "startup_timeout": float(cfg.external_timeout)})
     nodes = {
         NODE_NAMES["plant"]: plant,
         NODE_NAMES["primary"]: {**primary_node_parameters(cfg, law_p, consist), "required_command_subscribers": readers},
         NODE_NAMES["secondary"]: {**secondary_node_parameters(cfg, law_s, consist),
                                   "required_command_subscribers": readers},
     }
+    for name in cfg.external:   # not started: no parameters for it
+        del nodes[NODE_NAMES[name]]
     if expect_recorder:
         nodes[NODE_NAMES["recorder"]] = {"bag_path": bag_path, "executor": cfg.executor}
     if cfg.foxglove:   # a viewer only: the plant never waits for it (maglev_analysis.foxglove_bridge_node)

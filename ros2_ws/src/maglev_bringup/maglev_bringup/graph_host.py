@@ -1,6 +1,8 @@
 """All nodes of the graph in one process under one executor (``run_graph.py --single-process``).
 
-Usage: python -m maglev_bringup.graph_host [--no-recorder] [--foxglove] --ros-args --params-file FILE
+Usage: python -m maglev_bringup.graph_host [--no-recorder] [--foxglove] [--external=primary,secondary]
+       --ros-args --params-file FILE
+(``--external``: those controllers are not started here: an external node speaks the protocol.)
 Exit code: the plant's (0 = run completed), or the recorder's if the bag was incomplete.
 """
 from __future__ import annotations
@@ -24,7 +26,8 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv if argv is None else argv)
     with_recorder = "--no-recorder" not in argv
     with_foxglove = "--foxglove" in argv   # the Foxglove bridge node beside the others
-    argv = [a for a in argv if a not in ("--no-recorder", "--foxglove")]
+    external = {name for a in argv if a.startswith("--external=") for name in a.split("=", 1)[1].split(",")}
+    argv = [a for a in argv if a not in ("--no-recorder", "--foxglove") and not a.startswith("--external=")]
     ensure_localhost_discovery()
     init_without_signal_handlers(argv)   # SIGINT / SIGTERM: KeyboardInterrupt; the nodes close while rclpy works
     nodes = []
@@ -38,7 +41,8 @@ def main(argv: list[str] | None = None) -> int:
         if with_foxglove:
             from maglev_analysis.foxglove_bridge_node import FoxgloveBridgeNode
             nodes.append(FoxgloveBridgeNode())
-        nodes += [PrimaryControllerNode(), SecondaryControllerNode()]
+        nodes += [factory() for name, factory in (("primary", PrimaryControllerNode),
+                                                  ("secondary", SecondaryControllerNode)) if name not in external]
         plant = PlantNode()
         nodes.append(plant)
         executor = make_executor(plant.executor_kind)

@@ -3,7 +3,9 @@
 Each node runs in its own process (the hardware picture) or, with ``single_process``, all
 in one (maglev_bringup.graph_host). The plant waits until the graph is connected before
 step 0; this module watches the processes, stops the run with a clear error when a node
-dies, and always leaves no stray process (SIGINT, then SIGTERM, then SIGKILL).
+dies, and always leaves no stray process (SIGINT, then SIGTERM, then SIGKILL). A controller
+in ``cfg.external`` is not started: the plant waits up to ``external_timeout`` for any node
+speaking docs/controller-protocol.md, else the run stops with exit code 3 naming the topic.
 """
 from __future__ import annotations
 
@@ -19,7 +21,8 @@ from pathlib import Path
 from typing import IO, Any
 
 from maglev_sim.parameters import ParameterError
-from maglev_sim.exit_codes import LOOP_STOPS, STOP_EVENTS, meaning
+from maglev_sim.exit_codes import LOOP_STOPS, STOP_EVENTS, ExitCode, meaning
+from maglev_sim.topics import COMMAND_TOPICS, CONTROLLER_PROTOCOL, SENSORS
 
 from .graph_config import RunConfig, node_parameters, write_parameter_file, write_run_config
 from .realtime_priority import fifo_prefix
@@ -182,7 +185,8 @@ def run_graph(cfg: RunConfig, run_dir: Path, single_process: bool = False, domai
     try:
         run.start()
         run.watch(timeout if timeout is not None
-                  else 120.0 + 20.0 * cfg.duration + (cfg.duration / cfg.control_period) / 200.0)
+                  else 120.0 + 20.0 * cfg.duration + (cfg.duration / cfg.control_period) / 200.0
+                  + (cfg.external_timeout if cfg.external else 0.0))
     except KeyboardInterrupt:
         if not quiet:
             print("\n[run_graph] interrupted: stopping the graph (the bag is closed cleanly)", file=sys.stderr)
@@ -223,14 +227,20 @@ class _GraphRun:
 
     def start(self) -> None:
         cfg, logs = self.cfg, self.run_dir / "logs"
+        for name in cfg.external:
+            self._say(f"the {name} controller is external: waiting up to {cfg.external_timeout:g} s for a node that "
+                      f"subscribes {SENSORS} and publishes {COMMAND_TOPICS[name]} ({CONTROLLER_PROTOCOL}, "
+                      "docs/controller-protocol.md)")
         if self.single_process:
-            extra = ([] if cfg.record else ["--no-recorder"]) + (["--foxglove"] if cfg.foxglove else [])
+            extra = ([] if cfg.record else ["--no-recorder"]) + (["--foxglove"] if cfg.foxglove else []) \
+                + ([f"--external={','.join(cfg.external)}"] if cfg.external else [])
             self.procs["graph"] = _Process("graph", [*self.fifo, sys.executable, "-m", "maglev_bringup.graph_host",
                                                      *extra, *self.ros_args], self.env, logs / "graph.log", self.echo)
             self.main = self.procs["graph"]
             return
         for name in ("foxglove", "recorder", "primary", "secondary", "plant"):
-            if (name == "recorder" and not cfg.record) or (name == "foxglove" and not cfg.foxglove):
+            if (name == "recorder" and not cfg.record) or (name == "foxglove" and not cfg.foxglove) \
+                    or name in cfg.external:
                 continue
             # the bridge is a viewer: below the loop's processes when they compete for the CPU
             prefix = self.fifo if name in LOOP_PROCESSES else (["nice", "-n", str(BRIDGE_NICE)] if name == "foxglove"
@@ -322,6 +332,11 @@ class _GraphRun:
         if cfg.foxglove and self.foxglove_stats.exists():
             r.foxglove = json.loads(self.foxglove_stats.read_text(encoding="utf-8"))
         main_code = r.exit_codes.get("graph", r.exit_codes.get("plant"))
+        if main_code == ExitCode.STARTUP_TIMEOUT and r.summary:   # the graph never connected (an external never came)
+            events = [e for e in r.summary.get("events", []) if e.get("code") == "startup_timeout"]
+            why = events[0]["detail"] if events else meaning(main_code)
+            raise GraphRunError(f"{why} (exit code {main_code}; the plant's log: {run_dir / 'logs'})",
+                                exit_code=main_code, result=r)
         if main_code in LOOP_STOPS and r.summary:
             events = [e for e in r.summary.get("events", []) if e.get("code") in STOP_EVENTS]
             why = events[0]["detail"] if events else meaning(main_code)

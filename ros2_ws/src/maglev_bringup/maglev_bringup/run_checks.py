@@ -160,7 +160,13 @@ def check_runs(configs: list[Any], runner: str, single_process: bool = False,
 
 
 def check_graph_run(cfg: Any, single_process: bool) -> None:
-    """What a graph run cannot do: restart a process inside one process; restart a recorder it has not."""
+    """What a graph run cannot do: restart a process inside one process, a recorder it has not, or an
+    external controller (a process it did not start)."""
+    for f in cfg.faults:
+        if f.get("kind") == "controller_restart" and f.get("controller") in cfg.external:
+            raise ParameterError(f"a controller_restart fault of the {f.get('controller')} controller with external = "
+                                 f"{cfg.external}: the orchestrator cannot kill and restart a process it did not "
+                                 "start: expected the project's controller, or controller_silent for an external one")
     if single_process and any(f.get("kind") in RESTART_KINDS for f in cfg.faults):
         raise ParameterError("a controller_restart or recorder_restart fault kills and restarts a node's "
                              "process: expected one process per node (not --single-process)")
@@ -186,8 +192,18 @@ def check_limit_curve(path: Path) -> None:
         raise ParameterError(f"--limit-curve {path}: not a limit curve: {err}") from None
 
 
+def refuse_external(cfg: Any) -> None:
+    """The numeric path calls the controllers in process: it has no DDS graph for an external controller."""
+    if cfg.external:
+        raise ParameterError(f"external = {cfg.external}: the numeric path (simulate.py, sweeps) calls the "
+                             "controllers in process and has no DDS graph for an external controller: expected "
+                             "run_graph.py --external, or the law as a plug-in (--primary-law / --secondary-law "
+                             "module:Class, docs/control-laws.md)")
+
+
 def _refuse_graph_only(cfg: Any) -> None:
     """simulate.py has no wall clock to pace and no DDS graph: the settings that need one."""
+    refuse_external(cfg)
     if cfg.mode == "realtime":
         raise ParameterError("mode = 'realtime': the numeric path (simulate.py) has no wall clock to pace "
                              "against, it always runs lockstep: expected run_graph.py --mode realtime, or mode "

@@ -91,6 +91,9 @@ def _run_scenario(runner: str, run_one: RunOne, cfg: Any, run_dir: Path, which: 
         if loop_code is None:
             print(f"[{runner}] run failed: {err}", file=sys.stderr)
             return ExitCode.FAILED, {**entry, "exit_code": int(ExitCode.FAILED)}
+        if loop_code == ExitCode.STARTUP_TIMEOUT:   # the graph never connected (e.g. no external controller came)
+            print(f"[{runner}] run not started: {err}", file=sys.stderr)
+            return ExitCode.STARTUP_TIMEOUT, {**entry, "exit_code": int(ExitCode.STARTUP_TIMEOUT)}
         stopped = ExitCode(loop_code)   # the loop stopped it (touchdown, divergence): reported from the summary
         summary_path = run_dir / "summary.json"
     except OSError as err:  # a full disk, the output directory gone or made read-only mid-run

@@ -6,7 +6,10 @@ NaN/Inf) is not answered: it reports a RunEvent and the plant counts the missing
 A step index that goes back to 0 means a new run: the controller state is reset.
 The sample is read straight from its CDR bytes (a raw subscription, maglev_sim.cdr_wire:
 no message object per step); bytes that are no SuspensionSensors get an event
-``sensor_sample_unreadable`` and no answer.
+``sensor_sample_unreadable`` and no answer. With a plug-in law (parameter ``law``,
+maglev_control.plugins) the node declares the law's own parameters as ``law_params.NAME``;
+a step the law fails on gets no command and an event ``law_failed`` (the plant does not
+wait for it and counts the step).
 """
 from __future__ import annotations
 
@@ -19,9 +22,11 @@ from maglev_msgs.msg import ActuatorCommand, RunEvent, SuspensionSensors
 from maglev_sim import topics
 from maglev_sim.cdr_wire import WireFormatError, WireSensors, read_sensors
 from maglev_sim.loop_messages import LoopMessages
-from maglev_sim.ros_common import declare, qos_for
+from maglev_sim.ros_common import declare, qos_for, refuse_undeclared
 
 from .controllers import SensorSampleError
+
+LOGGED_FAILURES = 5   # a law that fails every step: the first few in the log, then every 1000th (events: each)
 
 
 class ControllerNode(Node):
@@ -35,7 +40,10 @@ class ControllerNode(Node):
             ("command_topic", self.command_topic, "where the commands go"),
             ("required_command_subscribers", 1, "announce 'node_ready' once this many readers matched "
                                                 "the command publisher (plant, recorder)"),
-        ])
+        ], refuse_others=False)
+        if self.p.get("law"):
+            self.p["law_params"] = self._declare_law_params()
+        refuse_undeclared(self)
         self.executor_kind = self.p["executor"]
         self.controller = self.make_controller()
         self.pub = self.create_publisher(ActuatorCommand, self.p["command_topic"], qos_for(topics.PRIMARY_COMMAND))
@@ -49,6 +57,17 @@ class ControllerNode(Node):
         self.answered = 0
         self.unusable = 0
         self._ready_timer = self.create_timer(0.05, self._announce_ready)
+
+    def _declare_law_params(self) -> dict[str, Any]:
+        """The plug-in's own parameters (its PARAMETERS) as ROS parameters ``law_params.NAME``."""
+        from .controller_setup import law_class
+        from .plugins import declared_parameters
+
+        cls = law_class(self.p)
+        declared = declared_parameters(cls, self.p["law"], "parameter law")
+        values = declare(self, [(f"law_params.{name}", default, f"{self.p['law']}: {help_text}")
+                                for name, (default, help_text) in declared.items()], refuse_others=False)
+        return {name: values[f"law_params.{name}"] for name in declared}
 
     def _announce_ready(self) -> None:
         """Tell the plant (RunEvent 'node_ready') once our endpoints are matched both ways."""
@@ -79,7 +98,8 @@ class ControllerNode(Node):
         """Not answered: an error in the log and an event for the plant (sensor_sample_rejected:
         it need not wait for this step's command)."""
         self.unusable += 1
-        self.get_logger().error(text)
+        if self.unusable <= LOGGED_FAILURES or self.unusable % 1000 == 0:
+            self.get_logger().error(text + (f" ({self.unusable} so far)" if self.unusable > LOGGED_FAILURES else ""))
         self.pub_events.publish(self._messages.event(step, 0.0, RunEvent.ERROR, self._name, code, text,
                                                      stamp=(sec, nanosec)))
 
@@ -94,7 +114,9 @@ class ControllerNode(Node):
         try:
             force = self.compute(msg)
         except SensorSampleError as err:
-            self._unusable(step, msg.sec, msg.nanosec, f"sensor sample of step {step} unusable: {err}")
+            code = getattr(err, "code", "sensor_sample_rejected")
+            text = str(err) if code != "sensor_sample_rejected" else f"sensor sample of step {step} unusable: {err}"
+            self._unusable(step, msg.sec, msg.nanosec, text, code=code)
             return
         self.pub.publish(self._messages.command(step, msg.sec, msg.nanosec, force, self._name))
         self.answered += 1

@@ -6,7 +6,9 @@ parameters (defaults from the study file); ``make_*(values)`` builds the control
 floats for one magnet / one car, maglev_control.controllers.Scalar*); a controller's
 ``answer(sample)`` takes anything with the SuspensionSensors fields (the message itself,
 maglev_sim.plant.SensorSample, maglev_sim.cdr_wire.WireSensors) and returns the forces,
-or raises SensorSampleError for a sample it cannot use.
+or raises SensorSampleError for a sample it cannot use. With ``law`` set (a plug-in,
+maglev_control.plugins: ``law``, ``law_path``, ``law_params``) the builder returns that law
+wrapped in a ``PluginController`` instead of the lag-lead / skyhook.
 """
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ from maglev_sim.parameters import PrimaryControlParameters, SecondaryControlPara
 from .law_params import primary_node_defaults, secondary_node_defaults
 from .controllers import (PrimaryController, PrimaryControllerConfig, ScalarPrimaryController,
                           ScalarSecondaryController, SecondaryController, SecondaryControllerConfig)
+from .plugins import LawContext, PluginController, check_parameters, load, locate
 
 ParamSpec = list[tuple[str, Any, str]]
 
@@ -27,7 +30,16 @@ def primary_parameter_spec() -> ParamSpec:
     (maglev_control.law_params.primary_node_defaults) and its own."""
     return primary_node_defaults() + [
         ("estimator_crossover_hz", 5.0, "complementary estimator crossover [Hz]"),
-    ]
+        ("n_cars", 1, "number of cars M (a plug-in law's context)"),
+    ] + LAW_SPEC
+
+
+#: the node parameters naming a plug-in law (its own parameters are declared as law_params.NAME)
+LAW_SPEC: ParamSpec = [
+    ("law", "", "a plug-in control law, module:Class or /path/file.py:Class ('' = the project's law; "
+                "docs/control-laws.md)"),
+    ("law_path", "", "the directory the plug-in's module is imported from ('' = the current directory and sys.path)"),
+]
 
 
 def secondary_parameter_spec() -> ParamSpec:
@@ -35,7 +47,7 @@ def secondary_parameter_spec() -> ParamSpec:
     (maglev_control.law_params.secondary_node_defaults) and its own."""
     return secondary_node_defaults() + [
         ("velocity_washout_hz", 0.0, "high-pass of the integrated body accelerometer [Hz] (0 = none)"),
-    ]
+    ] + LAW_SPEC
 
 
 def with_defaults(spec: ParamSpec, values: dict[str, Any]) -> dict[str, Any]:
@@ -45,8 +57,28 @@ def with_defaults(spec: ParamSpec, values: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def make_primary(values: dict[str, Any]) -> PrimaryController:
-    """The primary controller of these parameters (one magnet, gap/guideway estimator: on floats)."""
+def law_class(values: dict[str, Any]) -> type:
+    """The plug-in class named by ``law`` / ``law_path``. Raises PluginError."""
+    return load(locate(values["law"], values.get("law_path", ""), where="parameter law"), where="parameter law")
+
+
+def make_plugin(channel: str, values: dict[str, Any]) -> PluginController:
+    """The plug-in law of ``values`` (node parameters: law, law_path, law_params, the period, the
+    consist) behind the controller interface."""
+    cls = law_class(values)
+    params = check_parameters(cls, values["law"], values.get("law_params") or {}, "parameter law_params")
+    n_cars = int(values.get("n_cars", 1))
+    context = LawContext(channel, float(values["control_period"]), float(values["nominal_air_gap"]), n_cars,
+                         int(values["n_magnets"]) // max(1, n_cars))
+    return PluginController(cls, values["law"], context, params)
+
+
+def make_primary(values: dict[str, Any]) -> PrimaryController | PluginController:
+    """The primary controller of these parameters (one magnet, gap/guideway estimator: on floats;
+    a plug-in law when ``law`` is set)."""
+    if values.get("law"):
+        return make_plugin("primary", with_defaults(primary_parameter_spec(), values) | {
+            "law_params": values.get("law_params") or {}})
     p = with_defaults(primary_parameter_spec(), values)
     law = PrimaryControlParameters(gain=p["gain"], zero=p["zero"], pole=p["pole"])
     config = PrimaryControllerConfig(
@@ -57,8 +89,12 @@ def make_primary(values: dict[str, Any]) -> PrimaryController:
     return (ScalarPrimaryController if scalar else PrimaryController)(config)
 
 
-def make_secondary(values: dict[str, Any]) -> SecondaryController:
-    """The secondary controller of these parameters (one car on one link, rectangular: on floats)."""
+def make_secondary(values: dict[str, Any]) -> SecondaryController | PluginController:
+    """The secondary controller of these parameters (one car on one link, rectangular: on floats;
+    a plug-in law when ``law`` is set)."""
+    if values.get("law"):
+        return make_plugin("secondary", with_defaults(secondary_parameter_spec(), values) | {
+            "law_params": values.get("law_params") or {}})
     p = with_defaults(secondary_parameter_spec(), values)
     config = SecondaryControllerConfig(
         law=SecondaryControlParameters(skyhook_damping=p["skyhook_damping"]),

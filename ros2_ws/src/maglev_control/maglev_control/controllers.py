@@ -86,6 +86,10 @@ class PrimaryController:
         fields: the message, maglev_sim.plant.SensorSample, maglev_sim.cdr_wire.WireSensors)."""
         return self.update(sample.air_gap, sample.magnet_acceleration, sample.guideway_deflection)
 
+    def reset(self) -> None:
+        """Back to the state before the first sample (estimator and filter at rest)."""
+        self.__init__(self.config)
+
 
 class _Channels(NamedTuple):
     """A sensor sample's channels without its step and stamp (what ``update`` is given)."""
@@ -200,6 +204,10 @@ class SecondaryController:
     def answer(self, sample: Any) -> np.ndarray:
         """Force per secondary link [N] for a whole sensor sample (see PrimaryController.answer)."""
         return self.update(sample.body_acceleration, sample.air_gap, sample.guideway_deflection)
+
+    def reset(self) -> None:
+        """Back to the state before the first sample (velocity integrator at rest)."""
+        self.__init__(self.config)
 
 
 class ScalarSecondaryController(SecondaryController):

@@ -18,6 +18,10 @@ class PrimaryControllerNode(ControllerNode):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__(topics.NODE_NAMES["primary"], primary_parameter_spec(), **node_kwargs)
+        if self.p["law"]:
+            self.get_logger().info(f"primary plug-in law {self.p['law']} {self.p['law_params']}, "
+                                   f"T={self.p['control_period']} s, {self.p['n_magnets']} magnet(s)")
+            return
         self.get_logger().info(f"primary lag-lead: K={self.p['gain']:.3g} N/m per magnet, a={self.p['zero']}, "
                                f"b={self.p['pole']}, T={self.p['control_period']} s, {self.p['estimator']}, "
                                f"{self.p['n_magnets']} magnet(s)")

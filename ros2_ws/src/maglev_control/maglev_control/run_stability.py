@@ -34,7 +34,8 @@ class LoopPoles:
     (``integrator``), the electro-hydraulic actuator's lag if selected, and the loop's
     transport delay (``sensors.delay_steps``, plus one period in real-time mode). Not in
     the model: intercar coupling, a flexible guideway, the complementary estimator, sensor
-    noise, force/stroke limits and the ER damper's clipping (nonlinear).
+    noise, force/stroke limits and the ER damper's clipping (nonlinear), and a channel run
+    by a plug-in law or an external controller (left out: that actuator counts as passive).
     """
 
     continuous: np.ndarray
@@ -117,7 +118,7 @@ def loop_poles(cfg: Any, primary_gain: float | None = None,
     """The closed loop's poles of ``cfg`` (optionally with another K or c_sky): LoopPoles."""
     from .designs import closed_loop
 
-    vehicle_car, primary, secondary = cfg.control_laws()
+    vehicle_car, primary, secondary = cfg.project_laws()   # a plug-in's or an external node's law: not known here
     if primary is not None and primary_gain is not None:
         primary = primary.replace(gain=primary_gain)
     if secondary is not None and skyhook_damping is not None:
@@ -161,7 +162,7 @@ def check_loop_stability(cfg: Any) -> None:
     poles = loop_poles(cfg)
     if poles.stable:
         return
-    vehicle_car, primary, secondary = cfg.control_laws()
+    vehicle_car, primary, secondary = cfg.project_laws()
     inputs = [f"design = {cfg.design!r}"]
     if primary is not None:
         inputs.append(f"primary_gain = {primary.gain:.4g} N/m" + (" (the design's)" if cfg.primary_gain is None else ""))

@@ -19,6 +19,10 @@ class SecondaryControllerNode(ControllerNode):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__(topics.NODE_NAMES["secondary"], secondary_parameter_spec(), **node_kwargs)
+        if self.p["law"]:
+            self.get_logger().info(f"secondary plug-in law {self.p['law']} {self.p['law_params']}, "
+                                   f"T={self.p['control_period']} s, {self.p['n_magnets']} link(s)")
+            return
         self.get_logger().info(f"secondary skyhook: c_sky={self.p['skyhook_damping']:.3g} N s/m per car, "
                                f"semi_active={self.p['semi_active']}, T={self.p['control_period']} s, "
                                f"{self.p['n_cars']} car(s), {self.p['n_magnets']} link(s)")

@@ -3,8 +3,9 @@
 ``send_sample`` hands the sample to both controllers at once and gives their answers to
 the runner before it returns (a synchronous port: a step without both answers is completed
 in counted fallback at once, as a timed-out graph step). A controller that cannot use the
-sample raises SensorSampleError: the port records a ``sensor_sample_rejected`` event, as
-the controller node publishes one, and the runner does not wait for it. A
+sample raises SensorSampleError: the port records a ``sensor_sample_rejected`` event (a
+plug-in law that fails on it: ``law_failed``, maglev_control.plugins.LawError), as the
+controller node publishes one, and the runner does not wait for it. A
 ``controller_restart`` fault's start builds a fresh controller (its state is lost, as a
 restarted process's); ``recorder_restart`` changes nothing here (the bag records on).
 Every sample, command, record and event goes to the in-memory arrays and, with a bag, to
@@ -65,9 +66,10 @@ class InProcessPort:
         for name, answer in self._answers:
             try:
                 force = answer(sample)
-            except SensorSampleError as err:
-                loop.event(ERROR, "sensor_sample_rejected", f"{name}: sensor sample of step {sample.step} "
-                                                            f"unusable: {err}")
+            except SensorSampleError as err:   # the node's event: sensor_sample_rejected, or law_failed (a plug-in)
+                code = getattr(err, "code", "sensor_sample_rejected")
+                loop.event(ERROR, code, f"{name}: {err}" if code != "sensor_sample_rejected" else
+                           f"{name}: sensor sample of step {sample.step} unusable: {err}")
                 loop.hear(name, sample.step)
                 continue
             loop.offer(name, sample.step, force, math.nan)

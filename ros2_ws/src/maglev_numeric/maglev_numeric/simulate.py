@@ -99,6 +99,9 @@ def fewer_collections(threshold: int = GC_THRESHOLD) -> Iterator[None]:
 
 def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], None] | None,
               parameters: dict[str, dict[str, Any]] | None) -> SimulationResult:
+    from maglev_bringup.run_checks import refuse_external
+
+    refuse_external(cfg)   # an external controller needs the DDS graph
     params = parameters or node_parameters(cfg, expect_recorder=False)
     setup = make_setup(plant_values(params))
     loop = build_loop(setup, on_event=None, clock=None)   # no wall clock: round trips and cycle times NaN

@@ -40,6 +40,8 @@ from .runner import LoopRunner
 
 #: the nodes whose RunEvents the runner acts on, and which of its names each is
 NODE_ROLES = {topics.NODE_NAMES[role]: role for role in ("primary", "secondary", "recorder")}
+#: a controller's RunEvent codes that say "no command is coming for this step" (the plant need not wait)
+NO_ANSWER_CODES = ("sensor_sample_rejected", "law_failed")
 
 
 def parameter_spec() -> list[tuple[str, Any, str]]:
@@ -49,6 +51,8 @@ def parameter_spec() -> list[tuple[str, Any, str]]:
         ("settle_time", 0.3, "wait this long after the graph is connected before step 0 [s]"),
         ("required_sensor_subscribers", 2, "sensor subscribers (controllers) needed before step 0"),
         ("required_ready_nodes", [""], "nodes whose RunEvent 'node_ready' must arrive before step 0"),
+        ("external_controllers", [""], "channels (primary, secondary) whose controller the project does not start: "
+                                       "waited for by matched endpoints, not node_ready (docs/controller-protocol.md)"),
         ("required_subscribers_all_topics", 0, "subscribers needed on every published topic (recorder: 1)"),
         ("publish_state", True, "publish the ground truth (/maglev/state_batch)"),
         ("summary_path", "", "write the run summary JSON here at the end ('' = don't)"),
@@ -90,6 +94,11 @@ class PlantNode(Node):
             for name, topic in topics.COMMAND_TOPICS.items()}
         self._ready: set[str] = set()
         self._required_ready = {name for name in p["required_ready_nodes"] if name}
+        self._external = [name for name in p["external_controllers"] if name]
+        unknown = [name for name in self._external if name not in topics.COMMAND_TOPICS]
+        if unknown:
+            raise ParameterError(f"parameter 'external_controllers' = {p['external_controllers']!r}: expected some of "
+                                 f"{list(topics.COMMAND_TOPICS)}")
         self.sub_events = self.create_subscription(RunEvent, topics.EVENTS, self._on_event, qos_for(topics.EVENTS))
         self.done = Future()
         self.output.run_config(self.setup.run_config_document())
@@ -102,6 +111,11 @@ class PlantNode(Node):
             f"plant ready: design={self.setup.design or '-'} mode={p['mode']} scenario={self.setup.scenario.kind} "
             f"consist={c.n_cars}x{c.magnets_per_car} T={p['control_period']} s x {n} steps, "
             f"substeps={p['substeps']}")
+        for name in self._external:
+            self.get_logger().info(
+                f"waiting up to {p['startup_timeout']:g} s for an external {name} controller: a node that subscribes "
+                f"{topics.SENSORS} and answers each sample on {topics.COMMAND_TOPICS[name]} "
+                f"({topics.CONTROLLER_PROTOCOL}, docs/controller-protocol.md)")
 
     # ------------------------------------------------------------------ the port
     def _send(self, topic: str, _t_ns: int, data: bytes) -> None:
@@ -183,21 +197,28 @@ class PlantNode(Node):
             self._ready.add(msg.source)
             if role is not None:
                 self.runner.on_node_ready(role)
-        elif msg.code == "sensor_sample_rejected" and role in topics.COMMAND_TOPICS:
+        elif msg.code in NO_ANSWER_CODES and role in topics.COMMAND_TOPICS:
             self.runner.on_sample_rejected(role, int(msg.step))
 
     # ------------------------------------------------------------------ start-up
     def _graph_connected(self) -> tuple[bool, str]:
+        for name in self._external:   # first what only the external controller can fix (the recorder waits for it too)
+            if self._command_subs[name].get_publisher_count() < 1:
+                return False, self._no_publisher(name)
         missing = self._required_ready - self._ready
         if missing:
             return False, f"waiting for 'node_ready' of {sorted(missing)}"
         need = self.p["required_sensor_subscribers"]
-        have = self._pubs[topics.SENSORS].get_subscription_count()
-        if have < need:
-            return False, f"{have}/{need} sensor subscribers"
         for name, sub in self._command_subs.items():
             if need > 0 and sub.get_publisher_count() < 1:
-                return False, f"no {name} command publisher"
+                return False, self._no_publisher(name)
+        have = self._pubs[topics.SENSORS].get_subscription_count()
+        if have < need:
+            if self._external:
+                return False, (f"{have}/{need} readers of {topics.SENSORS} matched: the external "
+                               f"{' and '.join(self._external)} controller must subscribe it (RELIABLE, "
+                               "docs/controller-protocol.md)")
+            return False, f"{have}/{need} sensor subscribers"
         all_need = self.p["required_subscribers_all_topics"]
         for topic, pub in self._pubs.items():
             if topic != topics.CLOCK and pub.get_subscription_count() < all_need:
@@ -207,6 +228,18 @@ class PlantNode(Node):
             if all_need and self.count_subscribers(topic) < 1 + all_need:
                 return False, f"{topic}: {self.count_subscribers(topic)}/{1 + all_need} subscribers"
         return True, "connected"
+
+    def _no_publisher(self, name: str) -> str:
+        """Why channel ``name`` has no matched command publisher (an external controller: which topic, which QoS)."""
+        topic = topics.COMMAND_TOPICS[name]
+        if name not in self._external:
+            return f"no {name} command publisher"
+        if self.count_publishers(topic) > 0:
+            return (f"the external {name} controller publishes {topic} but does not match: expected RELIABLE "
+                    "reliability and VOLATILE or TRANSIENT_LOCAL durability (docs/controller-protocol.md)")
+        return (f"no external {name} controller appeared: nothing publishes {topic} (expected a node that subscribes "
+                f"{topics.SENSORS} and answers each sample with an ActuatorCommand carrying its step: "
+                "docs/controller-protocol.md)")
 
     def _wait_for_graph(self) -> None:
         ok, why = self._graph_connected()

@@ -31,7 +31,7 @@ from .loop_messages import LoopMessages
 from .loop_output import LoopOutput, Send
 from .step_batch import StepBatcher
 from .run_params import PLANT_PARAM, plant_node_defaults
-from .topics import RUN_CONFIG_FORMAT
+from .topics import CONTROLLER_PROTOCOL, RUN_CONFIG_FORMAT
 
 ParamSpec = list[tuple[str, Any, str]]
 
@@ -109,6 +109,7 @@ class PlantSetup:
         if not isinstance(cfg, dict):
             raise ParameterError("parameter 'run_config': expected a JSON object")
         cfg.setdefault("format", RUN_CONFIG_FORMAT)
+        cfg["controller_protocol"] = CONTROLLER_PROTOCOL   # what this plant speaks (docs/controller-protocol.md)
         cfg.update(self.run_config_fields())
         cfg.setdefault("primary_control", None)
         cfg.setdefault("secondary_control", None)

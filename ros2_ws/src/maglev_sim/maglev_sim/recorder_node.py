@@ -6,8 +6,10 @@ latest seen. SIGINT/SIGTERM close the bag cleanly; SIGKILL loses at most the las
 ``flush_period`` seconds (maglev_sim.recording).
 
 When the plant announces ``run_finished`` with its publish counts, the recorder waits
-until it has that many messages of each data topic (or ``drain_timeout``), closes the bag
-and exits: the orchestrator knows the bag is complete when this process has ended.
+until it has that many messages of each data topic (or ``drain_timeout``), and for the
+commands answering the last step (they come from the controllers, which the plant does not
+count: at most ``LAST_COMMAND_WAIT``; a controller in fallback at the end sends none), closes
+the bag and exits: the orchestrator knows the bag is complete when this process has ended.
 """
 from __future__ import annotations
 
@@ -24,12 +26,14 @@ from rclpy.task import Future
 from maglev_msgs.msg import RunEvent
 
 from . import topics
+from .cdr_wire import WireFormatError, read_command
 from .msg_types import maglev_typestore
 from .recording import SafeBagWriter
 from .ros_common import declare, message_class, qos_for, run_node
 from .exit_codes import ExitCode
 
 STAMPED_TYPES = {t for t in topics.TOPIC_TYPES.values() if t.startswith(("maglev_msgs/", "rosgraph_msgs/"))}
+LAST_COMMAND_WAIT = 1.0   # [s] after run_finished, for the commands of the last step (another writer than the plant's)
 
 
 def stamp_ns(data: bytes) -> int:
@@ -64,6 +68,9 @@ class RecorderNode(Node):
         self._last_stamp = 0
         self._expected: dict[str, int] | None = None
         self._drain_deadline = 0.0
+        self._last_step = -1                      # the run's last step (run_finished), -1 before
+        self._command_step = {t: -1 for t in topics.COMMAND_TOPICS.values()}   # the last step answered, per topic
+        self._command_deadline = 0.0
         self.done = Future()
         self._subs = []
         for topic, typename in topics.TOPIC_TYPES.items():
@@ -88,12 +95,19 @@ class RecorderNode(Node):
     def _make_callback(self, topic: str, stamped: bool):
         write = self.writer.write
 
+        commands = self._command_step
+
         def on_message(data: bytes) -> None:
             if stamped:
                 self._last_stamp = stamp_ns(data)
             write(topic, self._last_stamp, data)
             if topic == topics.EVENTS:
                 self._on_event(data)
+            elif topic in commands:
+                try:
+                    commands[topic] = max(commands[topic], read_command(data).step)
+                except WireFormatError:   # recorded as it came; the plant rejects it
+                    pass
         return on_message
 
     def _on_event(self, data: bytes) -> None:
@@ -104,10 +118,13 @@ class RecorderNode(Node):
                 self._drain_deadline = time.monotonic() + min(1.0, self.p["drain_timeout"])
                 return
             try:
-                self._expected = json.loads(event.detail).get("published", {})
-            except json.JSONDecodeError:
+                detail = json.loads(event.detail)
+                self._expected = detail.get("published", {})
+                self._last_step = int(detail.get("steps", 0)) - 1
+            except (json.JSONDecodeError, TypeError, ValueError, AttributeError):
                 self._expected = {}
             self._drain_deadline = time.monotonic() + self.p["drain_timeout"]
+            self._command_deadline = time.monotonic() + min(LAST_COMMAND_WAIT, self.p["drain_timeout"])
 
     def _check_drained(self) -> None:
         if self._expected is None or self.done.done():
@@ -116,6 +133,9 @@ class RecorderNode(Node):
                    if self.writer.counts.get(t, 0) < n}
         if (missing or self.p["joins_late"]) and time.monotonic() < self._drain_deadline:
             return
+        if any(step < self._last_step for step in self._command_step.values()) \
+                and time.monotonic() < self._command_deadline:
+            return   # a controller's answer to the last step may still be on its way
         if missing:
             self.get_logger().error(f"closing the bag with messages missing after the drain timeout: {missing}")
         self.close()

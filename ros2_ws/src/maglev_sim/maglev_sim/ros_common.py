@@ -56,8 +56,10 @@ def qos_for(topic: str) -> QoSProfile:
 ParamSpec = Iterable[tuple[str, Any, str]]
 
 
-def declare(node: Node, spec: ParamSpec) -> dict[str, Any]:
-    """Declare parameters (name, default, description) and return their values.
+def declare(node: Node, spec: ParamSpec, refuse_others: bool = True) -> dict[str, Any]:
+    """Declare parameters (name, default, description) and return their values; with
+    ``refuse_others`` refuse any parameter given that the node has not declared (a node that
+    declares more later, e.g. a plug-in law's, calls ``refuse_undeclared`` itself).
 
     Raises:
         ParameterError: a value has the wrong type for its default.
@@ -75,7 +77,8 @@ def declare(node: Node, spec: ParamSpec) -> dict[str, Any]:
         if default is not None and type(value) is not type(default):
             raise ParameterError(f"parameter '{name}' = {value!r}: expected {type(default).__name__}")
         values[name] = value
-    refuse_undeclared(node)
+    if refuse_others:
+        refuse_undeclared(node)
     return values
 
 

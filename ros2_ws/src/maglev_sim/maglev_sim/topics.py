@@ -25,6 +25,10 @@ GUIDEWAY = "/maglev/guideway"
 COMMAND_TOPICS: dict[str, str] = {"primary": PRIMARY_COMMAND, "secondary": SECONDARY_COMMAND}
 
 RUN_CONFIG_FORMAT = "maglev_run_config/1"
+#: the controller protocol a run's plant speaks (docs/controller-protocol.md): carried in the run
+#: config (/maglev/run_config, params.yaml) as ``controller_protocol``; the number after the
+#: slash changes when a controller written for the old one would no longer work
+CONTROLLER_PROTOCOL = "maglev_controller_protocol/1"
 
 #: the graph's node names, by role
 NODE_NAMES: dict[str, str] = {"plant": "maglev_plant", "primary": "maglev_primary_controller",

@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence, TextIO
 
+from maglev_control.plugins import law_sources
+
 from .axes import Axis, check_axis_name
 from .errors import SweepError
 from .points import SWEEP_FORMAT, Point, build_points
@@ -105,7 +107,8 @@ def run_sweep(points: Sequence[Point], out: str | Path, *, workers: int | None =
         todo, distinct, invalid = _plan(points, records, store, out, retry_failed)
         skipped = distinct - len(todo) - invalid
         bar = SweepProgress(distinct, skipped, stream=stream, enabled=progress, invalid=invalid)
-        options = {"bag_dir": str((out / "runs").resolve()) if keep_bags else None, "limit_curve": limit_curve}
+        options = {"bag_dir": str((out / "runs").resolve()) if keep_bags else None, "limit_curve": limit_curve,
+                   "plugins": law_sources(p.config for p in todo)}   # plug-in laws' source: workers need no file
 
         def finished(p: Point, rec: dict[str, Any]) -> None:
             nonlocal ran

@@ -47,8 +47,13 @@ def canonical_json(obj: Any) -> str:
 
 def config_key(resolved: dict[str, Any], extra: dict[str, Any] | None = None) -> str:
     """The point's key: 16 hex digits of sha256(format + resolved config [+ the point's
-    worker-side analysis, when it has one])."""
-    text = f"{SWEEP_FORMAT}\n{canonical_json(resolved)}" + (f"\n{canonical_json(extra)}" if extra else "")
+    worker-side analysis, when it has one] [+ its plug-in laws' identities: module and source
+    hash, so an edited law's results are never reused])."""
+    from maglev_control.plugins import law_identities
+
+    laws = law_identities(resolved)
+    text = (f"{SWEEP_FORMAT}\n{canonical_json(resolved)}" + (f"\n{canonical_json(extra)}" if extra else "")
+            + (f"\n{canonical_json(laws)}" if laws else ""))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

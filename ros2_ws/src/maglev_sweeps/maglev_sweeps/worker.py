@@ -70,7 +70,8 @@ def run_point(config: dict[str, Any], key: str, options: dict[str, Any] | None =
         key: the point's key (names its run directory with ``options['bag_dir']``).
         options: ``bag_dir`` (keep a run directory with the bag per point, a path the
             worker can write), ``limit_curve`` ({'example': True} or the curve's points),
-            ``extra`` (the point's worker-side analysis, Point.extra).
+            ``extra`` (the point's worker-side analysis, Point.extra), ``plugins`` (the
+            source of the plug-in laws the points use: maglev_control.plugins.law_sources).
     Returns:
         {key, status 'ok' | 'failed', error, metrics, wall_time_s, worker, code}.
     """
@@ -86,6 +87,8 @@ def run_point(config: dict[str, Any], key: str, options: dict[str, Any] | None =
                            "worker": f"{socket.gethostname()}:{os.getpid()}"}
     try:
         rec["code"] = code_fingerprint()
+        from maglev_control.plugins import install_sources
+        install_sources(options.get("plugins"))   # importable here without the files (LocalCluster or a cluster)
         cfg = RunConfig.from_mapping(config, where="sweep point")
         with np.errstate(over="ignore", invalid="ignore"):   # a diverging point is reported below
             if options.get("bag_dir"):

@@ -26,13 +26,14 @@ PrimaryLaw = Callable[[int, dict[str, float]], float]
 def sampled_step_response(vehicle: VehicleParameters, primary: PrimaryLaw, skyhook_damping: float, period: float,
                           n_steps: int, amplitude: float, start_time: float, substeps: int = 10
                           ) -> dict[str, np.ndarray]:
-    """y_p, y_s [m] after each of ``n_steps`` steps (what /maglev/state records), and f_p [N]."""
+    """y_p, y_s [m] after each of ``n_steps`` steps (what /maglev/state records), and of each
+    step's sample the air-gap deviation ``gap`` [m] and f_p [N]."""
     m = vehicle_matrices(vehicle)
     ad, bd, _, _, _ = scipy.signal.cont2discrete((m.a, m.b, m.c, m.d), period, method="zoh")
     rows = {name: OUTPUT_NAMES.index(name) for name in ("y_p", "y_s", "v_p", "v_s")}
     h = period / substeps
     x = np.zeros(m.a.shape[0])
-    out = {"y_p": [], "y_s": [], "f_p": []}
+    out = {"y_p": [], "y_s": [], "gap": [], "f_p": []}
     for k in range(n_steps):
         y_sample = amplitude if k * period - start_time >= 0.0 else 0.0     # the sample at t_k
         held = [k * period + (s + 0.5) * h - start_time >= 0.0 for s in range(substeps)]
@@ -45,5 +46,6 @@ def sampled_step_response(vehicle: VehicleParameters, primary: PrimaryLaw, skyho
         x = ad @ x + bd @ np.array([y_held, f_p, f_s])
         out["y_p"].append(x[0])
         out["y_s"].append(x[1])
+        out["gap"].append(y["gap"])
         out["f_p"].append(f_p)
     return {name: np.asarray(v) for name, v in out.items()}

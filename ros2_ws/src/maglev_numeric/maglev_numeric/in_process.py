@@ -70,7 +70,7 @@ class InProcessPort:
                 code = getattr(err, "code", "sensor_sample_rejected")
                 loop.event(ERROR, code, f"{name}: {err}" if code != "sensor_sample_rejected" else
                            f"{name}: sensor sample of step {sample.step} unusable: {err}")
-                loop.hear(name, sample.step)
+                loop.hear(name, sample.step, code)
                 continue
             loop.offer(name, sample.step, force, math.nan)
             if out is not None:

@@ -125,6 +125,8 @@ class ControlLoop:
         self.channels = {"primary": CommandChannel("primary", plant.n_magnets, settings.dead_after),
                          "secondary": CommandChannel("secondary", plant.n_magnets, settings.dead_after)}
         self.events: list[Event] = []
+        #: per channel, the steps its controller said it would not answer, by reason (``hear``)
+        self.reports: dict[str, dict[str, int]] = {"primary": {}, "secondary": {}}
         self.finished = False
         self.exit_code: int | None = None
         self._t_read = math.nan
@@ -268,9 +270,12 @@ class ControlLoop:
         ch = self.channels
         return ch["primary"].ready(k) and ch["secondary"].ready(k)
 
-    def hear(self, channel: str, step: int) -> None:
-        """The controller reported that it could not use the sample of ``step``."""
+    def hear(self, channel: str, step: int, code: str = "sensor_sample_rejected") -> None:
+        """The controller reported that no command comes for the sample of ``step`` (``code``: why,
+        sensor_sample_rejected or a plug-in's law_failed: counted per channel in the summary)."""
         self.channels[channel].hear(int(step))
+        reports = self.reports[channel]
+        reports[code] = reports.get(code, 0) + 1
 
     def declare_dead(self, channel: str, reason: str) -> None:
         """A controller left (its publisher vanished, its process died): passive from now on."""
@@ -390,6 +395,7 @@ class ControlLoop:
             "deadline_miss_fraction": self.deadline_misses / steps if steps else 0.0,
             "late_cycle_starts": self.late_starts,
             "commands": {n: c.counters.as_dict() for n, c in self.channels.items()},
+            "controller_reports": {n: dict(r) for n, r in self.reports.items()},
             "fallback_steps": fallbacks,
             "air_gap": {"min": self.min_gap, "limit": s.min_air_gap, "steps_below_limit": self.gap_violations,
                         "touchdown_steps": self._touchdown_steps, "touchdown": s.touchdown},

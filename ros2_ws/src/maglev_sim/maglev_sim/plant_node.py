@@ -198,7 +198,7 @@ class PlantNode(Node):
             if role is not None:
                 self.runner.on_node_ready(role)
         elif msg.code in NO_ANSWER_CODES and role in topics.COMMAND_TOPICS:
-            self.runner.on_sample_rejected(role, int(msg.step))
+            self.runner.on_sample_rejected(role, int(msg.step), msg.code)
 
     # ------------------------------------------------------------------ start-up
     def _graph_connected(self) -> tuple[bool, str]:

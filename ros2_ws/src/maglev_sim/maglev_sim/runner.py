@@ -156,12 +156,13 @@ class LoopRunner:
             if self.started and not self.loop.finished:
                 self.loop.reject_unreadable(channel, why)
 
-    def on_sample_rejected(self, channel: str, step: int) -> None:
-        """The controller said it cannot use the sample of ``step``: no need to wait for it."""
+    def on_sample_rejected(self, channel: str, step: int, code: str = "sensor_sample_rejected") -> None:
+        """The controller said no command comes for the sample of ``step`` (``code``: it cannot use
+        the sample, or its plug-in law failed on it): no need to wait for it."""
         with self.lock:
             if not self.started or self.loop.finished:
                 return
-            self.loop.hear(channel, step)
+            self.loop.hear(channel, step, code)
             if not self._busy:
                 self.pacing.answered(self)
 

@@ -302,3 +302,59 @@ def test_the_control_laws_doc_names_the_interface_as_the_code_has_it() -> None:
     for name in [f.name for f in fields(LawContext)] + ["n_magnets"] + list(LawSample._fields) + list(MODEL_INPUTS):
         assert name in rows, f"docs/control-laws.md has no row for {name!r}"
     assert "law_failed" in doc and "sensor_sample_rejected" in doc
+
+
+def test_replay_reruns_the_plugin_on_the_recorded_sensors(ros_domain: int, tmp_path: Path) -> None:
+    """replay_bag.py --rerun primary of a plug-in run: the same law on the same samples, zero
+    difference; with another gain (its own parameter name) a difference."""
+    from maglev_bringup.replay import rerun_controller
+
+    simulate_run(RunConfig(scenario="step", duration=0.3, primary_law=PD_FILE), tmp_path / "run")
+    same = rerun_controller(tmp_path / "run" / "bag", "primary")
+    assert same.answered == same.steps == 300 and same.max_abs_difference == [0.0]
+    other = rerun_controller(tmp_path / "run" / "bag", "primary", {"kp": "1e8"})
+    assert other.max_abs_difference[0] > 1.0
+
+
+SKYHOOK_LAW = """
+import numpy as np
+
+class Skyhook:
+    PARAMETERS = {"c_sky": (8.8e4, "skyhook damping per car [N s/m]")}
+
+    def __init__(self, context, params):
+        self.period, self.c = context.control_period, params["c_sky"]
+        self.n_cars, self.per_car = context.n_cars, context.magnets_per_car
+        self.reset()
+
+    def reset(self):
+        self.v = np.zeros(self.n_cars)
+
+    def update(self, sample):
+        self.v = self.v + self.period * sample.body_acceleration     # the integrated body accelerometer
+        return np.repeat(-self.c * self.v / self.per_car, self.per_car)   # each link 1/N of its car's force
+
+    def linear_model(self):
+        return (np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[-self.c / self.per_car]], ["v_s"])
+"""
+
+
+@pytest.mark.parametrize("consist", [dict(), dict(cars=2, magnets_per_car=2)], ids=["1x1", "2x2"])
+def test_a_secondary_plugin_that_is_the_skyhook_rides_as_the_projects_skyhook(consist: dict, tmp_path: Path) -> None:
+    """The skyhook written as a plug-in (per link, the car's force shared out) gives the state
+    of the project's skyhook bit for bit, and its linear model the design's closed loop."""
+    spec = _law_file(tmp_path, "skyhook_plugin", SKYHOOK_LAW).replace(":Law", ":Skyhook")
+    run = dict(scenario="roughness", duration=0.5, fade_in=0.1, start_time=0.0, **consist)
+    ours = simulate(RunConfig(**run))
+    plugin = simulate(RunConfig(**run, secondary_law=spec), bag=tmp_path / "bag")
+    for name in ("primary_displacement", "secondary_displacement", "secondary_force_command"):
+        np.testing.assert_array_equal(plugin.state[name], ours.state[name], err_msg=name)
+    assert np.max(np.abs(ours.state["secondary_force_command"])) > 1.0
+    from maglev_analysis.model import closed_loop_of
+    from maglev_control.designs import closed_loop, get_design
+
+    d = get_design("active_primary_semiactive_secondary")
+    model = closed_loop_of(read_bag(tmp_path / "bag").run_config)
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(model.A)),
+                               np.sort_complex(np.linalg.eigvals(closed_loop(d.vehicle, d.primary, d.secondary).A)),
+                               rtol=1e-9)

@@ -105,6 +105,15 @@ def recorded_controller_parameters(run_config: dict[str, Any], which: str) -> di
     cfg = run_config or {}
     common = {"control_period": float(cfg["control_period"]),
               "nominal_air_gap": float(cfg.get("nominal_air_gap", NOMINAL_AIR_GAP))}
+    entry = (cfg.get("controllers") or {}).get(which) or {}
+    if entry.get("kind") == "external":
+        raise ReplayError(f"the {which} controller of this run was external (a node outside the project on "
+                          f"{entry.get('topic')}): there is no controller of the project to re-run; expected a run "
+                          "of the project's law or of a plug-in law")
+    if entry.get("kind") == "plugin":   # the plug-in law, with the parameters it ran with (law_params.NAME)
+        return {**common, "law": entry["law"], "law_path": entry.get("law_path", ""),
+                "n_magnets": int(cfg.get("n_magnets", 1)), "n_cars": int(cfg.get("n_cars", 1)),
+                **{f"law_params.{k}": v for k, v in (entry.get("parameters") or {}).items()}}
     if which == "primary":
         law = cfg.get("primary_control") or {"gain": 0.0, "zero": 5.0, "pole": 120.0}
         return {**common, "gain": float(law["gain"]), "zero": float(law["zero"]), "pole": float(law["pole"]),
@@ -145,6 +154,8 @@ def rerun_controller(bag: str | Path, which: str, overrides: dict[str, str] | No
         raise ReplayError(f"{bag}: no recorded {cmd_topic} to compare with")
     params = recorded_controller_parameters(recorded.run_config, which)
     for key, value in (overrides or {}).items():
+        if key not in params and f"law_params.{key}" in params:   # a plug-in's parameter by its own name
+            key = f"law_params.{key}"
         if key not in params:
             raise ReplayError(f"--set {key}: not a {which} controller parameter; expected one of {sorted(params)}")
         params[key] = _coerce(value, params[key])

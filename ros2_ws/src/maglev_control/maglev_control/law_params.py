@@ -146,8 +146,8 @@ class LawRun:
                 out[channel] = {"kind": kind, "topic": COMMAND_TOPICS[channel]}
             elif kind == "plugin":
                 law = self.plugin(channel)
-                out[channel] = {"kind": kind, **law.source.identity(), "parameters": dict(law.params),
-                                "linear_model": self.plugin_model(channel)}
+                out[channel] = {"kind": kind, **law.source.identity(), "law_path": law.source.root,
+                                "parameters": dict(law.params), "linear_model": self.plugin_model(channel)}
             else:
                 out[channel] = {"kind": kind, "law": PROJECT_LAWS[channel]}
         return out

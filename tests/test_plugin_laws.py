@@ -358,3 +358,16 @@ def test_a_secondary_plugin_that_is_the_skyhook_rides_as_the_projects_skyhook(co
     np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(model.A)),
                                np.sort_complex(np.linalg.eigvals(closed_loop(d.vehicle, d.primary, d.secondary).A)),
                                rtol=1e-9)
+
+
+def test_a_linear_model_may_be_a_state_space_or_a_tuple() -> None:
+    """Both forms of linear_model() give the same model; a discrete-time one is refused."""
+    import control
+
+    from maglev_control.law_models import model_document
+
+    a, b, c, d = [[-120.0]], [[1.0]], [[3.105e10]], [[-2.7e8]]
+    ss = control.ss(a, b, c, d, inputs=["y_p"])
+    assert model_document(ss, "here") == model_document((a, b, c, d, ["y_p"]), "here")
+    with pytest.raises(ParameterError, match="expected continuous time"):
+        model_document(control.c2d(ss, 1e-3), "here")

@@ -51,8 +51,25 @@ CAR_OUTPUTS = ("y_s", "v_s", "a_s")
 
 
 def has_model(config: Mapping[str, Any] | None) -> bool:
-    """Whether the run config carries a vehicle to build the model from."""
-    return bool(config) and bool(config.get("vehicle") or config.get("vehicle_per_car"))
+    """Whether the run config carries a vehicle to build the model from, and a model of every
+    law that ran (``why_no_model``)."""
+    return bool(config) and bool(config.get("vehicle") or config.get("vehicle_per_car")) and not why_no_model(config)
+
+
+def why_no_model(config: Mapping[str, Any] | None) -> str:
+    """'' when every controller of the run has a known linear model, else why not: an external
+    controller (docs/controller-protocol.md), or a plug-in law that supplies none (docs/control-laws.md)."""
+    for channel, entry in ((config or {}).get("controllers") or {}).items():
+        kind = (entry or {}).get("kind")
+        if kind == "external":
+            return (f"no model is known for this run: the {channel} controller is external (a node outside the "
+                    f"project on {entry.get('topic', 'its command topic')}), so the recording is shown without a "
+                    "model")
+        if kind == "plugin" and not entry.get("linear_model"):
+            return (f"no model is known for this run: the {channel} law is the plug-in {entry.get('law')}, which "
+                    "supplies no linear model (linear_model(), docs/control-laws.md), so the recording is shown "
+                    "without a model")
+    return ""
 
 
 @dataclass(frozen=True)
@@ -247,7 +264,8 @@ def loop_model(config: Mapping[str, Any], n_cars: int | None = None, magnets_per
                       config.get("primary_control"), config.get("secondary_control"), config.get("primary_actuator"),
                       config.get("secondary_actuator"), config.get("semi_active"), config.get("sensors"),
                       config.get("mode"), config.get("estimator"), bool(config.get("faults")),
-                      config.get("guideway"), config.get("n_cars"), config.get("n_magnets"), n_cars,
+                      config.get("guideway"), config.get("n_cars"), config.get("n_magnets"),
+                      config.get("controllers"), n_cars,
                       magnets_per_car], sort_keys=True, default=str)
     found = _MODELS.get(key)
     if found is None:
@@ -279,68 +297,120 @@ def _build(config: Mapping[str, Any], n_cars: int | None, magnets_per_car: int |
         left.append("the plant's own vehicle values (the bag has only the car's, shared out over the N magnets)")
     primary = _section(config, "primary_control", PrimaryControlParameters, "run_config.primary_control")
     secondary = _section(config, "secondary_control", SecondaryControlParameters, "run_config.secondary_control")
+    laws = _laws(config, primary, secondary, n_per)
     try:
         consist = Consist(n_cars=m_cars, magnets_per_car=n_per, intercar_stiffness=kv, intercar_damping=cv)
     except ParameterError as exc:
         raise BagError(f"run_config: {exc}") from None
     vm = vehicle_matrices(vehicle, consist)
     n, m = consist.n_magnets, consist.n_cars
-    nd = n + m
     nv = vm.a.shape[0]
-    i_yp = np.arange(n)                  # state rows (maglev_sim.vehicle): y_p, y_s, w_p, w_s (= v_s)
-    i_vs = nd + n + np.arange(m)
     car = consist.magnet_car
     pa = config.get("primary_actuator") or {}
-    lag = primary is not None and pa.get("model") == "electrohydraulic"
-    nz = n if primary is not None else 0
+    lag = laws["primary"] is not None and pa.get("model") == "electrohydraulic"
+    sizes = {ch: (law.a.shape[0] if law is not None else 0) for ch, law in laws.items()}
+    nz, ns = n * sizes["primary"], n * sizes["secondary"]
     nq = n if lag else 0
-    nx = nv + nz + nq
+    nx = nv + nz + ns + nq
     a = np.zeros((nx, nx))
     a[:nv, :nv] = vm.a
-    f_p = np.zeros((n, nx))              # the forces as functions of the state
-    f_s = np.zeros((n, nx))
-    if primary is not None:              # per magnet: u = K/N [y_p + (a - b) z], z' = -b z + y_p, command -u
-        k = primary.gain / n_per
-        cmd = np.zeros((n, nx))
-        for j in range(n):
-            cmd[j, i_yp[j]] = -k
-            cmd[j, nv + j] = -k * (primary.zero - primary.pole)
-            a[nv + j, i_yp[j]] = 1.0
-            a[nv + j, nv + j] = -primary.pole
-        if lag:                          # realised f' = w (command - f)
-            w = 2.0 * math.pi * float(pa.get("bandwidth_hz") or 100.0)
-            for j in range(n):
-                q = nv + nz + j
-                a[q] += w * cmd[j]
-                a[q, q] -= w
-                f_p[j, q] = 1.0
-        else:
-            f_p = cmd
-    if secondary is not None:            # per link of car i: -c_sky v_s[i] / N
-        for j in range(n):
-            f_s[j, i_vs[car[j]]] = -secondary.skyhook_damping / n_per
-    b_f = vm.b[:, n:]
-    a[:nv] += b_f @ np.vstack([f_p, f_s])
     b = np.zeros((nx, n))
     b[:nv] = vm.b[:, :n]
+    # the forces as functions of the state and the input: f = F x + G y_i (per magnet / link)
+    force = {ch: (np.zeros((n, nx)), np.zeros((n, n))) for ch in laws}
+    start = {"primary": nv, "secondary": nv + nz}
+    for ch, law in laws.items():         # each magnet / link runs its own copy of the law
+        if law is None:
+            continue
+        size = sizes[ch]
+        F, G = force[ch]
+        for j in range(n):
+            sx, su = _magnet_signals(vm, law.inputs, j, int(car[j]), nv, nx)
+            sl = slice(start[ch] + j * size, start[ch] + (j + 1) * size)
+            a[sl] += law.b @ sx
+            a[sl, sl] += law.a
+            b[sl] += law.b @ su
+            F[j] = law.scale * (law.d @ sx)[0]
+            F[j, sl] += law.scale * law.c[0]
+            G[j] = law.scale * (law.d @ su)[0]
+    (f_p, g_p), (f_s, g_s) = force["primary"], force["secondary"]
+    if lag:                              # realised f' = w (command - f)
+        w = 2.0 * math.pi * float(pa.get("bandwidth_hz") or 100.0)
+        cmd, cmd_u = f_p, g_p
+        f_p, g_p = np.zeros((n, nx)), np.zeros((n, n))
+        for j in range(n):
+            q = nv + nz + ns + j
+            a[q] += w * cmd[j]
+            a[q, q] -= w
+            b[q] += w * cmd_u[j]
+            f_p[j, q] = 1.0
+    b_f = vm.b[:, n:]
+    a[:nv] += b_f @ np.vstack([f_p, f_s])
+    b[:nv] += b_f @ np.vstack([g_p, g_s])
     # outputs: the vehicle's [y_p, y_s, v_p, v_s, a_p, a_s] with the forces, then f_p, f_s
-    c_v = np.hstack([vm.c, np.zeros((vm.c.shape[0], nz + nq))]) + vm.d[:, n:] @ np.vstack([f_p, f_s])
+    c_v = np.hstack([vm.c, np.zeros((vm.c.shape[0], nx - nv))]) + vm.d[:, n:] @ np.vstack([f_p, f_s])
     c = np.vstack([c_v, f_p, f_s])
-    d = np.vstack([vm.d[:, :n], np.zeros((2 * n, n))])
+    d = np.vstack([vm.d[:, :n] + vm.d[:, n:] @ np.vstack([g_p, g_s]), g_p, g_s])
     rows, at = {}, 0
     for name, width in (("y_p", n), ("y_s", m), ("v_p", n), ("v_s", m), ("a_p", n), ("a_s", m),
                         ("f_p", n), ("f_s", n)):
         rows[name] = slice(at, at + width)
         at += width
-    laws = ", ".join(x for x in (
-        f"lag-lead K/N = {primary.gain / n_per:.4g} N/m per magnet" if primary else "",
-        f"skyhook c_sky = {secondary.skyhook_damping:.4g} N s/m per car" if secondary else "",
+    controllers = config.get("controllers") or {}
+
+    def plugin(ch: str) -> str:
+        entry = controllers.get(ch) or {}
+        return f"{ch} plug-in {entry.get('law')} (its linear model)" if entry.get("kind") == "plugin" else ""
+    named = ", ".join(x for x in (
+        plugin("primary") or (f"lag-lead K/N = {primary.gain / n_per:.4g} N/m per magnet" if primary else ""),
+        plugin("secondary") or (f"skyhook c_sky = {secondary.skyhook_damping:.4g} N s/m per car" if secondary else ""),
         f"actuator lag {pa.get('bandwidth_hz'):g} Hz" if lag else "") if x) or "passive"
     desc = (f"{m} x {n_per} vehicle (maglev_sim.vehicle, the plant's per-magnet values: m_p {vehicle.primary_mass:.5g} kg,"
             f" k_p {vehicle.primary_stiffness:.4g} N/m, c_p {vehicle.primary_damping:.4g} N s/m per magnet, "
             f"m_s {vehicle.secondary_mass:.5g} kg per car" + (f", k_v {kv:.4g} N/m, c_v {cv:.4g} N s/m" if m > 1 else "")
-            + f"), {laws}; continuous time")
+            + f"), {named}; continuous time")
     return LoopModel(a, b, c, d, m, n_per, rows, tuple(left), vehicle, desc)
+
+
+def _laws(config: Mapping[str, Any], primary, secondary, n_per: int) -> dict[str, Any]:
+    """Each channel's law per magnet / link as a maglev_control.law_models.LinearLaw: the
+    lag-lead with K / N, the skyhook with c_sky / N, or a plug-in's own linear model (per
+    magnet / link, as the plug-in runs) where the run config's ``controllers`` has one."""
+    from maglev_control.law_models import LinearLaw, from_document
+
+    laws: dict[str, Any] = {"primary": None, "secondary": None}
+    if primary is not None:              # u = K/N [y_p + (a - b) z], z' = -b z + y_p, command -u
+        k = primary.gain / n_per
+        laws["primary"] = LinearLaw(np.array([[-primary.pole]]), np.array([[1.0]]),
+                                    np.array([[-k * (primary.zero - primary.pole)]]), np.array([[-k]]), ("y_p",))
+    if secondary is not None:            # per link of car i: -c_sky v_s[i] / N
+        laws["secondary"] = LinearLaw(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)),
+                                      np.array([[-secondary.skyhook_damping / n_per]]), ("v_s",))
+    for ch, entry in (config.get("controllers") or {}).items():
+        if ch in laws and (entry or {}).get("kind") == "plugin" and entry.get("linear_model"):
+            try:
+                laws[ch] = from_document(entry["linear_model"])
+            except (KeyError, TypeError, ValueError) as exc:
+                raise BagError(f"run_config: controllers.{ch}.linear_model: {exc}") from None
+    return laws
+
+
+def _magnet_signals(vm, names: Sequence[str], j: int, i_car: int, nv: int, nx: int
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """(S_x, S_u): the signals ``names`` (maglev_control.law_models.MODEL_INPUTS) of magnet j
+    and its car i_car as S_x x + S_u y_i, over the loop's state x (nx wide) and y_i (n wide)."""
+    n, m = vm.n_magnets, vm.n_cars
+    rows = {"y_p": j, "y_s": n + i_car, "v_p": n + m + j, "v_s": 2 * n + m + i_car}   # the vehicle's outputs
+    sx, su = np.zeros((len(names), nx)), np.zeros((len(names), n))
+    for r, name in enumerate(names):
+        if name == "gap":                # y_p - y_i
+            sx[r, :nv], su[r] = vm.c[rows["y_p"]], vm.d[rows["y_p"], :n]
+            su[r, j] -= 1.0
+        elif name == "y_i":
+            su[r, j] = 1.0
+        else:
+            sx[r, :nv], su[r] = vm.c[rows[name]], vm.d[rows[name], :n]
+    return sx, su
 
 
 def roughness_of(config: Mapping[str, Any]) -> RoughnessParameters | None:

@@ -3,8 +3,9 @@
 ``send_sample`` hands the sample to both controllers at once and gives their answers to
 the runner before it returns (a synchronous port: a step without both answers is completed
 in counted fallback at once, as a timed-out graph step). A controller that cannot use the
-sample raises SensorSampleError: the port records a ``sensor_sample_rejected`` event, as
-the controller node publishes one, and the runner does not wait for it. A
+sample raises SensorSampleError: the port records a ``sensor_sample_rejected`` event (a
+plug-in law that fails on it: ``law_failed``, maglev_control.plugins.LawError), as the
+controller node publishes one, and the runner does not wait for it. A
 ``controller_restart`` fault's start builds a fresh controller (its state is lost, as a
 restarted process's); ``recorder_restart`` changes nothing here (the bag records on).
 Every sample, command, record and event goes to the in-memory arrays and, with a bag, to
@@ -70,7 +71,7 @@ class InProcessPort:
         for name, answer in self._answers:
             try:
                 force = answer(sample)
-            except SensorSampleError as err:
+            except SensorSampleError as err:   # the node's event: sensor_sample_rejected, or law_failed (a plug-in)
                 self._rejected(name, step, err)
                 continue
             offer(name, step, force, math.nan)
@@ -78,10 +79,13 @@ class InProcessPort:
                 out.command(step, sample.time, force, self.command_frames[name], topics.COMMAND_TOPICS[name])
 
     def _rejected(self, name: str, step: int, err: Exception) -> None:
-        """A controller could not use the sample: an event, as the controller node publishes one."""
+        """A controller could not use the sample (or its plug-in law failed on it: ``law_failed``):
+        an event, as the controller node publishes one."""
         loop = self.runner.loop
-        loop.event(ERROR, "sensor_sample_rejected", f"{name}: sensor sample of step {step} unusable: {err}")
-        loop.hear(name, step)
+        code = getattr(err, "code", "sensor_sample_rejected")
+        loop.event(ERROR, code, f"{name}: {err}" if code != "sensor_sample_rejected" else
+                   f"{name}: sensor sample of step {step} unusable: {err}")
+        loop.hear(name, step, code)
 
     def send_record(self, record: StepRecord) -> None:
         self._add_record(record)

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from maglev_bringup.graph_config import RunConfig
+from maglev_control.plugins import install_sources
 
 #: the project's Python packages whose source the code fingerprint covers. They are located,
 #: not imported (maglev_studies depends on this package, not the other way round); the studies'
@@ -73,7 +74,8 @@ def run_point(config: dict[str, Any], key: str, options: dict[str, Any] | None =
         key: the point's key (names its run directory with ``options['bag_dir']``).
         options: ``bag_dir`` (keep a run directory with the bag per point, a path the
             worker can write), ``limit_curve`` ({'example': True} or the curve's points),
-            ``extra`` (the point's worker-side analysis, Point.extra).
+            ``extra`` (the point's worker-side analysis, Point.extra), ``plugins`` (the
+            source of the plug-in laws the points use: maglev_control.plugins.law_sources).
     Returns:
         {key, status 'ok' | 'failed', error, metrics, wall_time_s, worker, code}.
     """
@@ -85,6 +87,7 @@ def run_point(config: dict[str, Any], key: str, options: dict[str, Any] | None =
     t0 = time.monotonic()
     rec = _new_record(key)
     try:
+        install_sources(options.get("plugins"))   # plug-in laws importable here without their files
         cfg = RunConfig.from_mapping(config, where="sweep point")
         with np.errstate(over="ignore", invalid="ignore"):   # a diverging point is reported below
             if options.get("bag_dir"):
@@ -112,8 +115,8 @@ def run_points(items: list[tuple[dict[str, Any], str]], options: dict[str, Any] 
     from maglev_numeric.ensemble import simulate_ensemble
 
     options = options or {}
-    if options.get("bag_dir") or options.get("extra") or len(items) == 1:
-        return [run_point(config, key, options) for config, key in items]
+    if options.get("bag_dir") or options.get("extra") or len(items) == 1 or options.get("plugins"):
+        return [run_point(config, key, options) for config, key in items]   # (a plug-in law is no lane)
     t0 = time.monotonic()
     records = [_new_record(key) for _, key in items]
     cfgs: list[tuple[int, RunConfig]] = []

@@ -165,18 +165,3 @@ def closed_loop_with(vehicle: VehicleParameters, primary: LinearLaw | None, seco
                                   for i in range(size)]
     return control.ss(a, b, c, d, states=states, inputs=["y_i"], outputs=list(CLOSED_LOOP_OUTPUTS),
                       name="closed_loop")
-
-
-def run_closed_loop(vehicle: VehicleParameters, primary: PrimaryControlParameters | None,
-                    secondary: SecondaryControlParameters | None, controllers: Mapping[str, Any],
-                    magnets_per_car: int = 1):
-    """The closed loop of a recorded run: each channel's plug-in model where the run config's
-    ``controllers`` has one (per magnet / link, ``magnets_per_car`` of them per car), else the
-    project's law of ``primary`` / ``secondary``."""
-    laws: dict[str, LinearLaw | None] = {"primary": lag_lead_law(primary) if primary is not None else None,
-                                         "secondary": skyhook_law(secondary) if secondary is not None else None}
-    for channel in laws:
-        entry = controllers.get(channel) or {}
-        if entry.get("kind") == "plugin" and entry.get("linear_model"):
-            laws[channel] = from_document(entry["linear_model"], scale=float(magnets_per_car))
-    return closed_loop_with(vehicle, laws["primary"], laws["secondary"])

@@ -31,6 +31,7 @@ import os
 import sys
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -128,6 +129,8 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if node.pub is not None:   # the recorder may not have the last command yet: leave once it is acknowledged
+            node.pub.wait_for_all_acked(Duration(seconds=5.0))
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import importlib.util
 import math
 import re
 import struct
@@ -35,6 +34,7 @@ import yaml
 from maglev_bringup.scenario_runs import claim_run_root
 from maglev_bringup.graph_config import RunConfig, loop_poles, node_parameters, read_yaml_mapping
 from maglev_sim.parameters import ParameterError
+from script_runner import run_script
 
 ROOT = Path(__file__).resolve().parent.parent
 DOC = ROOT / "docs" / "bad-input.md"
@@ -42,23 +42,6 @@ NAN, INF = float("nan"), float("inf")
 
 
 # ------------------------------------------------------------------ helpers
-def _script(name: str):
-    """scripts/<name>.py as a module (its ``main(argv)`` returns the exit code)."""
-    spec = importlib.util.spec_from_file_location(f"_script_{name}", ROOT / "scripts" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def run_script(name: str, argv: list[str], capsys) -> tuple[int, str]:
-    """(exit code, stderr) of scripts/<name>.py main(argv), run in this process."""
-    try:
-        code = _script(name).main(argv)
-    except SystemExit as exc:          # argparse: exit 2 with its usage message
-        code = exc.code
-    return code, capsys.readouterr().err
-
-
 @contextmanager
 def tmpfs(path: Path, size: str, read_only: bool = False) -> Iterator[Path]:
     """A small tmpfs at ``path`` (a full disk in a few MB); skips the test if mount is refused."""

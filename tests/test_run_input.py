@@ -6,7 +6,6 @@ files; the real-time check times the real plant.
 """
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 from pathlib import Path
@@ -16,23 +15,11 @@ import pytest
 from maglev_bringup.graph_config import RunConfig
 from maglev_bringup.run_checks import check_memory, check_realtime_fits, estimate_memory
 from maglev_sim.parameters import ParameterError
-
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def _script(name: str):
-    spec = importlib.util.spec_from_file_location(f"_run_input_{name}", ROOT / "scripts" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from script_runner import run_script as run
 
 
-def run(name: str, argv: list[str], capsys) -> tuple[int, str]:
-    try:
-        code = _script(name).main(argv)
-    except SystemExit as exc:   # argparse
-        code = exc.code
-    return code, capsys.readouterr().err
+
+
 
 
 def refused(name: str, argv: list[str], capsys, tmp_path: Path, *words: str) -> str:

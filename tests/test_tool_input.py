@@ -12,7 +12,6 @@ traceback, nothing written.
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import json
 import os
 import shutil
@@ -29,29 +28,13 @@ from maglev_analysis import BagError, read_bag
 from maglev_analysis.bag_reader import raw_messages
 from maglev_sim import topics
 from maglev_sim.exit_codes import ExitCode
+from script_runner import load_script, run_script
 
 ROOT = Path(__file__).resolve().parent.parent
 STEPS = 200          # a run of 0.2 s at 1 kHz
 
 
 # ------------------------------------------------------------------ helpers
-def _script(name: str):
-    """scripts/<name>.py as a module (its ``main(argv)`` returns the exit code)."""
-    spec = importlib.util.spec_from_file_location(f"_tool_input_{name}", ROOT / "scripts" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def run_script(name: str, argv: list[str], capsys) -> tuple[int, str]:
-    """(exit code, stderr) of scripts/<name>.py main(argv), run in this process."""
-    try:
-        code = _script(name).main(argv)
-    except SystemExit as exc:          # argparse: exit 2 with its usage message
-        code = exc.code
-    return code, capsys.readouterr().err
-
-
 def _digest(path: Path) -> dict[str, str]:
     """Every file under ``path`` (or the file itself) and its sha256."""
     files = [path] if path.is_file() else sorted(f for f in path.rglob("*") if f.is_file())
@@ -74,7 +57,7 @@ def runs(tmp_path_factory) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("runs")
     made = []
     for name, gain in (("a", "2.7e8"), ("b", "3.7e8")):
-        code = _script("simulate").main(["--scenario", "step", "--duration", "0.2", "--no-report",
+        code = load_script("simulate").main(["--scenario", "step", "--duration", "0.2", "--no-report",
                                           "--primary-gain", gain, "--out", str(root / name)])
         assert code == 0
         (run,) = (root / name).glob("*/step")

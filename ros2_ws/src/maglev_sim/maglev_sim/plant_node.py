@@ -29,6 +29,7 @@ from maglev_msgs.msg import ActuatorCommand, RunEvent
 from . import topics
 from .cdr_wire import WireFormatError, read_command
 from .exit_codes import ExitCode
+from .graph_readiness import GraphCounts, Requirements, why_not_connected
 from .loop import ERROR, WARN, Event, SensorSample, StepRecord, write_summary
 from .loop_messages import LoopMessages
 from .pacing import Lockstep, make_pacing
@@ -93,8 +94,10 @@ class PlantNode(Node):
                                            raw=True)
             for name, topic in topics.COMMAND_TOPICS.items()}
         self._ready: set[str] = set()
-        self._required_ready = {name for name in p["required_ready_nodes"] if name}
         self._external = [name for name in p["external_controllers"] if name]
+        self._requirements = Requirements(p["required_sensor_subscribers"], p["required_subscribers_all_topics"],
+                                          frozenset(name for name in p["required_ready_nodes"] if name),
+                                          tuple(self._external))
         unknown = [name for name in self._external if name not in topics.COMMAND_TOPICS]
         if unknown:
             raise ParameterError(f"parameter 'external_controllers' = {p['external_controllers']!r}: expected some of "
@@ -201,49 +204,19 @@ class PlantNode(Node):
             self.runner.on_sample_rejected(role, int(msg.step), msg.code)
 
     # ------------------------------------------------------------------ start-up
-    def _graph_connected(self) -> tuple[bool, str]:
-        for name in self._external:   # first what only the external controller can fix (the recorder waits for it too)
-            if self._command_subs[name].get_publisher_count() < 1:
-                return False, self._no_publisher(name)
-        missing = self._required_ready - self._ready
-        if missing:
-            return False, f"waiting for 'node_ready' of {sorted(missing)}"
-        need = self.p["required_sensor_subscribers"]
-        for name, sub in self._command_subs.items():
-            if need > 0 and sub.get_publisher_count() < 1:
-                return False, self._no_publisher(name)
-        have = self._pubs[topics.SENSORS].get_subscription_count()
-        if have < need:
-            if self._external:
-                return False, (f"{have}/{need} readers of {topics.SENSORS} matched: the external "
-                               f"{' and '.join(self._external)} controller must subscribe it (RELIABLE, "
-                               "docs/controller-protocol.md)")
-            return False, f"{have}/{need} sensor subscribers"
-        all_need = self.p["required_subscribers_all_topics"]
-        for topic, pub in self._pubs.items():
-            if topic != topics.CLOCK and pub.get_subscription_count() < all_need:
-                return False, f"{topic}: {pub.get_subscription_count()}/{all_need} subscribers"
-        # the recorder must also see the controllers' commands: plant + recorder subscribe there
-        for topic in topics.COMMAND_TOPICS.values():
-            if all_need and self.count_subscribers(topic) < 1 + all_need:
-                return False, f"{topic}: {self.count_subscribers(topic)}/{1 + all_need} subscribers"
-        return True, "connected"
-
-    def _no_publisher(self, name: str) -> str:
-        """Why channel ``name`` has no matched command publisher (an external controller: which topic, which QoS)."""
-        topic = topics.COMMAND_TOPICS[name]
-        if name not in self._external:
-            return f"no {name} command publisher"
-        if self.count_publishers(topic) > 0:
-            return (f"the external {name} controller publishes {topic} but does not match: expected RELIABLE "
-                    "reliability and VOLATILE or TRANSIENT_LOCAL durability (docs/controller-protocol.md)")
-        return (f"no external {name} controller appeared: nothing publishes {topic} (expected a node that subscribes "
-                f"{topics.SENSORS} and answers each sample with an ActuatorCommand carrying its step: "
-                "docs/controller-protocol.md)")
+    def _graph_counts(self) -> GraphCounts:
+        subs = self._command_subs
+        return GraphCounts(
+            sensor_readers=self._pubs[topics.SENSORS].get_subscription_count(),
+            command_writers={n: sub.get_publisher_count() for n, sub in subs.items()},
+            command_writers_any={n: self.count_publishers(topics.COMMAND_TOPICS[n]) for n in subs},
+            topic_readers={t: pub.get_subscription_count() for t, pub in self._pubs.items()},
+            command_topic_readers={t: self.count_subscribers(t) for t in topics.COMMAND_TOPICS.values()},
+            ready=frozenset(self._ready))
 
     def _wait_for_graph(self) -> None:
-        ok, why = self._graph_connected()
-        if not ok:
+        why = why_not_connected(self._graph_counts(), self._requirements)
+        if why:
             if time.monotonic() > self._startup_deadline:
                 self._connect_timer.cancel()
                 self.get_logger().error(f"graph not connected after {self.p['startup_timeout']} s: {why}")

@@ -11,6 +11,7 @@ from maglev_bringup.graph_runner import run_graph
 from maglev_numeric.simulate import simulate
 from maglev_sim.constants import STANDARD_GRAVITY
 from maglev_sim.guideway import load_beam_parameters, moving_force_response, static_midspan_deflection
+from maglev_sim.guideway_convergence import Case, errors, ode_reference, plant_history
 from maglev_sim.parameters import ParameterError, load_study_parameters
 from state_compare import assert_state_identical
 
@@ -72,29 +73,35 @@ def test_stiff_heavy_beam_coupled_is_the_rigid_guideway() -> None:
     assert np.max(np.abs(soft.state["secondary_displacement"] - rigid.state["secondary_displacement"])) > 1e-3
 
 
-def test_coupling_changes_the_deflection_and_converges_with_the_period() -> None:
-    """Coupled and uncoupled differ (the suspension's dynamic force); halving the control
-    period (positions frozen over half as long) changes the coupled result by about 4x less."""
-    def run(rate: float):
-        return simulate(RunConfig(design="tr06_passive", scenario="crossing", guideway="single_span", spans=2,
-                                  speed=150.0, control_rate=rate, substeps=max(1, int(10000 // rate)),
-                                  start_time=0.02, duration=0.8, touchdown="continue", record=False))
-    runs = {rate: run(rate) for rate in (500.0, 1000.0, 2000.0)}
+def test_coupled_step_converges_at_second_order_to_the_ode() -> None:
+    """The coupled 2-DOF crossing of two single spans (150 m/s, v/v_c 0.6: the support
+    crossing falls inside a substep) against an independent DOP853 solution of the same
+    equations (maglev_sim.guideway_convergence): with 4 substeps per period the error falls
+    by 4 from 500 Hz to 1 kHz (order 2 +- 0.3); at 1 kHz with the default 10 substeps it is
+    below 2e-7 m (the step it replaced, a matrix exponential of the whole system per
+    period: 6.1e-6 m midspan, 3.1e-6 m y_p). The numeric path's passive run is that step."""
+    case = Case(duration=0.5)
+    ref = ode_reference(case, rtol=1e-10)
+    err = {rate: errors(case, plant_history(case, rate, 4)[0], ref) for rate in (500.0, 1000.0)}
+    for key in ("midspan", "y_p", "y_s"):
+        order = np.log2(err[500.0][key] / err[1000.0][key])
+        assert 1.7 < order < 2.3, (key, order, err)
+    hist, _ = plant_history(case, 1000.0, 10)
+    e10 = errors(case, hist, ref)
+    assert e10["midspan"] < 2e-7 and e10["y_p"] < 2e-7 and e10["y_s"] < 5e-8, e10
+    res = simulate(RunConfig(design="tr06_passive", scenario="crossing", guideway="single_span", spans=2,
+                             speed=150.0, start_time=0.02, duration=0.5, touchdown="continue", record=False))
+    np.testing.assert_allclose(res.state["primary_displacement"][1::2, 0], hist[:, 0], rtol=0, atol=1e-12)
 
-    def at_500hz(rate: float) -> np.ndarray:  # the midspan history at the 500 Hz sample times
-        return runs[rate].state["midspan_deflection_all"][int(rate // 500.0) - 1::int(rate // 500.0), 1]
 
-    def peak(r):
+def test_coupling_changes_the_deflection() -> None:
+    """Coupled and uncoupled differ (the suspension's dynamic force on the beam)."""
+    def peak(coupling: str) -> float:
+        r = simulate(RunConfig(design="tr06_passive", scenario="crossing", guideway="single_span", spans=2,
+                               speed=150.0, coupling=coupling, start_time=0.02, duration=0.5, touchdown="continue",
+                               record=False))
         return float(r.state["midspan_deflection_all"][:, 1].min())
-    ref = at_500hz(2000.0)
-    d1 = np.max(np.abs(at_500hz(500.0) - ref))
-    d2 = np.max(np.abs(at_500hz(1000.0) - ref))
-    # second order: (1/2^2 - 1/4^2) / (1 - 1/4^2) = 0.2 expected
-    assert d2 < d1 / 3.0, (d1, d2)
-    assert d2 < 2e-3 * np.max(np.abs(ref))
-    unc = simulate(RunConfig(design="tr06_passive", scenario="crossing", guideway="single_span", spans=2,
-                             speed=150.0, coupling="uncoupled", start_time=0.02, touchdown="continue", record=False))
-    assert abs(peak(unc) - peak(runs[1000.0])) > 1e-3 * abs(peak(unc))
+    assert abs(peak("uncoupled") - peak("coupled")) > 1e-3 * abs(peak("uncoupled"))
 
 
 @pytest.mark.parametrize("changes, match", [

@@ -279,7 +279,8 @@ class BeamModes:
 
     # raw (unscaled) shapes ------------------------------------------------------------
     def _raw(self, x: np.ndarray, derivative: int) -> np.ndarray:
-        """Raw shapes (derivative 0) or slopes (1) at local positions x (...) -> (..., n).
+        """Raw shapes (derivative 0), slopes (1) or curvatures (2) at local positions x
+        (...) -> (..., n).
 
         Two-span beam, with u = min(x, 2L - x) and sgn = +1 left of the middle support,
         -1 right of it: antisymmetric modes sin(beta x) = sgn sin(beta u); symmetric modes
@@ -290,7 +291,7 @@ class BeamModes:
         inside = (x >= 0.0) & (x <= self.beam_length)
         if self.layout == "single_span":
             bx = x[..., None] * beta
-            out = np.sin(bx) if derivative == 0 else beta * np.cos(bx)
+            out = (np.sin(bx), beta * np.cos(bx), -beta ** 2 * np.sin(bx))[derivative]
             return out * inside[..., None]
         L = self.params.span_length
         right = x > L
@@ -302,8 +303,10 @@ class BeamModes:
         e2 = np.exp(-2.0 * bu)
         if derivative == 0:
             out = family * np.sin(bu) - decay * (1.0 - e2)
-        else:
+        elif derivative == 1:
             out = sgn * beta * (family * np.cos(bu) - decay * (1.0 + e2))
+        else:   # d2/dx2 of f(u(x)) is f''(u): (du/dx)^2 = 1
+            out = -beta ** 2 * (family * np.sin(bu) + decay * (1.0 - e2))
         return out * inside[..., None]
 
     def _raw_max_abs(self) -> np.ndarray:
@@ -331,6 +334,26 @@ class BeamModes:
     def slopes(self, x: Any) -> np.ndarray:
         """dphi_n/dx(x) [1/m] at local positions x -> x.shape + (n_modes,); zero outside."""
         return self._raw(np.asarray(x, dtype=float), 1) * self._scale
+
+    def curvatures(self, x: Any) -> np.ndarray:
+        """d2phi_n/dx2(x) [1/m^2] at local positions x -> x.shape + (n_modes,); zero outside."""
+        return self._raw(np.asarray(x, dtype=float), 2) * self._scale
+
+    def table(self, max_step: float | None = None) -> tuple[np.ndarray, float]:
+        """(tab, dx): phi, phi', phi'' on a uniform grid over the beam, tab (n_pts, n_modes, 3),
+        for cubic Hermite interpolation (maglev_sim.guideway_kernel). The grid has a node on
+        every support (a whole number of steps per span: the third derivative jumps over the
+        middle support of a two-span beam) and at most ``max_step`` [m] between nodes
+        (default: beta_max dx = 0.02, at least 400 steps per span), so interpolated shapes
+        and slopes are within about (beta dx)^4 / 384 = 4e-10 of their scale."""
+        span = self.params.span_length
+        if max_step is None:
+            max_step = 0.02 / float(self.wavenumbers.max())
+        per_span = max(400, int(math.ceil(span / max_step)))
+        spans = int(round(self.beam_length / span))
+        x = np.linspace(0.0, self.beam_length, spans * per_span + 1)
+        tab = np.stack([self._raw(x, d) * self._scale for d in (0, 1, 2)], axis=-1)
+        return np.ascontiguousarray(tab), float(x[1] - x[0])
 
     def static_deflection(self, x: Any, load_position: float, force: float) -> np.ndarray:
         """Static w(x) [m] of the truncated modal series under a force [N, up +] at

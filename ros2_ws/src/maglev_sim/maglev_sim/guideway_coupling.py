@@ -19,12 +19,18 @@ Couplings:
                a known input to the vehicle (the study's "moving force" model).
     coupled    the beams carry F_j, and their motion drives the magnets back.
 
-Integration: over one control period the load positions are frozen at the period's
-midpoint; the vehicle and the loaded beams are then one linear system, advanced exactly
-(matrix exponential) over each substep with the irregularity sampled at the substep
-midpoints and the forces held (or re-evaluated per substep by an actuator model). The
-frozen positions are the only approximation (second order in the period; measured in
-docs/guideway.md). Beams without a load vibrate freely, advanced exactly.
+Integration (maglev_sim.guideway_kernel, compiled with numba): the beams' modes are linear
+and time-invariant and only the coupling moves with the magnets, so each period is split
+into substeps (the plant's substeps, at least 4), and each substep is a Strang splitting:
+the vehicle on a rigid guideway (its exact ZOH map, built once) and the free modes of the
+beams (exact, built once) advance between kicks at the substep boundaries, and a kick
+applies the coupling between each magnet and the beam point under it (primary spring and
+damper both ways, weight, actuator reaction, irregularity) with the positions frozen, the
+damper terms by the trapezoidal rule (one small solve per loaded beam). A magnet crossing a
+beam end within a substep is coupled to each beam for the time it is on it. Mode shapes
+come from a table of phi, phi', phi'' (cubic Hermite). Second order in the substep
+(measured in docs/guideway.md); uncoupled, the beams carry the known moving weights and the
+vehicle rides on their deflection, by the same kicks without the beams' reaction.
 """
 from __future__ import annotations
 
@@ -35,11 +41,14 @@ from typing import Callable, Union
 import numpy as np
 from scipy.linalg import expm
 
+from . import guideway_kernel as kernel
 from .consist import Consist
 from .constants import STANDARD_GRAVITY
 from .guideway import BeamModes, BeamParameters, ModalPropagator, load_beam_parameters
 from .parameters import ParameterError, VehicleParameters
 from .vehicle import first_order, mck_matrices
+
+MIN_SUBSTEPS = 4   # internal substeps per control period at least (the error is second order in them)
 
 GUIDEWAY_KINDS = ("rigid", "single_span", "two_span")
 # the forces of a period: (f_p, f_s) held, or f(s, y_p, y_i, v_p, v_s) -> (f_p, f_s) per substep
@@ -127,10 +136,18 @@ class FlexibleGuideway:
         self.c_p, self.k_p = vehicle.primary_damping, vehicle.primary_stiffness
         self.coupled = config.coupling == "coupled"
         self._mck = mck_matrices(vehicle, consist)
-        self._free: dict[float, ModalPropagator] = {}
-        self._rigid: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._structures: dict[tuple[int, ...], dict] = {}
+        self._schemes: dict[tuple[float, int], dict] = {}
         self._mck_g = np.diag(1.0 / np.diag(self._mck.m)) @ self._mck.c_g     # vehicle: v = w + G r
+        self._tab, dx = self.modes.table()
+        self._par = np.zeros(kernel.N_PAR)
+        self._par[[kernel.P_V, kernel.P_BEAM, kernel.P_LINE, kernel.P_DX, kernel.P_CP, kernel.P_KP,
+                   kernel.P_MP]] = (self.speed, self.beam_length, self.line_length, dx, self.c_p, self.k_p,
+                                    vehicle.primary_mass)
+        self._end: tuple[float, tuple[np.ndarray, np.ndarray] | None] = (math.nan, None)
+        # largest substep of the coupled splitting: c_p h / m_p <= 0.05 and omega_p h <= 0.25
+        mp = vehicle.primary_mass
+        self._max_substep = min(0.05 * mp / self.c_p if self.c_p > 0 else math.inf,
+                                0.25 * math.sqrt(mp / self.k_p) if self.k_p > 0 else math.inf)
         # every time a magnet crosses a beam end (entry and exit of the line included)
         ends = np.arange(self.n_beams + 1) * self.beam_length
         self._events = np.sort((config.entry_time + (ends[None, :] + self.offsets[:, None]) / self.speed).ravel())
@@ -157,12 +174,9 @@ class FlexibleGuideway:
 
     def under_magnets(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(w [m], dw/dt along the magnet's path [m/s]) under each magnet at time t."""
-        beam, local = self._located(t)
-        phi, slope = self.modes.shapes(local), self.modes.slopes(local)
-        q = np.vstack([self.q, np.zeros(self.n_modes)])[beam]
-        qd = np.vstack([self.qd, np.zeros(self.n_modes)])[beam]
-        w = (phi * q).sum(axis=1)
-        rate = (phi * qd).sum(axis=1) + self.speed * (slope * q).sum(axis=1)
+        n = self.consist.n_magnets
+        w, rate = np.empty(n), np.empty(n)
+        kernel.under_loads(self.q, self.qd, self.positions(t), self._par, self._tab, w, rate)
         return w, rate
 
     def snapshot(self, t: float) -> BeamSnapshot:
@@ -180,15 +194,40 @@ class FlexibleGuideway:
         return (self._mid_phi * self.q[self._mid_beam]).sum(axis=1)
 
     # ------------------------------------------------------------------ stepping
-    def _free_step(self, beams: np.ndarray, period: float) -> None:
-        prop = self._free.get(period)
-        if prop is None:
-            if len(self._free) > 64:  # pieces of split substeps have arbitrary lengths
-                self._free.pop(next(iter(self._free)))
-            prop = self._free[period] = ModalPropagator.build(self.modes.omegas, self.modes.damping, period)
-        q, qd = self.q[beams], self.qd[beams]
-        self.q[beams] = prop.a11 * q + prop.a12 * qd
-        self.qd[beams] = prop.a21 * q + prop.a22 * qd
+    def _scheme(self, period: float, m: int) -> dict:
+        """The substep maps for m substeps of ``period``: the vehicle's exact ZOH on a rigid
+        guideway (inputs [r, f_p, f_s]) and the beams' exact modal maps, built once."""
+        key = (period, m)
+        sc = self._schemes.get(key)
+        if sc is not None:
+            return sc
+        h = period / m
+        mck = self._mck
+        a, b, _ = first_order(mck.m, mck.c, mck.k, mck.c_g, mck.k_g, mck.b_f)
+        ns, ni = a.shape[0], b.shape[1]
+        aug = np.zeros((ns + ni, ns + ni))
+        aug[:ns, :ns], aug[:ns, ns:] = a * h, b * h
+        e = expm(aug)
+        # the ramp part of a guideway input linear over the substep (uncoupled: y_i = r + w)
+        n = self.consist.n_magnets
+        ramp = np.zeros((ns + 2 * n, ns + 2 * n))
+        ramp[:ns, :ns], ramp[:ns, ns:ns + n], ramp[ns:ns + n, ns + n:] = a * h, b[:, :n] * h, np.eye(n)
+        g1 = expm(ramp)[:ns, ns + n:]
+        prop = ModalPropagator.build(self.modes.omegas, self.modes.damping, h)
+        modal = np.zeros((kernel.N_MODAL, self.n_modes))
+        modal[kernel.M_MASS] = self._m_modal
+        for row, name in ((kernel.M_A11, "a11"), (kernel.M_A12, "a12"), (kernel.M_A21, "a21"),
+                          (kernel.M_A22, "a22"), (kernel.M_G0Q, "g0q"), (kernel.M_G0V, "g0v"),
+                          (kernel.M_G1Q, "g1q"), (kernel.M_G1V, "g1v")):
+            modal[row] = getattr(prop, name)
+        par = self._par.copy()
+        par[kernel.P_H] = h
+        sc = {"ad": np.ascontiguousarray(e[:ns, :ns]), "bd": np.ascontiguousarray(e[:ns, ns:]),
+              "g1": np.ascontiguousarray(g1), "modal": modal, "par": par, "h": h}
+        if len(self._schemes) > 8:
+            self._schemes.pop(next(iter(self._schemes)))
+        self._schemes[key] = sc
+        return sc
 
     def step(self, x: np.ndarray, t0: float, period: float, r_mid: np.ndarray, r0: np.ndarray, r1: np.ndarray,
              forces: ForceSource) -> np.ndarray:
@@ -202,124 +241,49 @@ class FlexibleGuideway:
                 forces(s, y_p, y_i, v_p, v_s) -> (f_p, f_s) giving the forces over substep s
                 from the motion at its start (actuator models).
 
-        The coupling coefficients (mode shapes and slopes at the magnets) are their
-        averages over the period (two-point Gauss quadrature, split where a magnet crosses
-        a beam end), so the system is linear over the period and advanced exactly; a
-        second-order scheme in the period, also across supports (measured in
-        docs/guideway.md; the midpoint value alone is first order at a support crossing).
+        Each of the S substeps (MIN_SUBSTEPS at least: S is then split evenly) is a Strang
+        splitting of exact vehicle and beam maps with the coupling kicks between them
+        (module docstring); second order in the substep, also across supports.
         """
-        n, nd, nm = self.consist.n_magnets, self._mck.m.shape[0], self.n_modes
-        if not callable(forces) and not np.any(r_mid != r_mid[0]):
-            r_mid = r_mid[:1]   # held forces, constant irregularity (a crossing): one exact step
-        substeps = r_mid.shape[0]
-        h = period / substeps
-        phi_rows, slope_rows, beam_of = self._averaged_shapes(t0, period)
-        loaded = np.zeros(self.n_beams + 1, dtype=bool)
-        loaded[beam_of.ravel()] = True
-        active = np.flatnonzero(loaded[: self.n_beams])
-        inactive = np.flatnonzero(~loaded[: self.n_beams])
-        if inactive.size:
-            self._free_step(inactive, period)
-        if active.size == 0:  # every magnet on the rigid approach or exit
-            return self._rigid_step(x, r_mid, forces, h)
-        s = self._structure(tuple(active.tolist()))
-        na, big = active.size, s["big"]
-        nb = na * nm
-        # each magnet's (averaged) shapes and slopes in the columns of its beam(s)
-        phi = np.zeros((n, nb))
-        slope = np.zeros((n, nb))
-        cols = np.arange(nm)
-        for part in range(beam_of.shape[1]):
-            rows = np.flatnonzero(beam_of[:, part] < self.n_beams)
-            c0 = (s["slot"][beam_of[rows, part]] * nm)[:, None] + cols
-            phi[rows[:, None], c0] += phi_rows[rows, part]
-            slope[rows[:, None], c0] += slope_rows[rows, part]
-        cp, kp, v = self.c_p, self.k_p, self.speed
-        c, k = s["c"].copy(), s["k"].copy()
-        # vehicle rows: the primary elements see y_i = r + phi q, y_i' = r' + phi q' + v phi' q
-        c[:n, nd:] = -cp * phi
-        k[:n, nd:] = -(kp * phi + v * cp * slope)
-        c_r, k_r, b_u = s["c_r"].copy(), s["k_r"].copy(), s["b_u"].copy()
-        b_u[nd:, 2 * n] = -phi.T @ self.weights
+        S = r_mid.shape[0]
+        per_row = max(-(-MIN_SUBSTEPS // S), 1)
+        if self.coupled:   # the splitting's error grows with c_p h / m_p: light magnets get finer substeps
+            per_row = max(per_row, int(math.ceil(period / (S * self._max_substep) - 1e-9)))
+        m = S * per_row
+        sc = self._scheme(period, m)
+        xc = np.array(x, dtype=float)
+        r_mid = np.ascontiguousarray(r_mid, dtype=float)
+        r0 = np.ascontiguousarray(r0, dtype=float)
+        r1 = np.ascontiguousarray(r1, dtype=float)
+        pos = self.positions(t0)
         if self.coupled:
-            # beam rows: F_j = -W_j + c_p (y_p' - y_i') + k_p (y_p - y_i) - f_p
-            pt = phi.T
-            ptp = pt @ phi
-            c[nd:, :n] = -cp * pt
-            k[nd:, :n] = -kp * pt
-            c[nd:, nd:] += cp * ptp
-            k[nd:, nd:] += kp * ptp + v * cp * (pt @ slope)
-            c_r[nd:] = -cp * pt
-            k_r[nd:] = -kp * pt
-            b_u[nd:, :n] = -pt
-        minv = s["minv"][:, None]
-        g_c = minv * c_r                                   # y' = z + G r
-        ns = 2 * big
-        aug = s["aug"]
-        if s["h"] != h:
-            aug[:big, big:ns] = np.eye(big) * h
-            s["h"] = h
-        aug[big:ns, :big] = -(minv * k) * h
-        aug[big:ns, big:ns] = -(minv * c) * h
-        aug[:big, ns:ns + n] = g_c * h
-        aug[big:ns, ns:ns + n] = (minv * (k_r - c @ g_c)) * h
-        aug[big:ns, ns + n:] = (minv * b_u) * h
-        e = expm(aug)
-        ad, bd = e[:ns, :ns], e[:ns, ns:]
-        # combined state [y_veh, q, w_veh, z_beam], z_beam = q' - G_b r
-        qa, qda = self.q[active].reshape(-1), self.qd[active].reshape(-1)
-        xc = np.concatenate([x[:nd], qa, x[nd:], qda - g_c[nd:] @ r0])
-        held = not callable(forces)
-        if held:
-            u_f = np.concatenate([forces[0], forces[1], [1.0]])
-            const = bd[:, n:] @ u_f
-            b_r = bd[:, :n]
-            for i in range(substeps):
-                xc = ad @ xc + b_r @ r_mid[i] + const
+            def run(p, s0, s1, fp, fs):
+                kernel.coupled_substeps(xc, self.q, self.qd, p, s0, s1, m, per_row, r_mid, r0, r1, fp, fs,
+                                        self.weights, True, sc["par"], sc["modal"], self._tab, sc["ad"], sc["bd"])
         else:
-            for i in range(substeps):
-                y_i = r_mid[i] + phi @ xc[nd:big]
-                vel = xc[big:big + nd] + g_c[:nd] @ r_mid[i]
-                u_f = np.concatenate([*forces(i, xc[:n], y_i, vel[:n], vel[n:]), [1.0]])
-                xc = ad @ xc + bd @ np.concatenate([r_mid[i], u_f])
-        self.q[active] = xc[nd:big].reshape(na, nm)
-        self.qd[active] = (xc[big + nd:] + g_c[nd:] @ r1).reshape(na, nm)
-        return np.concatenate([xc[:nd], xc[big:big + nd]])
-
-    def _averaged_shapes(self, t0: float, period: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Mean over [t0, t0 + period] of each magnet's mode shapes and slopes.
-
-        Returns (phi, slope, beam): phi and slope (n, P, n_modes), beam (n, P) the beam
-        (n_beams: off the line) of each of the P parts of the period: P = 1 when no magnet
-        crosses a beam end in the period, 2 (or more) when one does.
-        """
-        gauss = (0.5 - 0.5 / math.sqrt(3.0), 0.5 + 0.5 / math.sqrt(3.0))
-        i0, i1 = np.searchsorted(self._events, [t0, t0 + period], side="right")
-        crossing = self._events[i0:i1]
-        crossing = crossing[(crossing > t0 + 1e-12 * period) & (crossing < t0 + period * (1 - 1e-12))]
-        if crossing.size == 0:
-            x = np.stack([self.positions(t0 + g * period) for g in gauss], axis=1)          # (n, 2)
-            beam, local = self.locate(x)
-            b = beam[:, :1]
-            phi = 0.5 * (self.modes.shapes(local[:, 0]) + self.modes.shapes(local[:, 1]))
-            slope = 0.5 * (self.modes.slopes(local[:, 0]) + self.modes.slopes(local[:, 1]))
-            return phi[:, None, :], slope[:, None, :], b
-        # a magnet crosses a beam end: split its period there, two Gauss points per part
-        cuts = np.unique(crossing)
-        edges = np.concatenate([[t0], cuts, [t0 + period]])
-        n, nm, parts = self.consist.n_magnets, self.n_modes, len(edges) - 1
-        phi = np.zeros((n, parts, nm))
-        slope = np.zeros((n, parts, nm))
-        beam = np.full((n, parts), self.n_beams, dtype=np.intp)
-        for p in range(parts):
-            a, b = edges[p], edges[p + 1]
-            weight = (b - a) / period * 0.5
-            for g in gauss:
-                bp, lp = self.locate(self.positions(a + g * (b - a)))
-                phi[:, p] += weight * self.modes.shapes(lp)
-                slope[:, p] += weight * self.modes.slopes(lp)
-                beam[:, p] = np.where(bp < self.n_beams, bp, beam[:, p])
-        return phi, slope, beam
+            def run(p, s0, s1, fp, fs):
+                kernel.uncoupled_substeps(xc, self.q, self.qd, p, s0, s1, per_row, r_mid, fp, fs, self.weights,
+                                          sc["par"], sc["modal"], self._tab, sc["ad"], sc["bd"], sc["g1"])
+        if not callable(forces):
+            fp = np.ascontiguousarray(forces[0], dtype=float)
+            fs = np.ascontiguousarray(forces[1], dtype=float)
+            run(pos, 0, m, fp, fs)
+        else:
+            n, nd = self.consist.n_magnets, self._mck.m.shape[0]
+            w = np.empty(n)
+            rate = np.empty(n)
+            h = sc["h"]
+            for i in range(S):
+                p_i = pos + self.speed * (i * per_row * h)
+                kernel.under_loads(self.q, self.qd, p_i, sc["par"], self._tab, w, rate)
+                y_i = r_mid[i] + w
+                vel = xc[nd:] + self._mck_g @ r_mid[i]
+                f_p, f_s = forces(i, xc[:n], y_i, vel[:n], vel[n:])
+                fp = np.ascontiguousarray(f_p, dtype=float)
+                fs = np.ascontiguousarray(f_s, dtype=float)
+                run(p_i, i * per_row, (i + 1) * per_row, fp, fs)
+        self._end = (t0 + period, None)
+        return xc
 
     def _located(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """``locate(positions(t))``, remembered for the last few times asked."""
@@ -330,55 +294,3 @@ class FlexibleGuideway:
                 self._where.pop(next(iter(self._where)))
             self._where[t] = hit
         return hit
-
-    def _structure(self, active: tuple[int, ...]) -> dict:
-        """The parts of the combined matrices that depend only on which beams are loaded."""
-        s = self._structures.get(active)
-        if s is not None:
-            return s
-        mck, nm, n = self._mck, self.n_modes, self.consist.n_magnets
-        nd, na = mck.m.shape[0], len(active)
-        big = nd + na * nm
-        c, k = np.zeros((big, big)), np.zeros((big, big))
-        c[:nd, :nd], k[:nd, :nd] = mck.c, mck.k
-        c[nd:, nd:] = np.diag(np.tile(self._c_modal, na))
-        k[nd:, nd:] = np.diag(np.tile(self._k_modal, na))
-        minv = 1.0 / np.concatenate([np.diag(mck.m), np.tile(self._m_modal, na)])
-        c_r, k_r = np.zeros((big, n)), np.zeros((big, n))
-        c_r[:nd], k_r[:nd] = mck.c_g, mck.k_g
-        b_u = np.zeros((big, 2 * n + 1))     # [f_p, f_s, gravity]
-        b_u[:nd, :2 * n] = mck.b_f
-        ns, ni = 2 * big, 3 * n + 1
-        aug = np.zeros((ns + ni, ns + ni))
-        slot = np.full(self.n_beams + 1, -1)
-        slot[list(active)] = np.arange(na)
-        s = {"big": big, "c": c, "k": k, "minv": minv, "c_r": c_r, "k_r": k_r, "b_u": b_u, "aug": aug,
-             "slot": slot, "h": None}
-        if len(self._structures) > 16:
-            self._structures.pop(next(iter(self._structures)))
-        self._structures[active] = s
-        return s
-
-    def _rigid_step(self, x: np.ndarray, r_mid: np.ndarray, forces: ForceSource, h: float) -> np.ndarray:
-        """No magnet on a beam: the vehicle alone (rigid approach/exit), exactly."""
-        cached = self._rigid.get(h)
-        mck = self._mck
-        if cached is None:
-            if len(self._rigid) > 64:
-                self._rigid.pop(next(iter(self._rigid)))
-            a, b, g = first_order(mck.m, mck.c, mck.k, mck.c_g, mck.k_g, mck.b_f)
-            ns, ni = a.shape[0], b.shape[1]
-            aug = np.zeros((ns + ni, ns + ni))
-            aug[:ns, :ns], aug[:ns, ns:] = a * h, b * h
-            e = expm(aug)
-            cached = self._rigid[h] = (e[:ns, :ns], e[:ns, ns:], g)
-        ad, bd, g = cached
-        n, nd = self.consist.n_magnets, mck.m.shape[0]
-        held = not callable(forces)
-        u_f = np.concatenate(forces) if held else None
-        for s in range(r_mid.shape[0]):
-            if not held:
-                vel = x[nd:] + g @ r_mid[s]
-                u_f = np.concatenate(forces(s, x[:n], r_mid[s], vel[:n], vel[n:]))
-            x = ad @ x + bd @ np.concatenate([r_mid[s], u_f])
-        return x

@@ -12,6 +12,7 @@ from maglev_numeric.simulate import simulate
 from maglev_sim.constants import STANDARD_GRAVITY
 from maglev_sim.guideway import load_beam_parameters, moving_force_response, static_midspan_deflection
 from maglev_sim.guideway_convergence import Case, errors, ode_reference, plant_history
+from maglev_sim import plant_flexible
 from maglev_sim.parameters import ParameterError, load_study_parameters
 from state_compare import assert_state_identical
 
@@ -102,6 +103,38 @@ def test_coupling_changes_the_deflection() -> None:
                                record=False))
         return float(r.state["midspan_deflection_all"][:, 1].min())
     assert abs(peak("uncoupled") - peak("coupled")) > 1e-3 * abs(peak("uncoupled"))
+
+
+_BUMP = dict(design="active_primary_semiactive_secondary", scenario="bump", amplitude=1.0e-3, width=0.1,
+             start_time=0.05, duration=0.6, guideway="two_span", spans=2, record=False)
+
+
+@pytest.mark.parametrize("coupling", ["coupled", "uncoupled"])
+def test_the_2dof_on_floats_is_the_array_plant(monkeypatch, coupling: str) -> None:
+    """The 2-DOF on the beams steps on floats (maglev_sim.plant_flexible) through the same
+    kernel as Plant: the same numbers bit for bit, with the bump's irregularity on top of the
+    deflection."""
+    fast = simulate(RunConfig(**_BUMP, coupling=coupling))
+    monkeypatch.setattr(plant_flexible, "applies", lambda *a, **k: False)
+    slow = simulate(RunConfig(**_BUMP, coupling=coupling))
+    assert set(fast.state) == set(slow.state)
+    for name, values in fast.state.items():
+        np.testing.assert_array_equal(values, slow.state[name], err_msg=name)
+    assert np.max(np.abs(fast.state["beam_deflection"])) > 1e-3
+    assert np.max(np.abs(fast.state["guideway_displacement"] - fast.state["beam_deflection"])) > 0.9e-3
+
+
+def test_actuator_models_on_the_beams() -> None:
+    """Forces re-evaluated every substep (an actuator model) go through the beams' step one
+    substep at a time: a servo that realises its command at once gives the ideal run to
+    round-off, the 100 Hz servo a visibly different one."""
+    ideal = simulate(RunConfig(**_BUMP))
+    instant = simulate(RunConfig(**_BUMP, primary_actuator={"model": "electrohydraulic", "bandwidth_hz": 1e9,
+                                                            "force_limit": 1e12, "stroke_limit": 1.0}))
+    servo = simulate(RunConfig(**_BUMP, primary_actuator={"model": "electrohydraulic"}))
+    for name in ("primary_displacement", "secondary_displacement", "midspan_deflection_all", "beam_deflection"):
+        np.testing.assert_allclose(instant.state[name], ideal.state[name], rtol=0, atol=1e-15, err_msg=name)
+    assert np.max(np.abs(servo.state["primary_displacement"] - ideal.state["primary_displacement"])) > 1e-5
 
 
 @pytest.mark.parametrize("changes, match", [

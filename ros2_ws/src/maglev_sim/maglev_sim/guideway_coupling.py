@@ -56,6 +56,13 @@ ForceSource = Union[tuple[np.ndarray, np.ndarray], Callable[..., tuple[np.ndarra
 COUPLINGS = ("coupled", "uncoupled")
 
 
+def _c(a: np.ndarray) -> np.ndarray:
+    """``a`` as a C-contiguous float64 array (a copy only when it is not one)."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
 def _default_beam() -> BeamParameters:
     return load_beam_parameters()
 
@@ -143,9 +150,12 @@ class FlexibleGuideway:
         self._par[[kernel.P_V, kernel.P_BEAM, kernel.P_LINE, kernel.P_DX, kernel.P_CP, kernel.P_KP,
                    kernel.P_MP]] = (self.speed, self.beam_length, self.line_length, dx, self.c_p, self.k_p,
                                     vehicle.primary_mass)
-        self._end: tuple[float, tuple[np.ndarray, np.ndarray] | None] = (math.nan, None)
         # largest substep of the coupled splitting: c_p h / m_p <= 0.05 and omega_p h <= 0.25
         mp = vehicle.primary_mass
+        self._out_t, self._out, self._front = math.nan, None, 0.0
+        self._loaded: tuple[np.ndarray, np.ndarray] | None = None
+        self._span_of = np.full(n, -2, dtype=np.int64)     # each magnet's span / beam at _out_t (-1: off the line)
+        self._beam_of = np.full(n, -2, dtype=np.int64)
         self._max_substep = min(0.05 * mp / self.c_p if self.c_p > 0 else math.inf,
                                 0.25 * math.sqrt(mp / self.k_p) if self.k_p > 0 else math.inf)
         # every time a magnet crosses a beam end (entry and exit of the line included)
@@ -172,35 +182,55 @@ class FlexibleGuideway:
         local = np.where(on, x - np.minimum(beam, self.n_beams - 1) * self.beam_length, -1.0)
         return beam, local
 
+    def _outputs(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(w, rate, midspan) at time t, with the loaded spans / beams kept up to date; one
+        kernel call per time (the plant asks for them after every step)."""
+        if t == self._out_t and self._out is not None:
+            return self._out
+        n = self.consist.n_magnets
+        w, rate, mid = np.empty(n), np.empty(n), np.empty(self.n_spans)
+        front = self.speed * (t - self.config.entry_time)
+        if kernel.line_outputs(self.q, self.qd, front, self.offsets, self._par, self._tab, self.span_length,
+                               self._mid_phi, self._mid_beam, w, rate, mid, self._span_of, self._beam_of) \
+                or self._loaded is None:
+            on = self._beam_of >= 0
+            spans, beams = np.unique(self._span_of[on]), np.unique(self._beam_of[on])
+            self._loaded = (spans, beams)
+        self._out_t, self._out, self._front = t, (w, rate, mid), front
+        return self._out
+
     def under_magnets(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(w [m], dw/dt along the magnet's path [m/s]) under each magnet at time t."""
-        n = self.consist.n_magnets
-        w, rate = np.empty(n), np.empty(n)
-        kernel.under_loads(self.q, self.qd, self.positions(t), self._par, self._tab, w, rate)
+        w, rate, _ = self._outputs(t)
         return w, rate
 
     def snapshot(self, t: float) -> BeamSnapshot:
         """Loaded spans and beams, every span's midspan deflection and the loaded beams' modes at t."""
-        x = self.positions(t)
-        beam, _ = self._located(t)
-        on = beam < self.n_beams
-        spans = np.unique(np.minimum(np.floor(x[on] / self.span_length), self.n_spans - 1).astype(np.int64))
-        beams = np.unique(beam[on])
-        return BeamSnapshot(float(x[0]) if x.size else 0.0, spans, self.midspan_deflections(), beams,
-                            self.q[beams].copy())
+        _, _, mid = self._outputs(t)
+        spans, beams = self._loaded
+        return BeamSnapshot(float(self._front - self.offsets[0]) if self.offsets.size else 0.0, spans, mid, beams,
+                            self.q[beams])
 
     def midspan_deflections(self) -> np.ndarray:
         """Midspan deflection of every span [m] now."""
         return (self._mid_phi * self.q[self._mid_beam]).sum(axis=1)
 
     # ------------------------------------------------------------------ stepping
-    def _scheme(self, period: float, m: int) -> dict:
-        """The substep maps for m substeps of ``period``: the vehicle's exact ZOH on a rigid
-        guideway (inputs [r, f_p, f_s]) and the beams' exact modal maps, built once."""
-        key = (period, m)
-        sc = self._schemes.get(key)
-        if sc is not None:
-            return sc
+    def _substeps(self, period: float, S: int) -> tuple[int, int]:
+        """(m, per_row): the substeps of a period the plant splits into S: S x per_row, at
+        least MIN_SUBSTEPS and, coupled, no longer than ``_max_substep`` (the splitting's
+        error grows with c_p h / m_p: a light magnet on a stiff damper relaxes within a
+        substep)."""
+        per_row = max(-(-MIN_SUBSTEPS // S), 1)
+        if self.coupled:
+            per_row = max(per_row, int(math.ceil(period / (S * self._max_substep) - 1e-9)))
+        return S * per_row, per_row
+
+    def _scheme(self, period: float, S: int) -> dict:
+        """The substep maps of a period the plant splits into S: the vehicle's exact ZOH on a
+        rigid guideway (inputs [r, f_p, f_s]) and the beams' exact modal maps, built once."""
+        key = (period, S)
+        m, per_row = self._substeps(period, S)
         h = period / m
         mck = self._mck
         a, b, _ = first_order(mck.m, mck.c, mck.k, mck.c_g, mck.k_g, mck.b_f)
@@ -222,8 +252,9 @@ class FlexibleGuideway:
             modal[row] = getattr(prop, name)
         par = self._par.copy()
         par[kernel.P_H] = h
-        sc = {"ad": np.ascontiguousarray(e[:ns, :ns]), "bd": np.ascontiguousarray(e[:ns, ns:]),
-              "g1": np.ascontiguousarray(g1), "modal": modal, "par": par, "h": h}
+        # the kernels take the transposed maps (their products run column by column)
+        sc = {"ad": np.ascontiguousarray(e[:ns, :ns].T), "bd": np.ascontiguousarray(e[:ns, ns:].T),
+              "g1": np.ascontiguousarray(g1.T), "modal": modal, "par": par, "h": h, "m": m, "per_row": per_row}
         if len(self._schemes) > 8:
             self._schemes.pop(next(iter(self._schemes)))
         self._schemes[key] = sc
@@ -241,49 +272,50 @@ class FlexibleGuideway:
                 forces(s, y_p, y_i, v_p, v_s) -> (f_p, f_s) giving the forces over substep s
                 from the motion at its start (actuator models).
 
-        Each of the S substeps (MIN_SUBSTEPS at least: S is then split evenly) is a Strang
-        splitting of exact vehicle and beam maps with the coupling kicks between them
-        (module docstring); second order in the substep, also across supports.
+        Each of the S substeps (split evenly into MIN_SUBSTEPS at least, and finer for a
+        light magnet, see ``_substeps``) is a Strang splitting of exact vehicle and beam
+        maps with the coupling kicks between them (module docstring); second order in the
+        substep, also across supports.
         """
         S = r_mid.shape[0]
-        per_row = max(-(-MIN_SUBSTEPS // S), 1)
-        if self.coupled:   # the splitting's error grows with c_p h / m_p: light magnets get finer substeps
-            per_row = max(per_row, int(math.ceil(period / (S * self._max_substep) - 1e-9)))
-        m = S * per_row
-        sc = self._scheme(period, m)
+        sc = self._schemes.get((period, S))
+        if sc is None:
+            sc = self._scheme(period, S)
+        m, per_row = sc["m"], sc["per_row"]
         xc = np.array(x, dtype=float)
-        r_mid = np.ascontiguousarray(r_mid, dtype=float)
-        r0 = np.ascontiguousarray(r0, dtype=float)
-        r1 = np.ascontiguousarray(r1, dtype=float)
-        pos = self.positions(t0)
-        if self.coupled:
-            def run(p, s0, s1, fp, fs):
-                kernel.coupled_substeps(xc, self.q, self.qd, p, s0, s1, m, per_row, r_mid, r0, r1, fp, fs,
-                                        self.weights, True, sc["par"], sc["modal"], self._tab, sc["ad"], sc["bd"])
-        else:
-            def run(p, s0, s1, fp, fs):
-                kernel.uncoupled_substeps(xc, self.q, self.qd, p, s0, s1, per_row, r_mid, fp, fs, self.weights,
-                                          sc["par"], sc["modal"], self._tab, sc["ad"], sc["bd"], sc["g1"])
+        r_mid, r0, r1 = _c(r_mid), _c(r0), _c(r1)
+        front = self.speed * (t0 - self.config.entry_time)
         if not callable(forces):
-            fp = np.ascontiguousarray(forces[0], dtype=float)
-            fs = np.ascontiguousarray(forces[1], dtype=float)
-            run(pos, 0, m, fp, fs)
-        else:
+            fp = _c(forces[0])
+            self._run(sc, xc, front, 0, m, r_mid, r0, r1, fp, _c(forces[1]), fp, False, False)
+        else:   # one plant substep at a time, the kicks between them joined (coupled_substeps)
             n, nd = self.consist.n_magnets, self._mck.m.shape[0]
-            w = np.empty(n)
-            rate = np.empty(n)
-            h = sc["h"]
+            w, rate = np.empty(n), np.empty(n)
+            fp_prev = None
             for i in range(S):
-                p_i = pos + self.speed * (i * per_row * h)
-                kernel.under_loads(self.q, self.qd, p_i, sc["par"], self._tab, w, rate)
-                y_i = r_mid[i] + w
+                f_i = front + self.speed * (i * per_row * sc["h"])
+                kernel.under_loads(self.q, self.qd, f_i - self.offsets, sc["par"], self._tab, w, rate)
                 vel = xc[nd:] + self._mck_g @ r_mid[i]
-                f_p, f_s = forces(i, xc[:n], y_i, vel[:n], vel[n:])
-                fp = np.ascontiguousarray(f_p, dtype=float)
-                fs = np.ascontiguousarray(f_s, dtype=float)
-                run(p_i, i * per_row, (i + 1) * per_row, fp, fs)
-        self._end = (t0 + period, None)
+                f_p, f_s = forces(i, xc[:n], r_mid[i] + w, vel[:n], vel[n:])
+                fp = np.array(f_p, dtype=float)
+                self._run(sc, xc, f_i, i * per_row, (i + 1) * per_row, r_mid, r0, r1, fp, _c(f_s),
+                          fp if fp_prev is None else fp_prev, fp_prev is not None, i < S - 1)
+                fp_prev = fp
+        self._out_t = math.nan      # the beams moved: the outputs of any time are stale
         return xc
+
+    def _run(self, sc: dict, xc: np.ndarray, front: float, s0: int, s1: int, r_mid: np.ndarray, r0: np.ndarray,
+             r1: np.ndarray, fp: np.ndarray, fs: np.ndarray, fp_prev: np.ndarray, joined: bool,
+             deferred: bool) -> None:
+        """Substeps s0 .. s1-1 of the period by the kernel (coupled or uncoupled), in place
+        (joined / deferred kicks: kernel.coupled_substeps)."""
+        if self.coupled:
+            kernel.coupled_substeps(xc, self.q, self.qd, front, self.offsets, s0, s1, sc["m"], sc["per_row"], r_mid,
+                                    r0, r1, fp, fs, fp_prev, joined, deferred, self.weights, sc["par"], sc["modal"],
+                                    self._tab, sc["ad"], sc["bd"])
+        else:
+            kernel.uncoupled_substeps(xc, self.q, self.qd, front, self.offsets, s0, s1, sc["per_row"], r_mid, fp, fs,
+                                      self.weights, sc["par"], sc["modal"], self._tab, sc["ad"], sc["bd"], sc["g1"])
 
     def _located(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """``locate(positions(t))``, remembered for the last few times asked."""

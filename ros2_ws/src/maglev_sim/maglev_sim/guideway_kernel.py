@@ -90,14 +90,17 @@ def _shape(tab, dx, xi, phi, slope):
 
 
 @njit(cache=True, nogil=True)
-def _matvec(a, x, out):
-    """out = a @ x (plain loops: a few hundred elements, no BLAS call)."""
-    n, m = a.shape
+def _matvec_t(a_t, x, out):
+    """out = a @ x given a_t = a.T (C-contiguous): column by column, so the inner loop runs
+    over contiguous memory without a dependency between its iterations (it vectorises)."""
+    m, n = a_t.shape
     for i in range(n):
-        s = 0.0
-        for j in range(m):
-            s += a[i, j] * x[j]
-        out[i] = s
+        out[i] = 0.0
+    for j in range(m):
+        xj = x[j]
+        if xj != 0.0:
+            for i in range(n):
+                out[i] += a_t[j, i] * xj
 
 
 @njit(cache=True, nogil=True)
@@ -162,14 +165,16 @@ def _mark_moving(q, qd, active):
 
 
 @njit(cache=True, nogil=True)
-def _kick(x, q, qd, nd, pos, t, left, right, r_k, dr, fp, weights, coupled, par, modal, tab,
-          beam_of, tau, phi, slope, amat, rhs, avg):
-    """The coupling over the kick's cell at time t (relative to pos), positions frozen.
+def _kick(x, q, qd, nd, front, offsets, t, left, right, r_k, dr, fp_left, fp_right, weights, par, modal, tab,
+          beam_of, tau, phi, slope, amat, rhs, avg, am, fpos):
+    """The coupling over the kick's cell at time t after the front magnet was at ``front``
+    (magnet j at front - offsets[j] + v t), positions frozen.
 
     left / right: the cell reaches h/2 before / after t (False at the first / last time of
     a call: the neighbouring call's kick has that half). r_k: irregularity at t; dr: its
-    change over the cell (the damper's impulse r' on the beam). Work arrays: beam_of (n,)
-    int, tau (n,), phi/slope (n, nm), amat (nm, nm), rhs (nm,), avg (nm,).
+    change over the cell (the damper's impulse r' on the beam). fp_left / fp_right: the
+    primary actuator forces over the cell's halves (their reaction is on the beam). Work arrays: beam_of (n,)
+    int, tau (n,), phi/slope (n, nm), amat (nm, nm), rhs (nm,), avg (nm,), am (n,), fpos (n,).
     """
     h = par[P_H]
     v = par[P_V]
@@ -179,12 +184,12 @@ def _kick(x, q, qd, nd, pos, t, left, right, r_k, dr, fp, weights, coupled, par,
     cp = par[P_CP]
     kp = par[P_KP]
     mp = par[P_MP]
-    n = pos.shape[0]
+    n = offsets.shape[0]
     nb, nm = q.shape
     gp = cp / mp
     any_on = False
     for j in range(n):
-        xg = pos[j] + v * t
+        xg = front - offsets[j] + v * t
         b, xi = _locate(xg, beam_len, line_len, nb)
         beam_of[j] = b
         if b < 0:
@@ -204,71 +209,89 @@ def _kick(x, q, qd, nd, pos, t, left, right, r_k, dr, fp, weights, coupled, par,
             if br != b:     # leaves this beam within the next substep
                 w_r = min(max(((b + 1) * beam_len - xg) / v, 0.0), h)
         tau[j] = w_l + w_r
+        fpos[j] = (w_l * fp_left[j] + w_r * fp_right[j]) / tau[j] if tau[j] > 0.0 else fp_right[j]
     if not any_on:
         return
-    for b in range(nb):
-        count = 0
-        for j in range(n):
-            if beam_of[j] == b:
-                count += 1
-        if count == 0:
+    # the magnets' accelerations from the beams' positions (the kick changes no position)
+    for j in range(n):
+        b = beam_of[j]
+        if b < 0:
             continue
+        w = 0.0
+        ws = 0.0
         for i in range(nm):
-            rhs[i] = 0.0
-            for k in range(nm):
-                amat[i, k] = 0.0
-            amat[i, i] = 2.0 * modal[M_MASS, i]
+            w += phi[j, i] * q[b, i]
+            ws += slope[j, i] * q[b, i]
+        am[j] = (kp * w + cp * v * ws) / mp
+        fpos[j] = -weights[j] - fpos[j] + kp * (x[j] - r_k[j] - w) - cp * v * ws
+    lo = nb
+    hi = -1
+    for j in range(n):
+        b = beam_of[j]
+        if b >= 0:
+            lo = min(lo, b)
+            hi = max(hi, b)
+    for b in range(lo, hi + 1):
+        count = 0
+        last = -1
+        for i in range(nm):
+            rhs[i] = 2.0 * modal[M_MASS, i] * qd[b, i]
         for j in range(n):
             if beam_of[j] != b:
                 continue
+            count += 1
+            last = j
             tj = tau[j]
-            w = 0.0
-            ws = 0.0
+            vp0 = x[nd + j] + gp * r_k[j]               # y_p' = z_p + (c_p/m_p) r
+            coef = tj * (fpos[j] + cp * (vp0 + 0.5 * tj * am[j])) - cp * dr[j]
             for i in range(nm):
-                w += phi[j, i] * q[b, i]
-                ws += slope[j, i] * q[b, i]
-            am = (kp * w + cp * v * ws) / mp           # magnet, from the beam's positions
-            if coupled:
-                vp0 = x[nd + j] + gp * r_k[j]           # y_p' = z_p + (c_p/m_p) r
-                f_pos = -weights[j] - fp[j] + kp * (x[j] - r_k[j] - w) - cp * v * ws
-                coef = tj * (f_pos + cp * (vp0 + 0.5 * tj * am)) - cp * dr[j]
+                rhs[i] += coef * phi[j, i]
+        if count == 0:
+            continue
+        # [2 M + sum_j alpha_j phi_j phi_j^T] u = rhs, u the mean modal velocity over the kick
+        if count == 1:   # one magnet: Sherman-Morrison
+            j = last
+            tj = tau[j]
+            alpha = tj * cp * (1.0 - 0.5 * tj * gp)
+            num = 0.0
+            den = 0.0
+            for i in range(nm):
+                inv = 0.5 / modal[M_MASS, i]
+                num += phi[j, i] * rhs[i] * inv
+                den += phi[j, i] * phi[j, i] * inv
+            c = alpha * num / (1.0 + alpha * den)
+            for i in range(nm):
+                avg[i] = (rhs[i] - c * phi[j, i]) * 0.5 / modal[M_MASS, i]
+        else:
+            for i in range(nm):
+                for k in range(nm):
+                    amat[i, k] = 0.0
+                amat[i, i] = 2.0 * modal[M_MASS, i]
+            for j in range(n):
+                if beam_of[j] != b:
+                    continue
+                tj = tau[j]
                 alpha = tj * cp * (1.0 - 0.5 * tj * gp)
                 for i in range(nm):
-                    rhs[i] += coef * phi[j, i]
                     pa = alpha * phi[j, i]
                     for k in range(nm):
                         amat[i, k] += pa * phi[j, k]
-            else:
-                for i in range(nm):
-                    rhs[i] -= tj * weights[j] * phi[j, i]
-        # rhs = 2 M v0 + ...; amat u = rhs with u the mean modal velocity over the kick
-        for i in range(nm):
-            rhs[i] += 2.0 * modal[M_MASS, i] * qd[b, i]
-        if coupled:
             _solve(amat, rhs)
             for i in range(nm):
                 avg[i] = rhs[i]
-        else:
-            for i in range(nm):
-                avg[i] = rhs[i] / (2.0 * modal[M_MASS, i])
         for j in range(n):
             if beam_of[j] != b:
                 continue
-            tj = tau[j]
-            w = 0.0
-            ws = 0.0
             wd = 0.0
             for i in range(nm):
-                w += phi[j, i] * q[b, i]
-                ws += slope[j, i] * q[b, i]
                 wd += phi[j, i] * avg[i]
-            x[nd + j] += tj * (kp * w + cp * v * ws + cp * wd) / mp
+            x[nd + j] += tau[j] * (am[j] + gp * wd)
         for i in range(nm):
             qd[b, i] = 2.0 * avg[i] - qd[b, i]
 
 
 @njit(cache=True, nogil=True)
-def _irregularity(s, s0, s1, m, sub_per_row, r_mid, r0, r1, r_k, dr):
+def _irregularity(s, left, right, m, sub_per_row, r_mid, r0, r1, r_k, dr):
     """r at kick time s (mean over the kick's cell) and its jumps inside the cell.
 
     The irregularity is held at ``r_mid[row]`` over the ``sub_per_row`` substeps of each
@@ -276,11 +299,9 @@ def _irregularity(s, s0, s1, m, sub_per_row, r_mid, r0, r1, r_k, dr):
     the first row at the period's start, between rows, and to r1 at the period's end. A
     step is an impulse c_p dr on the beam (the damper's r'); the vehicle's own share is in
     its z = y' - G r state. A jump at a boundary between two calls belongs to the call
-    whose cell starts there.
+    whose cell starts there (left / right: the cell has its half before / after s).
     """
     n = r0.shape[0]
-    left = s > s0
-    right = s < s1
     row_l = (s - 1) // sub_per_row
     row_r = s // sub_per_row
     jump_in = right and s % sub_per_row == 0
@@ -293,7 +314,7 @@ def _irregularity(s, s0, s1, m, sub_per_row, r_mid, r0, r1, r_k, dr):
         if right:
             total += r_mid[row_r, j]
             parts += 1
-        r_k[j] = total / parts
+        r_k[j] = total / parts if parts else 0.0
         d = 0.0
         if jump_in:
             d += r_mid[row_r, j] - (r0[j] if s == 0 else r_mid[row_l, j])
@@ -303,17 +324,22 @@ def _irregularity(s, s0, s1, m, sub_per_row, r_mid, r0, r1, r_k, dr):
 
 
 @njit(cache=True, nogil=True)
-def coupled_substeps(x, q, qd, pos, s0, s1, m, sub_per_row, r_mid, r0, r1, fp, fs, weights, coupled,
-                     par, modal, tab, ad, bd):
+def coupled_substeps(x, q, qd, front, offsets, s0, s1, m, sub_per_row, r_mid, r0, r1, fp, fs, fp_prev, joined,
+                     deferred, weights, par, modal, tab, ad, bd):
     """Substeps s0 .. s1-1 (of m in the period) of the vehicle on the beams, forces held.
 
-    ``pos``: magnet positions at substep s0's start [m]; ``r_mid`` (rows, n): the
+    ``front``: the front magnet's position at substep s0's start [m] (magnet j at
+    front - offsets[j]); ``ad``, ``bd``: the vehicle's maps, transposed; ``r_mid`` (rows, n): the
     irregularity at the midpoints of groups of ``sub_per_row`` substeps (the plant's
     substeps); r0, r1: at the period's start and end. The first kick covers only the
     half-substep after s0's start, the last only the half before s1's end (the calls for
     the neighbouring substeps hold the other halves), the ones between a whole substep.
+    Calls one plant substep at a time (forces that change per substep) join their kicks
+    instead: ``deferred`` leaves out the last kick, and ``joined`` makes the first kick the
+    whole cell, its first half with the previous substep's force ``fp_prev``; so a run of
+    such calls with constant forces is the single call (to round-off).
     """
-    n = pos.shape[0]
+    n = offsets.shape[0]
     nb, nm = q.shape
     ns = x.shape[0]
     nd = ns // 2
@@ -326,6 +352,8 @@ def coupled_substeps(x, q, qd, pos, s0, s1, m, sub_per_row, r_mid, r0, r1, fp, f
     amat = np.empty((nm, nm))
     rhs = np.empty(nm)
     avg = np.empty(nm)
+    am = np.empty(n)
+    fpos = np.empty(n)
     active = np.empty(nb, np.bool_)
     u = np.empty(3 * n)
     bu = np.empty(ns)
@@ -333,21 +361,29 @@ def coupled_substeps(x, q, qd, pos, s0, s1, m, sub_per_row, r_mid, r0, r1, fp, f
     h = par[P_H]
     last_row = -1
     for s in range(s0, s1 + 1):
-        _irregularity(s, s0, s1, m, sub_per_row, r_mid, r0, r1, r_k, dr)
-        _kick(x, q, qd, nd, pos, (s - s0) * h, s > s0, s < s1, r_k, dr, fp, weights, coupled, par, modal,
-              tab, beam_of, tau, phi, slope, amat, rhs, avg)
+        if s == s1 and deferred:
+            break
+        left = s > s0 or joined
+        right = s < s1
+        _irregularity(s, left, right, m, sub_per_row, r_mid, r0, r1, r_k, dr)
+        _kick(x, q, qd, nd, front, offsets, (s - s0) * h, left, right, r_k, dr, fp_prev if s == s0 else fp, fp,
+              weights, par, modal, tab, beam_of, tau, phi, slope, amat, rhs, avg, am, fpos)
         if s == s1:
             break
         # the vehicle on the rigid guideway and the free beams over substep s (exact)
         row = s // sub_per_row
         if row != last_row:
+            same = last_row >= 0
             for j in range(n):
+                if u[j] != r_mid[row, j]:
+                    same = False
                 u[j] = r_mid[row, j]
                 u[n + j] = fp[j]
                 u[2 * n + j] = fs[j]
-            _matvec(bd, u, bu)
+            if not same:    # the same irregularity as the last row: the same input term
+                _matvec_t(bd, u, bu)
             last_row = row
-        _matvec(ad, x, tmp)
+        _matvec_t(ad, x, tmp)
         for i in range(ns):
             x[i] = tmp[i] + bu[i]
         _mark_moving(q, qd, active)
@@ -380,16 +416,16 @@ def under_loads(q, qd, pos, par, tab, w, rate):
 
 
 @njit(cache=True, nogil=True)
-def _modal_forces(pos, t, weights, par, tab, beam_of, phi, slope, u, loaded):
-    """u[b, n] = sum over the loads on beam b of -W_j phi_n(x_j) / M_n at time t (relative to pos)."""
+def _modal_forces(front, offsets, t, weights, par, tab, beam_of, phi, slope, u, loaded):
+    """u[b, n] = sum over the loads on beam b of -W_j phi_n(x_j), x_j = front - offsets[j] + v t."""
     nb, nm = u.shape
     for b in range(nb):
         loaded[b] = False
         for i in range(nm):
             u[b, i] = 0.0
     v = par[P_V]
-    for j in range(pos.shape[0]):
-        b, xi = _locate(pos[j] + v * t, par[P_BEAM], par[P_LINE], nb)
+    for j in range(offsets.shape[0]):
+        b, xi = _locate(front - offsets[j] + v * t, par[P_BEAM], par[P_LINE], nb)
         beam_of[j] = b
         if b < 0:
             continue
@@ -413,13 +449,14 @@ def _deflections(q, beam_of, phi, w):
 
 
 @njit(cache=True, nogil=True)
-def uncoupled_substeps(x, q, qd, pos, s0, s1, sub_per_row, r_mid, fp, fs, weights, par, modal, tab, ad, bd, g1):
+def uncoupled_substeps(x, q, qd, front, offsets, s0, s1, sub_per_row, r_mid, fp, fs, weights, par, modal, tab,
+                       ad, bd, g1):
     """Substeps s0 .. s1-1 of the uncoupled line: the beams under the moving weights, exact
     for a modal force linear over each substep; the vehicle exact for its guideway input
     r + w with w linear over each substep (``bd`` holds the held-input map of [r, f_p, f_s],
     ``g1`` (2 nd, n) the ramp part of the input y_i). ``x`` is in the plant's z = y' - G r;
     inside, the magnets' z also takes out G w (the vehicle's input is r + w)."""
-    n = pos.shape[0]
+    n = offsets.shape[0]
     nb, nm = q.shape
     ns = x.shape[0]
     nd = ns // 2
@@ -438,14 +475,14 @@ def uncoupled_substeps(x, q, qd, pos, s0, s1, sub_per_row, r_mid, fp, fs, weight
     u = np.empty(3 * n)
     bu = np.empty(ns)
     tmp = np.empty(ns)
-    _modal_forces(pos, 0.0, weights, par, tab, beam_of, phi, slope, ua, la)
+    _modal_forces(front, offsets, 0.0, weights, par, tab, beam_of, phi, slope, ua, la)
     _deflections(q, beam_of, phi, wa)
     for j in range(n):
         x[nd + j] -= gp * wa[j]
     last_row = -1
     for s in range(s0, s1):
         _mark_moving(q, qd, moving)
-        _modal_forces(pos, (s + 1 - s0) * h, weights, par, tab, beam_of, phi, slope, ub, lb)
+        _modal_forces(front, offsets, (s + 1 - s0) * h, weights, par, tab, beam_of, phi, slope, ub, lb)
         for b in range(nb):
             if not (moving[b] or la[b] or lb[b]):
                 continue
@@ -459,18 +496,25 @@ def uncoupled_substeps(x, q, qd, pos, s0, s1, sub_per_row, r_mid, fp, fs, weight
         _deflections(q, beam_of, phi, wb)
         row = s // sub_per_row
         if row != last_row:
+            same = last_row >= 0
             for j in range(n):
+                if u[j] != r_mid[row, j]:
+                    same = False
                 u[j] = r_mid[row, j]
                 u[n + j] = fp[j]
                 u[2 * n + j] = fs[j]
-            _matvec(bd, u, bu)
+            if not same:    # the same irregularity as the last row: the same input term
+                _matvec_t(bd, u, bu)
             last_row = row
-        _matvec(ad, x, tmp)
+        _matvec_t(ad, x, tmp)
         for i in range(ns):
-            acc = tmp[i] + bu[i]
-            for j in range(n):
-                acc += bd[i, j] * wa[j] + g1[i, j] * (wb[j] - wa[j])
-            x[i] = acc
+            x[i] = tmp[i] + bu[i]
+        for j in range(n):
+            wj = wa[j]
+            dj = wb[j] - wa[j]
+            if wj != 0.0 or dj != 0.0:
+                for i in range(ns):
+                    x[i] += bd[j, i] * wj + g1[j, i] * dj
         for j in range(n):
             wa[j] = wb[j]
         for b in range(nb):
@@ -479,3 +523,50 @@ def uncoupled_substeps(x, q, qd, pos, s0, s1, sub_per_row, r_mid, fp, fs, weight
                 ua[b, i] = ub[b, i]
     for j in range(n):
         x[nd + j] += gp * wa[j]
+
+
+@njit(cache=True, nogil=True)
+def line_outputs(q, qd, front, offsets, par, tab, span_len, mid_phi, mid_beam, w, rate, midspan, span_of, beam_of):
+    """What the plant reads after a step, in one call: w and dw/dt + v dw/dx under each
+    magnet (front: the front magnet's position [m], magnet j at front - offsets[j]), every
+    span's midspan deflection, and each magnet's span and beam (-1 off the line), written
+    into span_of / beam_of; returns True if any of those changed."""
+    v = par[P_V]
+    nb, nm = q.shape
+    phi = np.empty(nm)
+    slope = np.empty(nm)
+    changed = False
+    n_spans = mid_phi.shape[0]
+    for j in range(offsets.shape[0]):
+        xg = front - offsets[j]
+        b, xi = _locate(xg, par[P_BEAM], par[P_LINE], nb)
+        sp = -1
+        if b >= 0:
+            sp = int(xg / span_len)
+            if sp > n_spans - 1:
+                sp = n_spans - 1
+        if sp != span_of[j] or b != beam_of[j]:
+            changed = True
+            span_of[j] = sp
+            beam_of[j] = b
+        if b < 0:
+            w[j] = 0.0
+            rate[j] = 0.0
+            continue
+        _shape(tab, par[P_DX], xi, phi, slope)
+        a = 0.0
+        c = 0.0
+        d = 0.0
+        for i in range(nm):
+            a += phi[i] * q[b, i]
+            c += phi[i] * qd[b, i]
+            d += slope[i] * q[b, i]
+        w[j] = a
+        rate[j] = c + v * d
+    for k in range(n_spans):
+        b = mid_beam[k]
+        a = 0.0
+        for i in range(nm):
+            a += mid_phi[k, i] * q[b, i]
+        midspan[k] = a
+    return changed

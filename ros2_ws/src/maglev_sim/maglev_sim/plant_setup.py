@@ -23,8 +23,9 @@ from .guideway_inputs import GuidewayInput, ScenarioConfig
 from .faults import Fault, parse_faults
 from .loop import ControlLoop, Event, LoopSettings
 from .parameters import ParameterError, RoughnessParameters, VehicleParameters, check_period
-from . import plant_scalar
+from . import plant_flexible, plant_scalar
 from .plant import Plant
+from .plant_flexible import FlexibleScalarPlant
 from .plant_scalar import ScalarPlant
 from .sensors import SensorConfig, SensorModel
 from .loop_messages import LoopMessages
@@ -186,9 +187,12 @@ def build_loop(setup: PlantSetup, on_event: Callable[[Event], None] | None = Non
     scalar = plant_scalar.applies(c.n_magnets, c.n_cars, beam is not None, setup.primary.model == "ideal"
                                   and setup.secondary.model == "ideal", setup.sensors.ideal,
                                   setup.sensors.accelerometer, bool(setup.faults))
-    plant = (ScalarPlant if scalar else Plant)(setup.vehicle, guideway, p["control_period"], p["substeps"],
-                                               setup.primary, setup.secondary, p["nominal_air_gap"],
-                                               consist=setup.consist, beam=beam)
+    flexible_scalar = plant_flexible.applies(c.n_magnets, c.n_cars, beam is not None, setup.primary.model == "ideal"
+                                             and setup.secondary.model == "ideal", setup.sensors.ideal,
+                                             setup.sensors.accelerometer, bool(setup.faults))
+    kind = ScalarPlant if scalar else FlexibleScalarPlant if flexible_scalar else Plant
+    plant = kind(setup.vehicle, guideway, p["control_period"], p["substeps"], setup.primary, setup.secondary,
+                 p["nominal_air_gap"], consist=setup.consist, beam=beam)
     settings = LoopSettings(n_steps=setup.n_steps, mode=p["mode"], design=setup.design,
                             min_air_gap=p["min_air_gap"], dead_after=p["dead_after"],
                             accelerometer=setup.sensors.accelerometer, faults=setup.faults,

@@ -1,0 +1,138 @@
+"""The 2-DOF plant (one car, one magnet) on the flexible guideway, stepping on floats.
+
+The flexible guideway's step is a compiled kernel (maglev_sim.guideway_kernel); what is
+left per step is the plant's own bookkeeping, and with one magnet and one car every numpy
+call on a one-element array costs more than the arithmetic (the same reason as
+maglev_sim.plant_scalar for the rigid guideway). :class:`FlexibleScalarPlant` is
+``Plant`` with a beam, held (ideal) forces, ideal sensors and the mean accelerometer: it
+calls the guideway's kernel directly on its state array (``FlexibleGuideway.step`` without
+its argument handling: the same kernel, the same arrays, so the same numbers) and hands out
+its channels as one-element lists, as ScalarPlant does.
+
+``maglev_sim.plant_setup.build_loop`` chooses it when ``applies``; every other flexible
+run gets ``Plant``.
+"""
+from __future__ import annotations
+
+import math
+from math import isfinite
+from typing import Any
+
+import numpy as np
+
+from .plant import BLOCK_STEPS, Plant, PlantTruth, SensorSample
+from .parameters import ParameterError
+
+_new = tuple.__new__
+
+
+def applies(n_magnets: int, n_cars: int, flexible: bool, ideal_actuators: bool, ideal_sensors: bool,
+            accelerometer: str, faults: bool) -> bool:
+    """True if a run with these settings may use FlexibleScalarPlant."""
+    return (n_magnets == 1 and n_cars == 1 and flexible and ideal_actuators and ideal_sensors
+            and accelerometer == "mean" and not faults)
+
+
+class FlexibleScalarPlant(Plant):
+    """Plant of one car on one magnet on a flexible guideway, ideal actuators (module docstring)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        if self.beam is None or self.n_magnets != 1 or self.n_cars != 1 or not self.ideal:
+            raise ParameterError("FlexibleScalarPlant: expected one car, one magnet, a flexible guideway and "
+                                 "ideal actuators")
+        g = self.beam
+        self._sc = g._scheme(self.period, self.substeps)
+        self._fpa = np.zeros(1)
+        self._fsa = np.zeros(1)
+        self._entry = g.config.entry_time
+        self._vp_prev = self._vs_prev = 0.0           # velocities one step earlier (rest before t = 0)
+        self._start = -2 * BLOCK_STEPS
+        self._o: tuple[float, ...] = (0.0,) * 7
+        self._refresh()
+
+    # the state: one array the kernel updates in place
+    @property
+    def x(self) -> np.ndarray:
+        return self._xk
+
+    @x.setter
+    def x(self, value: np.ndarray) -> None:
+        self._xk = np.array(value, dtype=float).ravel()
+        self._cache_step = -1
+        if hasattr(self, "_o"):
+            self._refresh()
+
+    def _refresh(self) -> None:
+        """The current step's block row and (y_i, dy_i, y_p, y_s, v_p, v_s, w) from the state."""
+        k = self.step_index
+        if not (self._start <= k < self._start + BLOCK_STEPS):
+            start, b = self.input_block(k)
+            self._start = start
+            self._blk = b
+            self._yi = b["y_i"][:, 0].tolist()
+            self._dyi = b["dy_i"][:, 0].tolist()
+            self._out = b["out_u"][:, :4].tolist()
+        self._outputs(self._xk.tolist())
+
+    def _outputs(self, x: list[float]) -> None:
+        r = self.step_index - self._start
+        w, rate, _ = self.beam._outputs(self.step_index * self.period)
+        w0, rate0 = float(w[0]), float(rate[0])
+        o = self._out[r]
+        self._o = (self._yi[r] + w0, self._dyi[r] + rate0, x[0] + o[0], x[1] + o[1], x[2] + o[2], x[3] + o[3], w0)
+
+    def sense(self, accelerometer: str = "mean") -> SensorSample:
+        if accelerometer != "mean":
+            return super().sense(accelerometer)
+        y_i, _, y_p, _, v_p, v_s, _ = self._o
+        T = self.period
+        k = self.step_index
+        return _new(SensorSample, (k, k * T, [self.nominal_air_gap + y_p - y_i], [(v_p - self._vp_prev) / T],
+                                   [(v_s - self._vs_prev) / T], [y_i]))
+
+    def truth(self) -> PlantTruth:
+        y_i, dy_i, y_p, y_s, v_p, v_s, w = self._o
+        return _new(PlantTruth, ([y_i], [dy_i], [y_p], [v_p], [y_s], [v_s], self.f_p, self.f_s, [w]))
+
+    def max_displacement(self) -> float:
+        x = self._xk
+        return max(abs(float(x[0])), abs(float(x[1])))
+
+    def advance(self, f_p_command: Any, f_s_command: Any) -> None:
+        if len(f_p_command) != 1 or len(f_s_command) != 1:
+            super()._check_command("primary", f_p_command)
+            super()._check_command("secondary", f_s_command)
+        fp, fs = float(f_p_command[0]), float(f_s_command[0])
+        k = self.step_index
+        if not isfinite(fp + fs) and not (isfinite(fp) and isfinite(fs)):
+            raise FloatingPointError(
+                f"non-finite force command while advancing to step {k + 1} "
+                f"(t = {self.time:.6f} s): f_p = {[fp]}, f_s = {[fs]}")
+        o = self._o
+        self._vp_prev, self._vs_prev = o[4], o[5]
+        b, r = self._blk, k - self._start
+        r1 = b["y_i"][r + 1] if r + 1 < BLOCK_STEPS else self.guideway.sample(self.time + self.period)[0]
+        self._fpa[0], self._fsa[0] = fp, fs
+        g, T = self.beam, self.period
+        g._run(self._sc, self._xk, g.speed * (k * T - self._entry), 0, self._sc["m"], b["y_mid"][r], b["y_i"][r],
+               r1, self._fpa, self._fsa, self._fpa, False, False)
+        g._out_t = math.nan
+        x = self._xk.tolist()
+        self.f_p = self.f_p_cmd = [fp]
+        self.f_s = self.f_s_cmd = [fs]
+        if not isfinite(x[0] + x[1] + x[2] + x[3]) and not all(map(isfinite, x)):
+            raise FloatingPointError(
+                f"plant state is not finite at step {k + 1} (t = {self.time + self.period:.6f} s): "
+                f"x = {x}, last forces f_p = {[fp]}, f_s = {[fs]}")
+        self.step_index = k + 1
+        if k + 1 - self._start >= BLOCK_STEPS:
+            self._refresh()
+        else:
+            self._outputs(x)
+
+    # Plant's array path reads these: keep them true for channel('a_p') and friends
+    def _now(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        self._f_last = np.array([float(self.f_p[0]), float(self.f_s[0])])
+        self._v_prev = (np.array([self._vp_prev]), np.array([self._vs_prev]))
+        return super()._now()

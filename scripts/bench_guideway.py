@@ -1,0 +1,161 @@
+#!/usr/bin/env python3
+"""Benchmark: the numeric path and the plant's step on the flexible guideway (issue 20).
+
+    python3 scripts/dev.py exec python scripts/bench_guideway.py [--repeat 3] [--plant-steps 2000]
+        [--only 2dof_coupled,...] [--realtime] [--rt-seconds 5] [--domain-id 160]
+        [--out out/bench/guideway.json]
+
+Cases (scenario ``crossing``, 4 spans, 100 m/s, default design, 1 kHz, 10 substeps):
+  2dof_coupled / 2dof_uncoupled   the 2-DOF vehicle over single spans
+  4x8_coupled / 4x8_uncoupled     4 cars x 8 magnets (Table 1) over two-span beams
+  rigid_2dof / rigid_4x8          the same vehicles on a rigid guideway (roughness): what the
+                                  loop costs without the beams, for the ratios
+For each: steps/s of ``maglev_numeric.simulate`` in memory (the loop only: the summary's
+wall-clock rate, and a CPU rate from ``time.process_time`` of two run lengths, which a
+loaded machine disturbs less), and the plant's step alone (sense, advance, truth and the
+guideway snapshot, what the loop asks of it per step) with zero forces: wall-clock p50 /
+p99 / max and CPU mean per step. ``--realtime`` also runs the 4 x 8 coupled crossing
+through the graph in real time at 1 kHz (5 processes + recorder) and reports its missed
+deadlines. Repeats are interleaved (every case, then the next repeat); the JSON keeps every
+repeat and the medians.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+if str(Path(__file__).resolve().parent) not in sys.path:   # a test loading this file by its path
+    sys.path.append(str(Path(__file__).resolve().parent))
+import _checkout  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from maglev_bringup.graph_config import RunConfig, node_parameters  # noqa: E402
+from maglev_numeric.simulate import plant_values, simulate  # noqa: E402
+from maglev_sim.plant_setup import build_loop, make_setup  # noqa: E402
+
+TABLE1 = dict(cars=4, magnets_per_car=8, vehicle="table1")
+CROSSING = dict(scenario="crossing", spans=4, speed=100.0, touchdown="continue", record=False)
+CASES = {
+    "2dof_coupled": dict(CROSSING, guideway="single_span", coupling="coupled"),
+    "2dof_uncoupled": dict(CROSSING, guideway="single_span", coupling="uncoupled"),
+    "4x8_coupled": dict(CROSSING, guideway="two_span", coupling="coupled", **TABLE1),
+    "4x8_uncoupled": dict(CROSSING, guideway="two_span", coupling="uncoupled", **TABLE1),
+    "rigid_2dof": dict(scenario="roughness", touchdown="continue", record=False),
+    "rigid_4x8": dict(scenario="roughness", touchdown="continue", record=False, **TABLE1),
+}
+SHORT, LONG = 0.3, 2.0   # [s] simulated: the CPU rate is the difference of the two runs
+
+
+def numeric_rate(case: dict) -> dict:
+    """steps/s of the numeric path: the summary's (wall clock, loop only) of the long run,
+    and (steps_long - steps_short) / (CPU_long - CPU_short)."""
+    out = {}
+    cpu = {}
+    for label, duration in (("short", SHORT), ("long", LONG)):
+        cfg = RunConfig(**case, duration=duration)
+        c0 = time.process_time()
+        res = simulate(cfg)
+        cpu[label] = (time.process_time() - c0, res.summary["steps"])
+        if label == "long":
+            out = {"steps": res.summary["steps"], "steps_per_second": res.summary["steps_per_second"],
+                   "exit_code": res.summary.get("exit_code")}
+    d_cpu, d_steps = cpu["long"][0] - cpu["short"][0], cpu["long"][1] - cpu["short"][1]
+    out["cpu_steps_per_second"] = d_steps / d_cpu if d_cpu > 0 else None
+    return out
+
+
+def plant_step_times(case: dict, steps: int) -> dict:
+    """The plant's part of a loop step, alone: sense, advance (zero forces), truth, snapshot."""
+    cfg = RunConfig(**{**case, "duration": max(LONG, 2 * steps * 1e-3)})
+    loop = build_loop(make_setup(plant_values(node_parameters(cfg, expect_recorder=False))), clock=None)
+    plant = loop.plant
+    zeros = [0.0] * plant.n_magnets if plant.n_magnets == 1 else np.zeros(plant.n_magnets)
+    flexible = plant.beam is not None
+    for _ in range(50):                                   # first calls (kernel load) outside the timing
+        plant.sense(); plant.advance(zeros, zeros); plant.truth()
+    wall = np.empty(steps)
+    c0 = time.process_time()
+    for k in range(steps):
+        t0 = time.perf_counter_ns()
+        plant.sense()
+        plant.advance(zeros, zeros)
+        plant.truth()
+        if flexible:
+            plant.guideway_snapshot()
+        wall[k] = time.perf_counter_ns() - t0
+    cpu = (time.process_time() - c0) / steps
+    return {"plant": type(plant).__name__, "p50_us": float(np.percentile(wall, 50) / 1e3),
+            "p99_us": float(np.percentile(wall, 99) / 1e3), "max_us": float(wall.max() / 1e3),
+            "cpu_mean_us": cpu * 1e6}
+
+
+def realtime_run(seconds: float, domain: int) -> dict:
+    """The 4 x 8 coupled crossing through the graph in real time at 1 kHz (recorder on)."""
+    from maglev_bringup.graph_runner import run_graph
+
+    cfg = RunConfig(**{**CASES["4x8_coupled"], "record": True}, mode="realtime", control_rate=1000.0,
+                    duration=seconds)
+    with tempfile.TemporaryDirectory(prefix="bench_guideway_") as tmp:
+        s = run_graph(cfg, Path(tmp) / "rt", single_process=False, domain_id=domain, quiet=True).summary
+    return {"steps": s.get("steps"), "deadline_miss_fraction": s.get("deadline_miss_fraction"),
+            "step_wall_time_s": s.get("step_wall_time_s"), "exit_code": s.get("exit_code")}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--plant-steps", type=int, default=2000)
+    ap.add_argument("--only", default=",".join(CASES))
+    ap.add_argument("--realtime", action="store_true")
+    ap.add_argument("--rt-seconds", type=float, default=5.0)
+    ap.add_argument("--domain-id", type=int, default=int(os.environ.get("MAGLEV_BENCH_DOMAIN", "160")))
+    ap.add_argument("--out", default=str(_checkout.ROOT / "out" / "bench" / "guideway.json"))
+    args = ap.parse_args(argv)
+    names = [n for n in args.only.split(",") if n]
+    unknown = sorted(set(names) - set(CASES))
+    if unknown:
+        ap.error(f"--only: unknown case(s) {unknown}; expected some of {list(CASES)}")
+    for name in names:   # compile / load the kernels and warm the caches outside the timing
+        simulate(RunConfig(**{**CASES[name], "duration": 0.02}))
+    runs: dict[str, list[dict]] = {n: [] for n in names}
+    for rep in range(args.repeat):
+        for name in names:
+            r = numeric_rate(CASES[name])
+            r.update(plant_step_times(CASES[name], args.plant_steps))
+            r["load_avg"] = os.getloadavg()[0]
+            runs[name].append(r)
+            print(f"[bench_guideway] {rep + 1}/{args.repeat} {name}: {r['cpu_steps_per_second']:,.0f} steps/s CPU, "
+                  f"{r['steps_per_second']:,.0f} wall; plant p50 {r['p50_us']:.1f} us, p99 {r['p99_us']:.1f} us",
+                  file=sys.stderr, flush=True)
+    keys = ("steps_per_second", "cpu_steps_per_second", "p50_us", "p99_us", "max_us", "cpu_mean_us")
+    medians = {n: {k: statistics.median(r[k] for r in rs) for k in keys} | {"plant": rs[0]["plant"]}
+               for n, rs in runs.items()}
+    result = {"cases": {n: CASES[n] for n in names}, "runs": runs, "medians": medians,
+              "python": sys.version.split()[0], "cpus": os.cpu_count()}
+    if args.realtime:
+        result["realtime_4x8_coupled_1khz"] = realtime_run(args.rt_seconds, args.domain_id)
+    print(f"\n{'case':16} {'plant':20} {'steps/s CPU':>12} {'steps/s wall':>13} {'plant p50 us':>13} "
+          f"{'p99 us':>8} {'CPU us':>8}")
+    for n, m in medians.items():
+        print(f"{n:16} {m['plant']:20} {m['cpu_steps_per_second']:12,.0f} {m['steps_per_second']:13,.0f} "
+              f"{m['p50_us']:13.1f} {m['p99_us']:8.1f} {m['cpu_mean_us']:8.1f}")
+    if args.realtime:
+        rt = result["realtime_4x8_coupled_1khz"]
+        print(f"real time, 4x8 coupled, 1 kHz: {rt['steps']} steps, missed deadlines "
+              f"{100 * (rt['deadline_miss_fraction'] or 0):.2f} %")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2, default=float), encoding="utf-8")
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -528,3 +528,32 @@ def test_step_size_convergence_off_grid(hold):
           + f"; error/h^2 {np.round(scaled)}")
     assert scaled.max() / scaled.min() < 2.0, scaled
     assert errors[2] < 1e-4
+
+
+# ---------------------------------------------------------------- the plant's shape table
+
+@pytest.mark.parametrize("layout, n_modes", [("single_span", 5), ("two_span", 10)])
+def test_shape_table_interpolates_the_closed_form(layout: str, n_modes: int) -> None:
+    """The plant's kernel reads shapes and slopes from BeamModes.table by cubic Hermite
+    interpolation (maglev_sim.guideway_kernel): within 1e-8 of the closed form (per unit
+    shape and per unit slope scale beta) anywhere on the beam, nodes on every support, and
+    the curvatures it interpolates with agree with central differences of the slopes."""
+    from maglev_sim import guideway_kernel as kernel
+
+    modes = BeamModes(beam(n_modes), layout)
+    tab, dx = modes.table()
+    assert tab.shape[1:] == (n_modes, 3)
+    span_nodes = modes.params.span_length / dx
+    assert abs(span_nodes - round(span_nodes)) < 1e-9
+    x = np.random.default_rng(3).uniform(0.0, modes.beam_length, 4000)
+    phi, slope = np.empty(n_modes), np.empty(n_modes)
+    want_phi, want_slope = modes.shapes(x), modes.slopes(x)
+    worst_phi = worst_slope = 0.0
+    for k, xi in enumerate(x):
+        kernel._shape(tab, dx, xi, phi, slope)
+        worst_phi = max(worst_phi, float(np.abs(phi - want_phi[k]).max()))
+        worst_slope = max(worst_slope, float((np.abs(slope - want_slope[k]) / modes.wavenumbers).max()))
+    assert worst_phi < 1e-8 and worst_slope < 1e-8, (worst_phi, worst_slope)
+    xs = np.linspace(0.3, modes.beam_length - 0.3, 200)
+    fd = (modes.slopes(xs + 1e-4) - modes.slopes(xs - 1e-4)) / 2e-4
+    np.testing.assert_allclose(modes.curvatures(xs), fd, atol=1e-6 * float(modes.wavenumbers.max()) ** 2)

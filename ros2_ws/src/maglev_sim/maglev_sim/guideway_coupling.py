@@ -199,6 +199,23 @@ class FlexibleGuideway:
         self._out_t, self._out, self._front = t, (w, rate, mid), front
         return self._out
 
+    def _step_held(self, sc: dict, xc: np.ndarray, t0: float, t1: float, r_mid: np.ndarray, r0: np.ndarray,
+                   r1: np.ndarray, fp: np.ndarray, fs: np.ndarray, w: np.ndarray, rate: np.ndarray) -> np.ndarray:
+        """``step`` over [t0, t1] with held forces and the outputs at t1 in one kernel call
+        (kernel.period_outputs), for maglev_sim.plant_flexible: the same numbers as step()
+        then _outputs(t1). w, rate: buffers (n) for the outputs; returns the midspans."""
+        entry = self.config.entry_time
+        mid = np.empty(self.n_spans)
+        if kernel.period_outputs(self.coupled, xc, self.q, self.qd, self.speed * (t0 - entry), self.offsets, sc["m"],
+                                 sc["per_row"], r_mid, r0, r1, fp, fs, self.weights, sc["par"], sc["modal"], self._tab,
+                                 sc["ad"], sc["bd"], sc["g1"], self.speed * (t1 - entry), self.span_length,
+                                 self._mid_phi, self._mid_beam, w, rate, mid, self._span_of, self._beam_of) \
+                or self._loaded is None:
+            on = self._beam_of >= 0
+            self._loaded = (np.unique(self._span_of[on]), np.unique(self._beam_of[on]))
+        self._out_t, self._out, self._front = t1, (w, rate, mid), self.speed * (t1 - entry)
+        return mid
+
     def under_magnets(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(w [m], dw/dt along the magnet's path [m/s]) under each magnet at time t."""
         w, rate, _ = self._outputs(t)

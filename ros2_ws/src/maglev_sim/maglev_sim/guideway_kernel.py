@@ -570,3 +570,19 @@ def line_outputs(q, qd, front, offsets, par, tab, span_len, mid_phi, mid_beam, w
             a += mid_phi[k, i] * q[b, i]
         midspan[k] = a
     return changed
+
+
+@njit(cache=True, nogil=True)
+def period_outputs(coupled, x, q, qd, front, offsets, m, per_row, r_mid, r0, r1, fp, fs, weights, par, modal, tab,
+                   ad, bd, g1, front_end, span_len, mid_phi, mid_beam, w, rate, midspan, span_of, beam_of):
+    """A whole period with held forces (coupled_substeps or uncoupled_substeps) and then
+    line_outputs at its end (front_end: the front magnet's position then): one call per
+    step for the 2-DOF plant on floats (maglev_sim.plant_flexible). Returns line_outputs'."""
+    if coupled:
+        coupled_substeps(x, q, qd, front, offsets, 0, m, m, per_row, r_mid, r0, r1, fp, fs, fp, False, False,
+                         weights, par, modal, tab, ad, bd)
+    else:
+        uncoupled_substeps(x, q, qd, front, offsets, 0, m, per_row, r_mid, fp, fs, weights, par, modal, tab, ad, bd,
+                           g1)
+    return line_outputs(q, qd, front_end, offsets, par, tab, span_len, mid_phi, mid_beam, w, rate, midspan, span_of,
+                        beam_of)

@@ -14,7 +14,6 @@ run gets ``Plant``.
 """
 from __future__ import annotations
 
-import math
 from math import isfinite
 from typing import Any
 
@@ -45,6 +44,8 @@ class FlexibleScalarPlant(Plant):
         self._sc = g._scheme(self.period, self.substeps)
         self._fpa = np.zeros(1)
         self._fsa = np.zeros(1)
+        self._wbuf = np.zeros(1)                      # w and its rate under the magnet after a step
+        self._ratebuf = np.zeros(1)
         self._entry = g.config.entry_time
         self._vp_prev = self._vs_prev = 0.0           # velocities one step earlier (rest before t = 0)
         self._start = -2 * BLOCK_STEPS
@@ -114,10 +115,9 @@ class FlexibleScalarPlant(Plant):
         b, r = self._blk, k - self._start
         r1 = b["y_i"][r + 1] if r + 1 < BLOCK_STEPS else self.guideway.sample(self.time + self.period)[0]
         self._fpa[0], self._fsa[0] = fp, fs
-        g, T = self.beam, self.period
-        g._run(self._sc, self._xk, g.speed * (k * T - self._entry), 0, self._sc["m"], b["y_mid"][r], b["y_i"][r],
-               r1, self._fpa, self._fsa, self._fpa, False, False)
-        g._out_t = math.nan
+        T = self.period
+        self.beam._step_held(self._sc, self._xk, k * T, (k + 1) * T, b["y_mid"][r], b["y_i"][r], r1, self._fpa,
+                             self._fsa, self._wbuf, self._ratebuf)
         x = self._xk.tolist()
         self.f_p = self.f_p_cmd = [fp]
         self.f_s = self.f_s_cmd = [fs]
@@ -129,7 +129,10 @@ class FlexibleScalarPlant(Plant):
         if k + 1 - self._start >= BLOCK_STEPS:
             self._refresh()
         else:
-            self._outputs(x)
+            w0, rate0 = float(self._wbuf[0]), float(self._ratebuf[0])
+            r += 1
+            o = self._out[r]
+            self._o = (self._yi[r] + w0, self._dyi[r] + rate0, x[0] + o[0], x[1] + o[1], x[2] + o[2], x[3] + o[3], w0)
 
     # Plant's array path reads these: keep them true for channel('a_p') and friends
     def _now(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

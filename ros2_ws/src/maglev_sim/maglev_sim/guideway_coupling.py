@@ -150,24 +150,22 @@ class FlexibleGuideway:
         self._par[[kernel.P_V, kernel.P_BEAM, kernel.P_LINE, kernel.P_DX, kernel.P_CP, kernel.P_KP,
                    kernel.P_MP]] = (self.speed, self.beam_length, self.line_length, dx, self.c_p, self.k_p,
                                     vehicle.primary_mass)
-        # largest substep of the coupled splitting: c_p h / m_p <= 0.05 and omega_p h <= 0.25
-        mp = vehicle.primary_mass
         self._out_t, self._out, self._front = math.nan, None, 0.0
+        self._off0 = float(self.offsets[0]) if self.offsets.size else 0.0   # magnet 0: the snapshot's front
         self._loaded: tuple[np.ndarray, np.ndarray] | None = None
         self._span_of = np.full(n, -2, dtype=np.int64)     # each magnet's span / beam at _out_t (-1: off the line)
         self._beam_of = np.full(n, -2, dtype=np.int64)
+        # largest substep of the coupled splitting: c_p h / m_p <= 0.05 and omega_p h <= 0.25
+        mp = vehicle.primary_mass
         self._max_substep = min(0.05 * mp / self.c_p if self.c_p > 0 else math.inf,
                                 0.25 * math.sqrt(mp / self.k_p) if self.k_p > 0 else math.inf)
         # every time a magnet crosses a beam end (entry and exit of the line included)
         ends = np.arange(self.n_beams + 1) * self.beam_length
         self._events = np.sort((config.entry_time + (ends[None, :] + self.offsets[:, None]) / self.speed).ravel())
-        self._where: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._mid_local = (np.arange(self.n_spans) % (2 if config.kind == "two_span" else 1) + 0.5) * self.span_length
         self._mid_beam = np.arange(self.n_spans) // (2 if config.kind == "two_span" else 1)
         self._mid_phi = self.modes.shapes(self._mid_local)                      # (K, nm)
         self._m_modal = self.modes.modal_masses
-        self._c_modal = 2.0 * self.modes.damping * self.modes.omegas * self._m_modal
-        self._k_modal = self.modes.omegas ** 2 * self._m_modal
 
     # ------------------------------------------------------------------ geometry
     def positions(self, t: float) -> np.ndarray:
@@ -225,8 +223,7 @@ class FlexibleGuideway:
         """Loaded spans and beams, every span's midspan deflection and the loaded beams' modes at t."""
         _, _, mid = self._outputs(t)
         spans, beams = self._loaded
-        return BeamSnapshot(float(self._front - self.offsets[0]) if self.offsets.size else 0.0, spans, mid, beams,
-                            self.q[beams])
+        return BeamSnapshot(self._front - self._off0, spans, mid, beams, self.q[beams])
 
     def midspan_deflections(self) -> np.ndarray:
         """Midspan deflection of every span [m] now."""
@@ -333,13 +330,3 @@ class FlexibleGuideway:
         else:
             kernel.uncoupled_substeps(xc, self.q, self.qd, front, self.offsets, s0, s1, sc["per_row"], r_mid, fp, fs,
                                       self.weights, sc["par"], sc["modal"], self._tab, sc["ad"], sc["bd"], sc["g1"])
-
-    def _located(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """``locate(positions(t))``, remembered for the last few times asked."""
-        hit = self._where.get(t)
-        if hit is None:
-            hit = self.locate(self.positions(t))
-            if len(self._where) > 4:
-                self._where.pop(next(iter(self._where)))
-            self._where[t] = hit
-        return hit

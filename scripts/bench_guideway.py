@@ -2,8 +2,8 @@
 """Benchmark: the numeric path and the plant's step on the flexible guideway (issue 20).
 
     python3 scripts/dev.py exec python scripts/bench_guideway.py [--repeat 3] [--plant-steps 2000]
-        [--only 2dof_coupled,...] [--realtime] [--rt-seconds 5] [--domain-id 160]
-        [--out out/bench/guideway.json]
+        [--only 2dof_coupled,...] [--no-floor] [--floor-steps 2000] [--realtime] [--rt-seconds 5]
+        [--domain-id 160] [--out out/bench/guideway.json]
 
 Cases (scenario ``crossing``, 4 spans, 100 m/s, default design, 1 kHz, 10 substeps):
   2dof_coupled / 2dof_uncoupled   the 2-DOF vehicle over single spans
@@ -14,10 +14,13 @@ For each: steps/s of ``maglev_numeric.simulate`` in memory (the loop only: the s
 wall-clock rate, and a CPU rate from ``time.process_time`` of two run lengths, which a
 loaded machine disturbs less), and the plant's step alone (sense, advance, truth and the
 guideway snapshot, what the loop asks of it per step) with zero forces: wall-clock p50 /
-p99 / max and CPU mean per step. ``--realtime`` also runs the 4 x 8 coupled crossing
+p99 / max, and the thread's CPU time per step p50 / p99 and mean (on a shared machine the
+wall-clock p99 is mostly preemption; the CPU p99 is the step's own). ``--realtime`` also runs the 4 x 8 coupled crossing
 through the graph in real time at 1 kHz (5 processes + recorder) and reports its missed
-deadlines. Repeats are interleaved (every case, then the next repeat); the JSON keeps every
-repeat and the medians.
+deadlines. Each repeat also runs the one-process rclpy floor (maglev_bench.floor_loop, the
+row the issue's targets scale by; ``--no-floor`` leaves it out) on ROS domain ``--domain-id``.
+Repeats are interleaved (every case, then the next repeat); the JSON keeps every repeat,
+the medians and the load average.
 """
 from __future__ import annotations
 
@@ -81,19 +84,31 @@ def plant_step_times(case: dict, steps: int) -> dict:
     for _ in range(50):                                   # first calls (kernel load) outside the timing
         plant.sense(); plant.advance(zeros, zeros); plant.truth()
     wall = np.empty(steps)
+    thread = np.empty(steps)
     c0 = time.process_time()
     for k in range(steps):
         t0 = time.perf_counter_ns()
+        c1 = time.thread_time_ns()
         plant.sense()
         plant.advance(zeros, zeros)
         plant.truth()
         if flexible:
             plant.guideway_snapshot()
+        thread[k] = time.thread_time_ns() - c1
         wall[k] = time.perf_counter_ns() - t0
     cpu = (time.process_time() - c0) / steps
     return {"plant": type(plant).__name__, "p50_us": float(np.percentile(wall, 50) / 1e3),
             "p99_us": float(np.percentile(wall, 99) / 1e3), "max_us": float(wall.max() / 1e3),
+            "cpu_p50_us": float(np.percentile(thread, 50) / 1e3), "cpu_p99_us": float(np.percentile(thread, 99) / 1e3),
             "cpu_mean_us": cpu * 1e6}
+
+
+def floor_rate(steps: int, domain: int) -> float:
+    """steps/s of the one-process rclpy floor (maglev_bench.floor_loop) measured now."""
+    from maglev_bench.loop_runs import run_floor
+
+    with tempfile.TemporaryDirectory(prefix="bench_guideway_floor_") as tmp:
+        return float(run_floor(steps, domain, Path(tmp), single=True)["steps_per_second"])
 
 
 def realtime_run(seconds: float, domain: int) -> dict:
@@ -113,6 +128,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--plant-steps", type=int, default=2000)
     ap.add_argument("--only", default=",".join(CASES))
+    ap.add_argument("--no-floor", action="store_true", help="leave out the one-process rclpy floor")
+    ap.add_argument("--floor-steps", type=int, default=2000)
     ap.add_argument("--realtime", action="store_true")
     ap.add_argument("--rt-seconds", type=float, default=5.0)
     ap.add_argument("--domain-id", type=int, default=int(os.environ.get("MAGLEV_BENCH_DOMAIN", "160")))
@@ -125,7 +142,12 @@ def main(argv: list[str] | None = None) -> int:
     for name in names:   # compile / load the kernels and warm the caches outside the timing
         simulate(RunConfig(**{**CASES[name], "duration": 0.02}))
     runs: dict[str, list[dict]] = {n: [] for n in names}
+    floors: list[float] = []
     for rep in range(args.repeat):
+        if not args.no_floor:
+            floors.append(floor_rate(args.floor_steps, args.domain_id))
+            print(f"[bench_guideway] {rep + 1}/{args.repeat} floor (one process): {floors[-1]:,.0f} steps/s",
+                  file=sys.stderr, flush=True)
         for name in names:
             r = numeric_rate(CASES[name])
             r.update(plant_step_times(CASES[name], args.plant_steps))
@@ -134,18 +156,24 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[bench_guideway] {rep + 1}/{args.repeat} {name}: {r['cpu_steps_per_second']:,.0f} steps/s CPU, "
                   f"{r['steps_per_second']:,.0f} wall; plant p50 {r['p50_us']:.1f} us, p99 {r['p99_us']:.1f} us",
                   file=sys.stderr, flush=True)
-    keys = ("steps_per_second", "cpu_steps_per_second", "p50_us", "p99_us", "max_us", "cpu_mean_us")
+    keys = ("steps_per_second", "cpu_steps_per_second", "p50_us", "p99_us", "max_us", "cpu_p50_us", "cpu_p99_us",
+            "cpu_mean_us")
     medians = {n: {k: statistics.median(r[k] for r in rs) for k in keys} | {"plant": rs[0]["plant"]}
                for n, rs in runs.items()}
     result = {"cases": {n: CASES[n] for n in names}, "runs": runs, "medians": medians,
-              "python": sys.version.split()[0], "cpus": os.cpu_count()}
+              "floor_sp_steps_per_second": floors, "floor_sp_median": statistics.median(floors) if floors else None,
+              "load_avg_end": os.getloadavg(), "python": sys.version.split()[0], "cpus": os.cpu_count()}
     if args.realtime:
         result["realtime_4x8_coupled_1khz"] = realtime_run(args.rt_seconds, args.domain_id)
     print(f"\n{'case':16} {'plant':20} {'steps/s CPU':>12} {'steps/s wall':>13} {'plant p50 us':>13} "
-          f"{'p99 us':>8} {'CPU us':>8}")
+          f"{'p99 us':>8} {'CPU p50':>8} {'CPU p99':>8} {'CPU mean':>8}")
     for n, m in medians.items():
         print(f"{n:16} {m['plant']:20} {m['cpu_steps_per_second']:12,.0f} {m['steps_per_second']:13,.0f} "
-              f"{m['p50_us']:13.1f} {m['p99_us']:8.1f} {m['cpu_mean_us']:8.1f}")
+              f"{m['p50_us']:13.1f} {m['p99_us']:8.1f} {m['cpu_p50_us']:8.1f} {m['cpu_p99_us']:8.1f} "
+              f"{m['cpu_mean_us']:8.1f}")
+    if floors:
+        print(f"one-process floor (rclpy): {result['floor_sp_median']:,.0f} steps/s (median of {len(floors)}); "
+              f"load average at the end {os.getloadavg()[0]:.2f}")
     if args.realtime:
         rt = result["realtime_4x8_coupled_1khz"]
         print(f"real time, 4x8 coupled, 1 kHz: {rt['steps']} steps, missed deadlines "

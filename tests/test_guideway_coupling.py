@@ -149,9 +149,14 @@ def test_bad_guideway_settings_are_named(changes, match) -> None:
         RunConfig(**changes)
 
 
-def test_graph_crossing_matches_the_numeric_path(ros_domain: int, tmp_path) -> None:
+@pytest.mark.parametrize("consist", [{}, {"cars": 2, "magnets_per_car": 2, "vehicle": "table1"}],
+                         ids=["2dof_on_floats", "2x2_several_magnets_per_beam"])
+def test_graph_crossing_matches_the_numeric_path(ros_domain: int, tmp_path, consist: dict) -> None:
+    """The graph (plant node, lockstep) and the numeric path record the same crossing bit for
+    bit: the 2-DOF (FlexibleScalarPlant in both) and a 2 x 2 consist (Plant, several magnets
+    on a beam: the kick's full solve instead of Sherman-Morrison)."""
     cfg = RunConfig(design="active_primary_semiactive_secondary", scenario="crossing", guideway="two_span",
-                    spans=2, speed=120.0, start_time=0.05)
+                    spans=2, speed=120.0, start_time=0.05, **consist)
     graph = run_graph(cfg, tmp_path / "g", single_process=True, domain_id=ros_domain, quiet=True)
     numeric = simulate(cfg)
     assert_state_identical(graph.bag_path, numeric)

@@ -13,6 +13,7 @@
   <exec_depend>maglev_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-control-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>

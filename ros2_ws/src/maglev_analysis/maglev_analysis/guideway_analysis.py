@@ -180,6 +180,7 @@ class GuidewayAnalysis:
     notes: list[str] = field(default_factory=list)
     vehicle: dict[str, Any] | None = None          # air gap and body acceleration during the run
     static_modal: dict[str, Any] | None = None     # the static value of the run's truncated modal series
+    study: dict[str, Any] | None = None            # Section 2.5's normalisation: Y_g by y_m, acceleration ratios
 
     @property
     def speed_ratio(self) -> float | None:
@@ -223,6 +224,7 @@ class GuidewayAnalysis:
             float(max(s["max_abs_m"] for s in self.spans if s["max_abs_m"] is not None)),
             "static_max_abs_midspan_m": float(max(s["static_max_abs_m"] for s in self.spans)),
             "static_modal_series": self.static_modal,
+            "study_normalisation": self.study,
             "under_magnets": self.magnets,
             "vehicle": self.vehicle,
             "moving_force_reference": self.reference,
@@ -447,6 +449,9 @@ def analyze_guideway(bag: Bag, config: Mapping[str, Any] | None, n_cars: int, ma
             spans.append(e)
             continue
         k = int(np.flatnonzero(ok)[np.argmax(np.abs(w[ok]))])
+        # on the span: some magnet is on it (front on or past its start, the last not yet past its end)
+        on = ok & (front >= i * L) & (front - last_off <= (i + 1) * L)
+        ko = int(np.flatnonzero(on)[np.argmax(np.abs(w[on]))]) if on.any() else None
         left = (front - last_off) > (i + 1) * L      # every magnet beyond the span's end
         # the whole train has crossed the span's beam (free vibration of that beam)
         beam_end = ((i // per_beam) + 1) * per_beam * L
@@ -458,6 +463,12 @@ def analyze_guideway(bag: Bag, config: Mapping[str, Any] | None, n_cars: int, ma
             "amplification": float(abs(w[k]) / smax) if smax > 0 else None,
             "last_magnet_left_at_s": float(t[np.argmax(left)]) if left.any() else None,
             "free_vibration_max_abs_m": float(np.max(np.abs(w[free]))) if free.any() else None,
+            "max_abs_with_free_vibration_m": float(abs(w[k])),
+            "max_abs_on_span_m": None if ko is None else float(abs(w[ko])),
+            "peak_xi_on_span": None if ko is None else float((front[ko] - i * L) / L),
+            "peak_time_on_span_s": None if ko is None else float(t[ko]),
+            "amplification_with_free_vibration": float(abs(w[k]) / smax) if smax > 0 else None,
+            "amplification_on_span": float(abs(w[ko]) / smax) if smax > 0 and ko is not None else None,
             "samples": int(ok.sum())})
         spans.append(e)
     # ---------------------------------------------------------------- under the magnets
@@ -498,6 +509,7 @@ def analyze_guideway(bag: Bag, config: Mapping[str, Any] | None, n_cars: int, ma
         critical_speed=params.critical_speed, speed=speed, speed_config=speed_config, weights=weights,
         offsets=offsets, time=t, front=front, midspan=mid, static_midspan=static_rec, spans=spans,
         magnets=magnets, magnet_curves=curves, source=source, notes=notes, vehicle=vehicle)
+    result.study = _study_normalisation(bag, params, spans, weights, front, t, last_off, magnets_per_car)
     result.static_modal = _static_modal_series(params, kind, offsets, weights, static_max)
     if reference and speed and entry is not None:
         _moving_force_reference(result, params, entry)
@@ -580,6 +592,52 @@ def _static_modal_series(params, kind: str, offsets: np.ndarray, weights: np.nda
     return {"n_modes": params.n_modes, "at_static_peak": out,
             "note": "static midspan deflection of the run's modal series at the position of the exact static "
                     "maximum; ratio = modal / exact (1 - ratio: the truncation bias of the recorded deflection)"}
+
+
+def _study_normalisation(bag: Bag, params, spans: list[dict[str, Any]], weights: np.ndarray, front: np.ndarray,
+                         t: np.ndarray, last_off: float, magnets_per_car: int) -> dict[str, Any]:
+    """Section 2.5's normalisation of the run (Figs. 3-5), for any consist: y_m = 2 P / (m L
+    omega_1^2) = 2 P L^3 / (pi^4 EI) with P the consist's whole weight (= 96/pi^4 of P L^3 /
+    48 EI), and per span Y_g = max |w| / y_m on the span (while a magnet is on it) and
+    including the free vibration after it, the xi_v = (x_f - span start) / L of the maximum
+    on the span, and the acceleration ratios max |d2y_p/dt2| (first magnet) and max |d2y_s/dt2|
+    (first car) / (omega_1^2 y_m) while the front magnet is on the span (/maglev/sensors)."""
+    from maglev_sim.guideway import study_reference_deflection
+
+    total = float(weights.sum())
+    y_m = abs(study_reference_deflection(params, total))
+    w1 = 2.0 * math.pi * params.fundamental_frequency
+    a_ref = w1 ** 2 * y_m
+    L = params.span_length
+    sensors = bag.topic(SENSORS)
+    acc: dict[str, np.ndarray] = {}
+    x_acc = np.zeros(0)
+    if sensors is not None and len(sensors) and len(t) > 1:
+        x_acc = np.interp(sensors.stamp, t, front, left=np.nan, right=np.nan)
+        for name, field_ in (("magnet", "magnet_acceleration"), ("body", "body_acceleration")):
+            if field_ in sensors.fields:
+                acc[name] = np.asarray(sensors[field_], dtype=float).reshape(len(sensors), -1)[:, 0]
+    rows = []
+    for e in spans:
+        i = e["span"]
+        row: dict[str, Any] = {"span": i}
+        for tag in ("on_span", "with_free_vibration"):
+            m = e.get(f"max_abs_{tag}_m")
+            row[f"y_g_{tag}"] = None if m is None or y_m == 0 else m / y_m
+        row["xi_v_at_max_on_span"] = e.get("peak_xi_on_span")
+        on = (x_acc >= i * L) & (x_acc < (i + 1) * L)
+        for name, a in acc.items():
+            ok = on & np.isfinite(a)
+            row[f"{name}_acceleration_ratio"] = float(np.max(np.abs(a[ok])) / a_ref) if ok.any() and a_ref > 0 \
+                else None
+        rows.append(row)
+    return {"y_m_m": y_m, "y_m_formula": "2 P L^3/(pi^4 EI) = 2 P/(m L omega_1^2), P the consist's whole weight",
+            "y_m_over_pl3_48ei": 96.0 / math.pi ** 4, "acceleration_reference_m_s2": a_ref,
+            "acceleration_reference_formula": "omega_1^2 y_m",
+            "acceleration_of": {"magnet": "the first magnet (d2y_p/dt2, /maglev/sensors magnet_acceleration)",
+                                "body": "the first car (d2y_s/dt2, /maglev/sensors body_acceleration)"},
+            "on_span": "while some magnet is on the span; with_free_vibration: also after the last magnet left it",
+            "spans": rows}
 
 
 def _vehicle_response(bag: Bag, config: Mapping[str, Any], n_magnets: int, n_cars: int,

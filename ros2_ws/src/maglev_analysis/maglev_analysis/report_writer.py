@@ -429,10 +429,36 @@ def _guideway_md(gw: dict[str, Any], figs: list[tuple[str, str]]) -> list[str]:
                      if ref.get("max_relative_deviation") is not None else ""))
     md.append("")
     md += _guideway_spans_md(gw)
+    md += _guideway_study_md(gw)
     md += _guideway_vehicle_md(gw)
     md.append("")
     for title, name in figs:
         md += [f"![{title}]({name})", ""]
+    return md
+
+
+def _guideway_study_md(gw: dict[str, Any]) -> list[str]:
+    """Section 2.5's normalisation per span (Figs. 3-5): Y_g = max |w| / y_m on the span and with
+    the free vibration after it, xi_v at the maximum on the span, the acceleration ratios."""
+    st = gw.get("study_normalisation")
+    if not st:
+        return []
+    spans = st["spans"]
+    shown = shown_spans(len(spans), GUIDEWAY_TABLE_ROWS, GUIDEWAY_TABLE_ROWS // 2)
+    md = ["", f"Section 2.5's normalisation: y_m = {st['y_m_formula']} = {mm(st['y_m_m'])} mm "
+              f"({st['y_m_over_pl3_48ei']:.4f} × P L³/48EI); accelerations by ω_1² y_m = "
+              f"{st['acceleration_reference_m_s2']:.4g} m/s² (first magnet, first car, while the front magnet is "
+              "on the span). *On the span*: while a magnet is on it; *with free vibration*: also after the last "
+              "magnet left it.", "",
+          "| span | Y_g on the span | ξ_v at its max | Y_g with free vibration | max \\|ÿ_p\\|/ω_1² y_m | "
+          "max \\|ÿ_s\\|/ω_1² y_m |", "|---|---|---|---|---|---|"]
+    for k, i in enumerate(shown):
+        if k and shown[k - 1] != i - 1:
+            md.append(f"| … {i - shown[k - 1] - 1} more | | | | | |")
+        r = spans[i]
+        md.append(f"| {i + 1} | {fmt(r.get('y_g_on_span'))} | {fmt(r.get('xi_v_at_max_on_span'))} | "
+                  f"{fmt(r.get('y_g_with_free_vibration'))} | {fmt(r.get('magnet_acceleration_ratio'))} | "
+                  f"{fmt(r.get('body_acceleration_ratio'))} |")
     return md
 
 
@@ -444,24 +470,26 @@ def _guideway_spans_md(gw: dict[str, Any]) -> list[str]:
     ref_spans = {e["span"]: e for e in (ref or {}).get("spans", [])}
     shown = shown_spans(len(spans), GUIDEWAY_TABLE_ROWS, GUIDEWAY_TABLE_ROWS // 2)
     md = ["Midspan deflection per span (up positive; x_f: front magnet's position, ξ = (x_f − span start)/L):", "",
-          "| span | max \\|w\\| [mm] | at x_f [m] (ξ) | static max \\|w\\| [mm] (ξ) | amplification | "
-          "moving-force amplification | max upward [mm] | max \\|w\\| after the train [mm] |",
-          "|---|---|---|---|---|---|---|---|"]
+          "| span | max \\|w\\| [mm] | at x_f [m] (ξ) | static max \\|w\\| [mm] (ξ) | amplification (with free "
+          "vibration) | amplification on the span | moving-force amplification | max upward [mm] | "
+          "max \\|w\\| after the train [mm] |",
+          "|---|---|---|---|---|---|---|---|---|"]
     for k, i in enumerate(shown):
         if k and shown[k - 1] != i - 1:
-            md.append(f"| … {i - shown[k - 1] - 1} more | | | | | | | |")
+            md.append(f"| … {i - shown[k - 1] - 1} more | | | | | | | | |")
         e = spans[i]
         r = ref_spans.get(i, {})
         if not e.get("reached", True):
             md.append(f"| {i + 1} | not reached | — | {mm(e['static_max_abs_m'])} ({e['static_peak_xi']:.3g}) | "
-                      f"— | — | — | — |")
+                      f"— | — | — | — | — |")
             continue
         at = "—" if e.get("peak_front_position_m") is None else \
             f"{e['peak_front_position_m']:.4g} ({e['peak_xi']:.3g})"
         if not e.get("crossed", True):
             at += " (partly crossed)"
         md.append(f"| {i + 1} | {mm(e.get('max_abs_m'))} | {at} | {mm(e['static_max_abs_m'])} "
-                  f"({e['static_peak_xi']:.3g}) | {fmt(e.get('amplification'))} | {fmt(r.get('amplification'))} | "
+                  f"({e['static_peak_xi']:.3g}) | {fmt(e.get('amplification'))} | {fmt(e.get('amplification_on_span'))} | "
+                  f"{fmt(r.get('amplification'))} | "
                   f"{mm(e.get('max_m'))} | {mm(e.get('free_vibration_max_abs_m'))} |")
     amp = gw.get("amplification")
     gone, partly = gw.get("spans_not_reached") or [], gw.get("spans_partly_crossed") or []

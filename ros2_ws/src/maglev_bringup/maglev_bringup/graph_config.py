@@ -147,6 +147,7 @@ def run_config_document(cfg: Any) -> dict[str, Any]:
         "primary_control": primary.as_dict() if primary else None,
         "secondary_control": secondary.as_dict() if secondary else None,
         "vehicle_per_car": vehicle_car.as_dict(), "vehicle_set": cfg.vehicle,
+        "resolved": cfg.resolved_physics(vehicle_car),
         "semi_active": cfg.semi_active, "estimator": cfg.estimator, "discretisation": cfg.discretisation,
         "integrator": cfg.integrator,
         "run": cfg.as_dict(),

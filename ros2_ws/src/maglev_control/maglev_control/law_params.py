@@ -166,9 +166,7 @@ class LawRun:
         if self.vehicle != "table2" and self.design == "passive_adjustment":
             raise ParameterError("design 'passive_adjustment' places the TR06 (table2) poles: expected "
                                  "vehicle = table2 with it")
-        if self.vehicle_parameters:
-            vehicle = vehicle.replace(**self.vehicle_parameters)
-        return vehicle, primary, secondary
+        return self.vehicle_override(vehicle), primary, secondary
 
     def node_laws(self) -> tuple[PrimaryControlParameters, SecondaryControlParameters]:
         """The laws the controller nodes run (a design without one: that law with gain 0, passive)."""

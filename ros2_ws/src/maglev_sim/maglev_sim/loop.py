@@ -96,6 +96,7 @@ class LoopSettings:
     faults: list[Fault] = field(default_factory=list)   # maglev_sim.faults schedule
     touchdown: str = "stop"            # stop: air gap < 0 ends the run (EXIT_TOUCHDOWN); continue: no
                                        # contact model, the negative gap is reported as penetration
+    physics: dict = field(default_factory=dict)   # resolved vehicle, consist, beam (recorded in the summary)
 
 
 class ControlLoop:
@@ -400,6 +401,7 @@ class ControlLoop:
         fallbacks = {n: c.counters.fallback_steps for n, c in self.channels.items()}
         return {
             "design": s.design, "mode": s.mode, "steps": steps, "steps_planned": s.n_steps,
+            "physics": dict(s.physics),
             "simulated_time": self.plant.time, "wall_time": wall,
             "steps_per_second": steps / wall if wall > 0 else None,
             "consist": {"n_cars": self.plant.n_cars, "n_magnets": self.plant.n_magnets,

@@ -51,6 +51,10 @@ def did_you_mean(value: str, candidates: Iterable[str]) -> str:
     return f" (did you mean {short_repr(hint[0])}?)" if hint else ""
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def _check_positive(owner: str, name: str, value: Any) -> float:
     try:
         number = float(value)
@@ -142,6 +146,42 @@ class RoughnessParameters(_Validated):
 
 
 @dataclass(frozen=True)
+class BeamRatioVehicle(_Validated):
+    """Section 2.5's nondimensional 2-DOF vehicle (Figs. 3-5), one car on one magnet, whose
+    masses and springs follow from the beam it runs on (Eq. 5's definitions, N = 1):
+    m_p + m_s = mass_ratio m L, m_p = primary_secondary m_s, omega_p = omega_1 / beam_primary,
+    omega_s = secondary_primary omega_p, k = m omega^2, c = 2 zeta m omega; ``modal_damping``
+    is the zeta_n of the beam the case is defined on (a run's default)."""
+
+    mass_ratio: float                # (m_p + m_s) / (m L) [-]
+    primary_secondary: float         # m_p / m_s [-]
+    beam_primary: float              # omega_1 / omega_p [-]
+    secondary_primary: float         # omega_s / omega_p [-]
+    primary_damping_ratio: float     # zeta_p [-]
+    secondary_damping_ratio: float   # zeta_s [-]
+    modal_damping: float             # zeta_n [-] of the beam
+    _non_negative = ("primary_damping_ratio", "secondary_damping_ratio", "modal_damping")
+
+    def vehicle(self, span_length: float, bending_stiffness: float, mass_per_length: float) -> VehicleParameters:
+        """The per-car VehicleParameters on a simply supported span of length L [m], EI [N m^2],
+        m [kg/m] (omega_1 = (pi/L)^2 sqrt(EI/m))."""
+        omega_1 = (math.pi / span_length) ** 2 * math.sqrt(bending_stiffness / mass_per_length)
+        total = self.mass_ratio * mass_per_length * span_length
+        m_s = total / (1.0 + self.primary_secondary)
+        m_p = total - m_s
+        w_p = omega_1 / self.beam_primary
+        w_s = self.secondary_primary * w_p
+        return VehicleParameters(primary_mass=m_p, secondary_mass=m_s, primary_stiffness=m_p * w_p ** 2,
+                                 secondary_stiffness=m_s * w_s ** 2,
+                                 primary_damping=2.0 * self.primary_damping_ratio * m_p * w_p,
+                                 secondary_damping=2.0 * self.secondary_damping_ratio * m_s * w_s)
+
+
+#: what a ``vehicle_parameters`` override's ``values_per`` may say (VehicleSet.override)
+OVERRIDE_READINGS = ("car", "magnet")
+
+
+@dataclass(frozen=True)
 class VehicleSet:
     """A named vehicle parameter set of the study file and how its values map onto a car
     with N magnets.
@@ -166,6 +206,7 @@ class VehicleSet:
     car_length: float = 25.0            # [m]
     intercar_stiffness: float = 0.0     # k_v [N/m]
     intercar_damping: float = 0.0       # c_v [N s/m]
+    from_beam: BeamRatioVehicle | None = None   # built from the run's beam (section25): ``on_beam``
 
     def __post_init__(self) -> None:
         if self.values_per not in ("car", "magnet"):
@@ -178,6 +219,54 @@ class VehicleSet:
         object.__setattr__(self, "car_length", _check_positive(self.name, "car_length", self.car_length))
         for name in ("intercar_stiffness", "intercar_damping"):
             object.__setattr__(self, name, _check_non_negative(self.name, name, getattr(self, name)))
+
+    def on_beam(self, span_length: float, bending_stiffness: float, mass_per_length: float) -> "VehicleSet":
+        """This set on a beam (a set built from the beam gets its vehicle from it; others are as they are)."""
+        if self.from_beam is None:
+            return self
+        return dataclasses.replace(self, vehicle=self.from_beam.vehicle(span_length, bending_stiffness,
+                                                                        mass_per_length))
+
+    def describe(self) -> str:
+        """How this set's values are read, in words (for messages)."""
+        if self.values_per == "car":
+            return f"vehicle = {self.name} (values per car)"
+        return f"vehicle = {self.name} (values per magnet / link of a car with N = {self.reference_magnets})"
+
+    def override(self, vehicle: VehicleParameters, changes: Mapping[str, Any], magnets_per_car: int
+                 ) -> VehicleParameters:
+        """``vehicle`` (in this set's reading) with a ``vehicle_parameters`` override applied.
+
+        ``changes`` holds VehicleParameters fields and ``values_per``: 'car' (the car's totals:
+        m_p, c_p, k_p summed over its N magnets, c_s, k_s over its N links, m_s the body) or
+        'magnet' (each magnet's / link's own values at this run's N = ``magnets_per_car``;
+        m_s per car either way). The values are converted to this set's reading, so
+        ``per_magnet(N)`` of the result is what the run uses. ``values_per`` may be left out
+        only where both readings agree (a per-car set, N = 1). Raises ParameterError."""
+        values = {k: v for k, v in changes.items() if k != "values_per"}
+        reading = changes.get("values_per")
+        if reading is None and values:
+            if self.values_per == "car" and magnets_per_car == 1:
+                reading = "car"
+            else:
+                raise ParameterError(
+                    f"vehicle_parameters = {short_repr(dict(changes))} with {self.describe()} and magnets_per_car = "
+                    f"{magnets_per_car}: the values read as the car's totals and as each magnet's differ: expected "
+                    "values_per: car (m_p, c_p, k_p summed over the car's N magnets, c_s, k_s over its N links, m_s "
+                    "the body) or values_per: magnet (each magnet's / link's own values at this N; m_s per car)")
+        if reading is not None and reading not in OVERRIDE_READINGS:
+            raise ParameterError(f"vehicle_parameters.values_per = {short_repr(reading)}: expected one of "
+                                 f"{list(OVERRIDE_READINGS)}" + did_you_mean(str(reading), OVERRIDE_READINGS))
+        if not values:
+            return vehicle
+        # one magnet's share of the car in this set's reading is 1 / reference_magnets
+        if reading == "car":
+            scale = 1.0 / self.reference_magnets
+        else:
+            scale = magnets_per_car / self.reference_magnets
+        scaled = {k: (float(v) if k == "secondary_mass" else float(v) * scale) if _is_number(v) else v
+                  for k, v in values.items()}
+        return vehicle.replace(**scaled)
 
     def per_magnet(self, magnets_per_car: int, vehicle: VehicleParameters | None = None) -> VehicleParameters:
         """The per-magnet / per-link parameters for N = ``magnets_per_car`` (of ``vehicle``,
@@ -269,6 +358,17 @@ def _load_study(path: Path) -> StudyParameters:
         extra = {k: raw_set[k] for k in ("values_per", "reference_magnets", "car_length", "intercar_stiffness",
                                          "intercar_damping") if k in raw_set}
         values = {k: v for k, v in raw_set.items() if k not in extra}
+        if "built_from_beam" in values:   # section25: the vehicle follows from the study file's beam
+            ratios = BeamRatioVehicle.from_mapping(values.pop("built_from_beam") or {},
+                                                   where=f"{path}:vehicle_sets.{name}.built_from_beam")
+            if values:
+                raise ParameterError(f"{path}: vehicle_sets.{name}: {sorted(values)} beside built_from_beam: expected "
+                                     "the ratios only (the values follow from the beam)")
+            beam = raw.get("guideway") or {}
+            vehicle = ratios.vehicle(float(beam["span_length"]), float(beam["bending_stiffness"]),
+                                     float(beam["mass_per_length"]))
+            sets[name] = VehicleSet(name, vehicle, from_beam=ratios, **extra)
+            continue
         sets[name] = VehicleSet(name, VehicleParameters.from_mapping(values, where=f"{path}:vehicle_sets.{name}"),
                                 **extra)
     return StudyParameters(passive_adjustment_poles=tuple(poles), vehicle_sets=MappingProxyType(sets), **built)

@@ -98,6 +98,21 @@ class PlantSetup:
             "faults": [f.as_dict() for f in self.faults], "touchdown": p["touchdown"],
         }
 
+    def resolved_physics(self) -> dict[str, Any]:
+        """Every physical value the plant runs with (what summary.json's ``physics`` records):
+        the orchestrator's resolved vehicle set and override reading (its run config's
+        ``resolved``, if any) with the plant's own vehicle per magnet, consist and beam over it."""
+        text = self.values.get("run_config") or ""
+        try:
+            doc = json.loads(text) if text else {}
+        except json.JSONDecodeError:
+            doc = {}
+        out = dict(doc.get("resolved") or {}) if isinstance(doc, dict) else {}
+        out.update({"vehicle_per_magnet": self.vehicle.as_dict(), "consist": self.consist.as_dict(),
+                    "guideway": self.guideway.kind, "coupling": self.guideway.coupling,
+                    "spans": self.guideway.n_spans, "beam": self.guideway.beam.as_dict()})
+        return out
+
     def run_config_document(self) -> dict[str, Any]:
         """What /maglev/run_config carries: the orchestrator's part (parameter ``run_config``,
         JSON) with the plant's resolved values (``run_config_fields``) over it."""
@@ -197,6 +212,6 @@ def build_loop(setup: PlantSetup, on_event: Callable[[Event], None] | None = Non
     settings = LoopSettings(n_steps=setup.n_steps, mode=p["mode"], design=setup.design,
                             min_air_gap=p["min_air_gap"], dead_after=p["dead_after"],
                             accelerometer=setup.sensors.accelerometer, faults=setup.faults,
-                            touchdown=p["touchdown"])
+                            touchdown=p["touchdown"], physics=setup.resolved_physics())
     return ControlLoop(plant, SensorModel(setup.sensors), settings, on_event=on_event, clock=clock)
 

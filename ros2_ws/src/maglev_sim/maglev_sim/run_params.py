@@ -172,11 +172,14 @@ PLANT_PARAMS: tuple[Param, ...] = (
     Param("fade_in", 2.0, "roughness raised-cosine fade-in", "s", minimum=0.0),
     Param("nominal_air_gap", NOMINAL_AIR_GAP, "air gap at equilibrium", "m", minimum=0.0, exclusive=True),
     Param("min_air_gap", MIN_AIR_GAP, "air-gap safety limit (an event below it)", "m", minimum=0.0),
-    Param("vehicle", "table2", "vehicle parameter set: table2 (TR06, Sec. 3) or table1 (Sec. 2)",
+    Param("vehicle", "table2", "vehicle parameter set: table2 (TR06, Sec. 3), table1 (Sec. 2, Table 1) or "
+                               "section25 (the 2-DOF of Figs. 3-5, built from the beam: (m_p + m_s)/mL 0.5, m_p/m_s "
+                               "0.1, w_1/w_p 0.3, w_s/w_p 0.25, zeta_p 10 %, zeta_s 25 %, zeta_n 2 %)",
           choices=VEHICLE_SETS),
     Param("vehicle_parameters", {}, "override values of the vehicle set: primary_mass, secondary_mass, "
                                     "primary_damping, secondary_damping, primary_stiffness, secondary_stiffness "
-                                    "(SI; per car for table2, per magnet of the set's reference N for table1)",
+                                    "(SI) and values_per: car (the car's totals) or magnet (each magnet's / link's "
+                                    "at this run's N); values_per may be left out only for a per-car set at N = 1",
           kind=dict, cli=None),
     Param("cars", 1, "cars M", minimum=1),
     Param("magnets_per_car", 1, "magnets per car N", minimum=1),
@@ -199,7 +202,8 @@ PLANT_PARAMS: tuple[Param, ...] = (
           kind=float),
     Param("mass_per_length", None, "beam mass per length m (default: Table 1's)", "kg/m", minimum=0.0,
           exclusive=True, kind=float),
-    Param("modal_damping", None, "beam modal damping zeta_n (default: Table 1's 0.03)", "", minimum=0.0, kind=float),
+    Param("modal_damping", None, "beam modal damping zeta_n (default: Table 1's 0.03; section25's 0.02)", "",
+          minimum=0.0, kind=float),
     Param("beam_modes", None, "modes per beam (default 5, as the study)", minimum=1, kind=int),
     Param("faults", [], "fault schedule: a list of faults (maglev_sim.faults: kind, start/end steps or "
                         "start_time/end_time, target and parameters)", kind=list, cli="--faults"),
@@ -242,16 +246,47 @@ class PlantRun:
         return _STUDY.roughness.amplitude if self.roughness is None else self.roughness
 
     def vehicle_set(self):
-        return _STUDY.vehicle_sets[self.vehicle]
+        """The run's VehicleSet (a set built from the beam, section25, on this run's beam)."""
+        vs = _STUDY.vehicle_sets[self.vehicle]
+        if vs.from_beam is None:
+            return vs
+        b = self.beam()
+        return vs.on_beam(b.span_length, b.bending_stiffness, b.mass_per_length)
 
     def beam(self) -> BeamParameters:
-        """The span's BeamParameters (Table 1's, with this run's overrides)."""
+        """The span's BeamParameters (Table 1's, with this run's overrides; a vehicle set built
+        from the beam brings its own default zeta_n)."""
         b = load_beam_parameters()
+        ratios = _STUDY.vehicle_sets[self.vehicle].from_beam if self.vehicle in _STUDY.vehicle_sets else None
+        damping = self.modal_damping if self.modal_damping is not None or ratios is None else ratios.modal_damping
         changes = {k: v for k, v in (("span_length", self.span_length), ("bending_stiffness", self.bending_stiffness),
                                      ("mass_per_length", self.mass_per_length),
-                                     ("modal_damping", self.modal_damping), ("n_modes", self.beam_modes))
+                                     ("modal_damping", damping), ("n_modes", self.beam_modes))
                    if v is not None}
         return b.replace(**changes) if changes else b
+
+    def vehicle_override(self, vehicle: VehicleParameters) -> VehicleParameters:
+        """``vehicle`` (in the set's reading) with ``vehicle_parameters`` applied, read as its
+        ``values_per`` says (VehicleSet.override). Raises ParameterError."""
+        if not self.vehicle_parameters:
+            return vehicle
+        return self.vehicle_set().override(vehicle, self.vehicle_parameters, self.magnets_per_car)
+
+    def resolved_physics(self, vehicle_per_car: VehicleParameters | None = None) -> dict[str, Any]:
+        """Every value the run's physics uses, resolved (no None): the vehicle set and how its
+        values are read, the vehicle per car (the set's reading) and per magnet / link, the
+        consist and the beam (modes, damping). ``vehicle_per_car``: the design's (default the
+        set's with the override)."""
+        vs = self.vehicle_set()
+        car = vehicle_per_car if vehicle_per_car is not None else self.vehicle_override(vs.vehicle)
+        out = {"vehicle_set": self.vehicle, "values_per": vs.values_per, "reference_magnets": vs.reference_magnets,
+               "vehicle_set_values": car.as_dict(),
+               "vehicle_per_magnet": vs.per_magnet(self.magnets_per_car, car).as_dict(),
+               "consist": self.consist().as_dict(), "guideway": self.guideway, "coupling": self.coupling,
+               "spans": int(self.spans), "beam": self.beam().as_dict()}
+        if vs.from_beam is not None:
+            out["built_from_beam"] = vs.from_beam.as_dict()
+        return out
 
     def consist(self) -> Consist:
         """The run's consist (defaults from the vehicle set)."""
@@ -283,16 +318,18 @@ class PlantRun:
                                  "(each two-span beam has two spans)")
         self.beam()
         if self.vehicle_parameters:
-            known = [f.name for f in dataclasses.fields(VehicleParameters)]
+            known = [f.name for f in dataclasses.fields(VehicleParameters)] + ["values_per"]
             for key in self.vehicle_parameters:
                 if key not in known:
                     raise ParameterError(f"vehicle_parameters: unknown key {short_repr(key)}"
                                          + did_you_mean(str(key), sorted(known))
                                          + f"; expected some of {sorted(known)}")
+            values = {k: v for k, v in self.vehicle_parameters.items() if k != "values_per"}
             try:
-                self.vehicle_set().vehicle.replace(**self.vehicle_parameters)  # validates the values
+                self.vehicle_set().vehicle.replace(**values)  # validates the values
             except ParameterError as err:   # named as the run parameter that holds it
                 raise ParameterError(str(err).replace("VehicleParameters.", "vehicle_parameters.", 1)) from None
+            self.vehicle_override(self.vehicle_set().vehicle)   # values_per given where the readings differ
         if self.duration is None:
             self.duration = (self.crossing_duration() if self.scenario == "crossing"
                              else DEFAULT_DURATION[self.scenario])

@@ -50,3 +50,15 @@ vehicle_sets:                 # further vehicles; "table2" is the `vehicle:` sec
     secondary_stiffness: 2.26e5  # k_s [N/m] per link, CORRECTED (printed 2.26e4): w_s = sqrt(N k_s/m_s) = 1.00 Hz at N = 8
     intercar_stiffness: 2.26e5   # k_v [N/m] CORRECTED with k_s (printed 2.26e4, the same entry as k_s); least certain
     intercar_damping: 0.0        # c_v [N s/m] (as printed)
+  section25:                  # Section 2.5 (Figs. 3-5): the nondimensional 2-DOF vehicle (M = N = 1), built from the
+                              # run's beam: m_p, m_s, k_p, k_s, c_p, c_s follow from its m, L, EI (omega_1)
+    values_per: car
+    car_length: 25.0          # l [m] (one magnet: only the spacing of cars depends on it)
+    built_from_beam:
+      mass_ratio: 0.5             # (m_p + m_s) / (m L)
+      primary_secondary: 0.1      # m_p / m_s
+      beam_primary: 0.3           # omega_1 / omega_p
+      secondary_primary: 0.25     # omega_s / omega_p
+      primary_damping_ratio: 0.10     # zeta_p = c_p / (2 m_p omega_p)
+      secondary_damping_ratio: 0.25   # zeta_s = c_s / (2 m_s omega_s)
+      modal_damping: 0.02         # zeta_n of the beam: the run's modal_damping unless given

@@ -12,7 +12,7 @@ import numpy as np
 
 from maglev_bringup.graph_config import RunConfig
 
-from .references import nondimensional_vehicle, two_dof_beam
+from .references import two_dof_beam
 
 START_TIME = 0.1          # [s] the front magnet reaches the first span (RunConfig's default)
 SETTLE_AFTER_EXIT = 0.3   # [s] simulated after the last magnet left the last span (> 1.5 beam periods)
@@ -70,13 +70,14 @@ def two_dof_config(layout: str, coupling: str, alpha: float, rate: float, settle
                    vehicle: dict[str, float] | None = None) -> RunConfig:
     """Figs. 3-5: the nondimensional 2-DOF vehicle at v = alpha v_c over enough spans."""
     beam = two_dof_beam(layout)
-    vehicle = vehicle or nondimensional_vehicle()
     speed = alpha * beam.critical_speed
     spans = two_dof_spans(layout, speed, beam.span_length, settle)
     duration = START_TIME + spans * beam.span_length / speed + SETTLE_AFTER_EXIT
+    chosen = ({"vehicle": "section25"} if vehicle is None
+              else {"vehicle": "table2", "vehicle_parameters": {**vehicle, "values_per": "car"}})
     return RunConfig(design="tr06_passive", scenario="crossing", guideway=layout, coupling=coupling, spans=spans,
-                     speed=speed, start_time=START_TIME, duration=duration, vehicle="table2",
-                     vehicle_parameters=dict(vehicle), modal_damping=beam.modal_damping, beam_modes=beam.n_modes,
+                     speed=speed, start_time=START_TIME, duration=duration, **chosen,
+                     modal_damping=beam.modal_damping, beam_modes=beam.n_modes,
                      control_rate=rate, record=False, touchdown="continue")
 
 

@@ -17,7 +17,7 @@ from maglev_sim.guideway import (BeamParameters, load_beam_parameters, static_mi
                                  study_reference_deflection)
 from maglev_sim.parameters import load_study_parameters
 
-TWO_DOF_MODAL_DAMPING = 0.02   # Sec. 2.5's zeta_n for the 2-DOF figures
+TWO_DOF_MODAL_DAMPING = load_study_parameters().vehicle_sets["section25"].from_beam.modal_damping  # Sec. 2.5's zeta_n
 TWO_SPAN_MODES = 10       # modes per two-span beam (docs/guideway.md: 5 are only 2.5 per span)
 
 
@@ -31,24 +31,21 @@ def omega_1(beam: BeamParameters) -> float:
     return 2.0 * math.pi * beam.fundamental_frequency
 
 
-def nondimensional_vehicle(beam: BeamParameters | None = None, mass_ratio: float = 0.5,
-                           primary_secondary: float = 0.1, beam_primary: float = 0.3,
-                           secondary_primary: float = 0.25, zeta_p: float = 0.10,
-                           zeta_s: float = 0.25) -> dict[str, float]:
+def section25_ratios():
+    """Section 2.5's nondimensional 2-DOF vehicle (the study file's ``vehicle_sets.section25``,
+    maglev_sim.parameters.BeamRatioVehicle)."""
+    return load_study_parameters().vehicle_sets["section25"].from_beam
+
+
+def nondimensional_vehicle(beam: BeamParameters | None = None, **ratios: float) -> dict[str, float]:
     """Per-car ``vehicle_parameters`` (2-DOF, M = N = 1) of Section 2.5's nondimensional set
-    on ``beam`` (default Table 1's): (m_p + m_s)/(m L), m_p/m_s, omega_1/omega_p,
-    omega_s/omega_p, zeta_p, zeta_s with Eq. 5's definitions for N = 1
-    (omega_p^2 = k_p/m_p, zeta_p = c_p/(2 m_p omega_p), omega_s^2 = k_s/m_s,
-    zeta_s = c_s/(2 m_s omega_s))."""
+    on ``beam`` (default Table 1's): the study file's section25 ratios ((m_p + m_s)/(m L),
+    m_p/m_s, omega_1/omega_p, omega_s/omega_p, zeta_p, zeta_s; ``ratios`` overrides some, by
+    their BeamRatioVehicle names) with Eq. 5's definitions for N = 1."""
     beam = beam or table1_beam()
-    total = mass_ratio * beam.mass_per_length * beam.span_length
-    m_s = total / (1.0 + primary_secondary)
-    m_p = total - m_s
-    w_p = omega_1(beam) / beam_primary
-    w_s = secondary_primary * w_p
-    return {"primary_mass": m_p, "secondary_mass": m_s,
-            "primary_stiffness": m_p * w_p ** 2, "secondary_stiffness": m_s * w_s ** 2,
-            "primary_damping": 2.0 * zeta_p * m_p * w_p, "secondary_damping": 2.0 * zeta_s * m_s * w_s}
+    r = section25_ratios()
+    r = r.replace(**ratios) if ratios else r
+    return r.vehicle(beam.span_length, beam.bending_stiffness, beam.mass_per_length).as_dict()
 
 
 def two_dof_beam(layout: str) -> BeamParameters:

@@ -6,6 +6,8 @@
     python scripts/sweep.py --config base.yaml --points points.csv --scheduler tcp://127.0.0.1:8786
     python scripts/sweep.py --scenario crossing --guideway single_span --coupling uncoupled \\
         --grid speed=25:250:25 --verify 2
+    python scripts/sweep.py --scenario crossing --guideway single_span --vehicle section25 \\
+        --grid speed=50:125:12.5 --refine guideway_amplification_ym:max --along speed --tol 0.05
 
 A sweep is a base run (the flags and --config YAML of run_graph.py) and axes: --grid
 NAME=VALUES with any run parameter as NAME ('-' or '_'), or a key of a mapping parameter
@@ -25,7 +27,10 @@ points that are missing. A point that raises or diverges is recorded as failed.
 Writes under --out (default out/sweep): results.parquet and results.csv (one row per
 point: every axis, status, error, every metric), fig_<metric>.png, summary.md,
 sweep.json, points.jsonl; runs/<key>/ with --keep-bags; verify/ and verify.json with
---verify N. Ctrl-C (SIGINT) or SIGTERM stops the sweep: nothing more is submitted, the
+--verify N. --refine METRIC:max|min --along AXIS [--tol X] then finds the metric's
+extremum on every curve of the other axes (bounded Brent, scipy.optimize, inside the coarse
+best's bracket, at most 20 added points a curve, run on the same Dask cluster as they come
+back; refine.json and a summary.md section). Ctrl-C (SIGINT) or SIGTERM stops the sweep: nothing more is submitted, the
 points in flight are cancelled, the table, figures and summary.md of the points done so
 far are written (marked interrupted; the same command runs the rest), the cluster is shut
 down. --foxglove is refused: the points run the numeric loop, there is no live graph to
@@ -83,6 +88,13 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--verify-seed", type=int, default=0, help="which random points --verify takes (default 0)")
     g.add_argument("--verify-single-process", action="store_true", help="--verify with the graph in one process")
     g.add_argument("--verify-domain", type=int, help="first ROS_DOMAIN_ID of the --verify graphs (one per graph)")
+    g.add_argument("--refine", metavar="METRIC:max|min",
+                   help="after the grid, find METRIC's maximum or minimum along --along on every curve (each "
+                        "combination of the other axes): bounded Brent inside the coarse best's bracket, at most "
+                        "20 added points a curve (refine.json, summary.md)")
+    g.add_argument("--along", metavar="AXIS", help="the --grid axis --refine searches along")
+    g.add_argument("--tol", type=float, metavar="X",
+                   help="--refine: the extremum's position to X in AXIS's unit (default 1e-3 of the grid's span)")
     g.add_argument("--list", action="store_true", help="print the points and their keys, run nothing")
     g.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
@@ -132,6 +144,14 @@ def main(argv: list[str] | None = None) -> int:
             axes.insert(0, sw.Axis("scenario", tuple(c.scenario for c in configs)))
         if not axes and not rows:
             raise sw.SweepError("nothing to sweep: give --grid NAME=VALUES or --points FILE.csv")
+        refine = None
+        if args.refine:
+            if rows:
+                raise sw.SweepError("--refine with --points: expected --grid axes only (a curve is the --grid "
+                                    "values along --along)")
+            refine = sw.parse_refine(args.refine, args.along, args.tol, axes)
+        elif args.along or args.tol is not None:
+            raise sw.SweepError("--along / --tol without --refine: expected --refine METRIC:max|min with them")
         points = sw.build_points(base, axes, rows)
         if any(p.config and p.config.get("foxglove") for p in points):
             raise sw.SweepError("axis foxglove = true: a sweep has no live graph for the Foxglove bridge to serve (its "
@@ -153,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     try:     # run_sweep handles SIGINT / SIGTERM itself while it runs (maglev_sweeps.execution.StopSignals)
         outcome = sw.run_sweep(points, args.out, workers=args.workers, scheduler=args.scheduler,
                                keep_bags=args.keep_bags, retry_failed=args.retry_failed, limit_curve=limit,
-                               progress=not args.quiet, axes=axes, base=base, figures=figures)
+                               progress=not args.quiet, axes=axes, base=base, figures=figures, refine=refine)
     except sw.SweepInterrupted as stopped:
         return SIGNAL_EXIT.get(stopped.signum, ExitCode.INTERRUPTED)
     except KeyboardInterrupt:

@@ -39,6 +39,7 @@ from .axes import Axis, check_axis_name
 from .errors import SweepError, SweepInterrupted
 from .points import SWEEP_FORMAT, Point, build_points
 from .progress import SweepProgress
+from .refine import Refine, run_refinement
 from .store import RESULTS_FILE, OutputLock, ResultStore, save_arrays
 from .summary import write_outputs
 from .table import table_rows
@@ -62,6 +63,8 @@ class SweepOutcome:
     #: the signal that interrupted the sweep (signal.SIGINT / SIGTERM), if one did
     signum: int | None = None
     verify: dict[str, Any] | None = None
+    #: --refine: the specification and each curve's result (maglev_sweeps.refine)
+    refine: dict[str, Any] | None = None
 
     @property
     def failed(self) -> list[dict[str, Any]]:
@@ -173,7 +176,8 @@ def run_sweep(points: Sequence[Point], out: str | Path, *, workers: int | None =
               keep_bags: bool = False, retry_failed: bool = False, limit_curve: dict[str, Any] | None = None,
               progress: bool = True, stream: TextIO | None = None, axes: Sequence[Axis] = (),
               base: dict[str, Any] | None = None, figures: str | Sequence[str] = "headline",
-              on_record: Callable[[Point, dict[str, Any]], None] | None = None) -> SweepOutcome:
+              on_record: Callable[[Point, dict[str, Any]], None] | None = None,
+              refine: Refine | None = None) -> SweepOutcome:
     """Run the points not yet in OUT/points.jsonl, then write the table, figures and summary.
 
     Args:
@@ -183,6 +187,8 @@ def run_sweep(points: Sequence[Point], out: str | Path, *, workers: int | None =
         retry_failed: run points recorded as failed again.
         limit_curve: {'example': True} (the shipped example curve), the curve's points, or None.
         figures: 'headline', 'all', 'none' or metric names.
+        refine: after the grid, refine each curve's extremum along one axis (maglev_sweeps.refine);
+            the added points join the table, each curve's result OUT/refine.json and summary.md.
     Raises:
         SweepInterrupted (a KeyboardInterrupt): SIGINT / SIGTERM (or Ctrl-C) stopped the
             sweep, after recording what finished and writing the outputs; ``signum`` and
@@ -193,7 +199,8 @@ def run_sweep(points: Sequence[Point], out: str | Path, *, workers: int | None =
     with stop.installed():
         outcome = _run_sweep(points, Path(out), stop, workers=workers, scheduler=scheduler, keep_bags=keep_bags,
                              retry_failed=retry_failed, limit_curve=limit_curve, progress=progress,
-                             stream=stream or sys.stderr, axes=axes, base=base, figures=figures, on_record=on_record)
+                             stream=stream or sys.stderr, axes=axes, base=base, figures=figures, on_record=on_record,
+                             refine=refine)
     if outcome.interrupted or stop.requested:
         raise SweepInterrupted(outcome.signum or stop.signum or signal.SIGINT, outcome)
     return outcome
@@ -202,7 +209,8 @@ def run_sweep(points: Sequence[Point], out: str | Path, *, workers: int | None =
 def _run_sweep(points: Sequence[Point], out: Path, stop: StopSignals, *, workers: int | None, scheduler: str | None,
                keep_bags: bool, retry_failed: bool, limit_curve: dict[str, Any] | None, progress: bool,
                stream: TextIO, axes: Sequence[Axis], base: dict[str, Any] | None, figures: str | Sequence[str],
-               on_record: Callable[[Point, dict[str, Any]], None] | None) -> SweepOutcome:
+               on_record: Callable[[Point, dict[str, Any]], None] | None, refine: Refine | None = None
+               ) -> SweepOutcome:
     """run_sweep's body, with the stop flag ``stop`` (set by the first signal) looked at
     between points; the cluster (if one is started) is shut down after the outputs are written."""
     out.mkdir(parents=True, exist_ok=True)
@@ -224,15 +232,21 @@ def _run_sweep(points: Sequence[Point], out: Path, stop: StopSignals, *, workers
         options = {"bag_dir": str((out / "runs").resolve()) if keep_bags else None, "limit_curve": limit_curve,
                    "plugins": law_sources(p.config for p in todo)}   # plug-in laws' source: workers need no file
 
-        def finished(p: Point, rec: dict[str, Any]) -> None:
+        guard = threading.Lock()      # the refinement's curves record from their own threads
+
+        def finished(p: Point, rec: dict[str, Any], counted: bool = True) -> None:
             nonlocal ran
-            save_arrays(out, rec)
-            store.append(rec)
-            records[p.key] = rec
-            ran += 1
-            bar.update(rec["status"] != "ok")
-            if on_record:
-                on_record(p, rec)
+            with guard:
+                save_arrays(out, rec)
+                store.append(rec)
+                records[p.key] = rec
+                ran += 1
+                if counted:
+                    bar.update(rec["status"] != "ok")
+                if on_record:
+                    on_record(p, rec)
+        added: list[Point] = []
+        refined: list[dict[str, Any]] = []
 
         if progress:
             print(f"[sweep] {len(points)} point(s), {distinct} distinct, {skipped} already in {store.path}, "
@@ -249,20 +263,50 @@ def _run_sweep(points: Sequence[Point], out: Path, stop: StopSignals, *, workers
                             recs = _run_task(task, options)
                         for p, rec in zip(task, recs):
                             finished(p, rec)
-                elif todo and not stop.requested:
+                    if refine is not None and not stop.requested:
+                        def run_here(p: Point) -> dict[str, Any]:
+                            with stop.interruptible():
+                                rec = _run_task([p], options)[0]
+                            finished(p, rec, counted=False)
+                            _refine_line(p, rec, refine, stream, progress)
+                            return rec
+                        added, refined = run_refinement(list(points), records, refine, base or {}, run_here, False,
+                                                        lambda: stop.requested)
+                elif (todo or refine is not None) and not stop.requested:
                     client, cluster, backend = cluster_scope.enter_context(_dask_client(workers, scheduler))
                     if not stop.requested:
                         threads = _probe_workers(client, cluster, backend, t0, stream, progress)
                         bar.start()
                         _submit_window(client, tasks(todo, threads), options, finished, 2 * threads, stop)
+                    if refine is not None and not stop.requested:
+                        def run_dask(p: Point) -> dict[str, Any]:
+                            f = client.submit(run_point, p.config, p.key, _point_options(options, p), pure=False,
+                                              key=f"maglev-refine-{p.key}-{os.urandom(3).hex()}")
+                            try:
+                                rec = f.result()
+                            except Exception as err:  # noqa: BLE001 - e.g. KilledWorker
+                                rec = {"key": p.key, "status": "failed", "error": f"{type(err).__name__}: {err}",
+                                       "metrics": {}, "wall_time_s": None, "worker": None}
+                            finished(p, rec, counted=False)
+                            _refine_line(p, rec, refine, stream, progress)
+                            return rec
+                        added, refined = run_refinement(list(points), records, refine, base or {}, run_dask, True,
+                                                        lambda: stop.requested)
             except KeyboardInterrupt:     # a point in this process stopped, or a Ctrl-C without our handler
                 interrupted = True
             finally:
                 bar.close()
             interrupted = interrupted or stop.requested
-            outcome = SweepOutcome(out, list(points), records, table_rows(points, records, axes), ran, skipped,
+            every = list(points) + _new_keys(points, added)
+            outcome = SweepOutcome(out, every, records, table_rows(every, records, axes), ran, skipped,
                                    time.monotonic() - t0, backend, interrupted,
                                    signum=stop.signum or (signal.SIGINT if interrupted else None))
+            if refine is not None:
+                outcome.refine = {"metric": refine.metric, "sense": refine.sense, "axis": refine.axis,
+                                  "tolerance": refine.tol, "max_points_per_curve": refine.max_points,
+                                  "method": "bounded Brent (scipy.optimize.minimize_scalar) inside the coarse "
+                                            "best's bracket", "curves": refined}
+                (out / "refine.json").write_text(json.dumps(outcome.refine, indent=1, default=str), encoding="utf-8")
             outcome.files = write_outputs(outcome, axes, base, figures, limit_curve)
             if interrupted and progress:
                 left = distinct - len(outcome.rows)
@@ -273,6 +317,25 @@ def _run_sweep(points: Sequence[Point], out: Path, stop: StopSignals, *, workers
     finally:
         lock.release()
     return outcome
+
+
+def _new_keys(points: Sequence[Point], added: Sequence[Point]) -> list[Point]:
+    """The refinement's points not in the grid (one per key, renumbered after the grid's)."""
+    seen = {p.key for p in points}
+    out: list[Point] = []
+    for p in added:
+        if p.key not in seen:
+            seen.add(p.key)
+            p.index = len(points) + len(out)
+            out.append(p)
+    return out
+
+
+def _refine_line(p: Point, rec: dict[str, Any], spec: Refine, stream: TextIO, progress: bool) -> None:
+    if progress:
+        y = (rec.get("metrics") or {}).get(spec.metric)
+        print(f"[sweep] refine {spec.metric}:{spec.sense} {p.values} -> "
+              + (f"{y:.6g}" if isinstance(y, (int, float)) else str(rec.get("status"))), file=stream, flush=True)
 
 
 def _write_definition(out: Path, points: Sequence[Point], axes: Sequence[Axis], base: dict[str, Any] | None) -> None:

@@ -76,6 +76,8 @@ METRICS: dict[str, tuple[str, str]] = {
     "guideway_amplification": ("", "max midspan deflection / the largest static one under the same weights "
                                    "rolled over the span (influence lines)"),
     "guideway_amplification_ym": ("", "max midspan deflection / the study's y_m = 2 P L^3 / (pi^4 EI)"),
+    "guideway_last_span_ym": ("", "the last span's max midspan deflection (with its free vibration) / y_m: the "
+                                  "repetitive state's Y_g on a line long enough for the lead-in"),
     "guideway_speed_ratio": ("", "v / v_c, v_c = 2 f_1 L"),
     "loop_steps": ("", "steps run"),
     "loop_fallback_steps": ("", "steps applied passive (primary + secondary)"),
@@ -258,4 +260,6 @@ def _guideway(cfg: RunConfig, result) -> dict[str, Any]:
     return {"guideway_max_midspan_m": peak,
             "guideway_amplification": dynamic_amplification(peak, cfg.guideway, beam.span_length,
                                                             beam.bending_stiffness, c.magnet_offsets, weights),
-            "guideway_amplification_ym": peak / y_m, "guideway_speed_ratio": cfg.vehicle_speed() / beam.critical_speed}
+            "guideway_amplification_ym": peak / y_m,
+            "guideway_last_span_ym": float(np.max(np.abs(mid.reshape(len(mid), -1)[:, -1]))) / y_m,
+            "guideway_speed_ratio": cfg.vehicle_speed() / beam.critical_speed}

@@ -57,6 +57,8 @@ def write_summary(outcome: SweepOutcome, axis_names: list[str], base: dict[str, 
         lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
     if outcome.verify:
         lines += _verify_lines(outcome.verify)
+    if outcome.refine:
+        lines += _refine_lines(outcome.refine)
     if rows and len(rows) <= 60:
         cols = ["point", *axis_names, "status", *[m for m in HEADLINE if m in shown]]
         lines += ["", "## Table (headline metrics)", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
@@ -65,6 +67,28 @@ def write_summary(outcome: SweepOutcome, axis_names: list[str], base: dict[str, 
     path = outcome.out / "summary.md"
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
+
+
+def _refine_lines(ref: dict[str, Any]) -> list[str]:
+    """--refine: each curve's extremum (OUT/refine.json has the same)."""
+    axis, metric, sense = ref["axis"], ref["metric"], ref["sense"]
+    lines = ["", f"## Refined: {metric} {sense} along `{axis}`", "",
+             f"{ref['method']}, to {ref['tolerance']:g} on `{axis}`, at most {ref['max_points_per_curve']} points "
+             "added a curve (refine.json).", ""]
+    for c in ref["curves"]:
+        fixed = ", ".join(f"{k} = {_fmt(v)}" for k, v in c.items() if k not in _REFINE_KEYS and not
+                          k.endswith(f"_at_{sense}") and k != f"{metric}_{sense}") or "the one curve"
+        if f"{axis}_at_{sense}" in c:
+            lines.append(f"- {fixed}: **{metric} {sense} {c[f'{metric}_{sense}']:.6g} at {axis} = "
+                         f"{c[f'{axis}_at_{sense}']:.6g}** (coarse best {c['coarse_best']:.6g}; bracket "
+                         f"{c['bracket'][0]:g} … {c['bracket'][1]:g}, {c['points_added']} point(s) added; "
+                         f"{c['status']})" + (f"; {c['note']}" if c.get("note") else ""))
+        else:
+            lines.append(f"- {fixed}: {c['status']}")
+    return lines
+
+
+_REFINE_KEYS = ("status", "bracket", "bracket_at_grid_edge", "points_added", "tolerance", "coarse_best", "note")
 
 
 def _interrupted_lines(outcome: SweepOutcome) -> list[str]:

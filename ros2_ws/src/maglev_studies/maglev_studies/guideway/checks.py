@@ -20,51 +20,18 @@ from .runs import run_point
 def ode_two_dof_single_span(vehicle: dict[str, float], beam: BeamParameters, speed: float, spans: int,
                             coupled: bool = True) -> list[float]:
     """Per-span max midspan sag [m] of the 2-DOF vehicle crossing ``spans`` simply supported
-    spans, by scipy's DOP853 (rtol 1e-10) on the moving-oscillator equations written here
-    independently of the plant: body, magnet, and each span's modes (unit-max sin shapes,
-    M_n = m L / 2), span by span (each starts at rest), free vibration after the exit in
-    closed form. Up positive; returns sags (> 0)."""
-    from scipy.integrate import solve_ivp
-
-    length, m = beam.span_length, beam.mass_per_length
-    nm = beam.n_modes
-    n = np.arange(1, nm + 1)
-    wn = n ** 2 * omega_1(beam)
-    zeta = beam.modal_damping
-    mass_n = m * length / 2.0
-    mp, ms = vehicle["primary_mass"], vehicle["secondary_mass"]
-    kp, ks, cp, cs = (vehicle["primary_stiffness"], vehicle["secondary_stiffness"],
-                      vehicle["primary_damping"], vehicle["secondary_damping"])
-    weight = (mp + ms) * G0
-    crossing = length / speed
-    mid_phi = np.sin(n * math.pi / 2)
-
-    def rhs(t, z):
-        ys, yp, vs, vp = z[:4]
-        q, qd = z[4:4 + nm], z[4 + nm:]
-        arg = n * math.pi * speed * t / length
-        phi, dphi = np.sin(arg), n * math.pi / length * np.cos(arg)
-        yi, dyi = phi @ q, phi @ qd + speed * (dphi @ q)
-        f_primary = cp * (vp - dyi) + kp * (yp - yi)       # on the beam, up +
-        f_secondary = cs * (vs - vp) + ks * (ys - yp)
-        force = -weight + (f_primary if coupled else 0.0)
-        qdd = phi * force / mass_n - 2.0 * zeta * wn * qd - wn ** 2 * q
-        return np.concatenate([[vs, vp, -f_secondary / ms, (f_secondary - f_primary) / mp], qd, qdd])
+    spans, by scipy's DOP853 (rtol 1e-10) on the moving-oscillator equations written
+    independently of the plant (``steady.two_dof_span_rhs``: body, magnet, and each span's
+    modes, unit-max sin shapes, M_n = m L / 2), span by span (each starts at rest), free
+    vibration after the exit in closed form. Up positive; returns sags (> 0)."""
+    from .steady import cross_span
 
     veh = np.zeros(4)
     out = []
-    wd = wn * math.sqrt(1.0 - zeta ** 2)
     for _ in range(spans):
-        sol = solve_ivp(rhs, (0.0, crossing), np.concatenate([veh, np.zeros(2 * nm)]), method="DOP853",
-                        rtol=1e-10, atol=1e-13, dense_output=True)
-        tt = np.linspace(0.0, crossing, 4001)
-        zz = sol.sol(tt)
-        sag = -(mid_phi @ zz[4:4 + nm]).min()
-        q0, qd0 = zz[4:4 + nm, -1], zz[4 + nm:, -1]
-        tf = np.linspace(0.0, 0.5, 2501)[:, None]
-        qf = np.exp(-zeta * wn * tf) * (q0 * np.cos(wd * tf) + (qd0 + zeta * wn * q0) / wd * np.sin(wd * tf))
-        out.append(float(max(sag, -(qf @ mid_phi).min())))
-        veh = zz[:4, -1]
+        span = cross_span(vehicle, beam, speed, veh, coupled)
+        out.append(span["max_sag_with_free_vibration_m"])
+        veh = span["exit"]
     return out
 
 

@@ -28,6 +28,15 @@ and named (--retry-failed runs it again). Writes into --out:
 
 --quick runs a small grid (a smoke test of every figure).
 
+By case: --figures 5,7 runs only those figures' points (Fig. 5: the 2-DOF maxima over
+v/v_c, single and two-span, coupled and uncoupled; Fig. 7: one car's max sag over speed)
+and writes the same JSON sections (no statements judged, no PNGs), with --alphas (v/v_c of
+Fig. 5), --rate (control rate, Hz), --modes (modes per beam), --steady exact (Fig. 5: also
+the fixed point of the one-span map, single span, beside the plant's lead-in, its residual)
+or --steady lead-in SECONDS (the lead-in before the span that counts):
+    python scripts/guideway_study.py --figures 5 --alphas 0.25,0.28,0.3 --rate 1000 --steady exact
+    python scripts/guideway_study.py --figures 7 --rate 250 --modes 10
+
 Run inside the project environment:
     python3 scripts/dev.py exec python scripts/guideway_study.py --out out/guideway_study
 """
@@ -52,7 +61,71 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--quick", action="store_true", help="few points per sweep (a smoke test, ~1 min)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNGs (JSON and summary only)")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    cases = parser.add_argument_group("by case (with --figures)")
+    cases.add_argument("--figures", help="comma list of the figures to run by case: 5, 7")
+    cases.add_argument("--alphas", help="Fig. 5's v/v_c, comma list (default: the grid's)")
+    cases.add_argument("--rate", type=float, help="control rate [Hz] of the Fig. 5 and Fig. 7 runs (default 250)")
+    cases.add_argument("--modes", type=int, help="modes per beam (default: 5 per span, 10 per two-span beam)")
+    cases.add_argument("--steady", nargs="+", metavar="exact | lead-in SECONDS",
+                       help="Fig. 5's repetitive state: 'exact' (also the fixed point of the one-span map) or "
+                            "'lead-in SECONDS' (the last span starts that long after the entry; default 2.5, "
+                            "--quick 1)")
     return parser
+
+
+FIGURES_BY_CASE = (5, 7)
+
+
+def _cases(args: argparse.Namespace) -> dict | None:
+    """StudyGrid fields of --figures/--alphas/--rate/--modes/--steady (None: the whole study).
+    Raises ValueError naming the bad flag and what was expected."""
+    import math
+
+    given = [f for f in ("alphas", "rate", "modes", "steady") if getattr(args, f) is not None]
+    if args.figures is None:
+        if given:
+            raise ValueError(f"--{given[0]} without --figures: expected --figures 5,7 (the cases it applies to)")
+        return None
+    try:
+        figures = tuple(sorted({int(x) for x in args.figures.split(",") if x.strip()}))
+    except ValueError:
+        raise ValueError(f"--figures {args.figures!r}: expected a comma list of figure numbers, e.g. 5,7") from None
+    bad = [f for f in figures if f not in FIGURES_BY_CASE]
+    if not figures or bad:
+        raise ValueError(f"--figures {args.figures!r}: {bad or 'none'} cannot be run by case: expected some of "
+                         f"{', '.join(map(str, FIGURES_BY_CASE))} (the whole study: leave --figures out)")
+    out: dict = {"figures": figures}
+    if args.alphas is not None:
+        try:
+            alphas = tuple(float(x) for x in args.alphas.split(",") if x.strip())
+        except ValueError:
+            raise ValueError(f"--alphas {args.alphas!r}: expected a comma list of v/v_c values > 0") from None
+        if not alphas or any(not (math.isfinite(a) and a > 0) for a in alphas):
+            raise ValueError(f"--alphas {args.alphas!r}: expected a comma list of v/v_c values > 0")
+        out["alphas"] = alphas
+    if args.rate is not None:
+        if not (math.isfinite(args.rate) and args.rate > 0):
+            raise ValueError(f"--rate {args.rate!r}: expected a control rate > 0 Hz")
+        out["sweep_rate"] = out["history_rate"] = float(args.rate)
+    if args.modes is not None:
+        if args.modes < 1:
+            raise ValueError(f"--modes {args.modes}: expected at least 1 mode per beam")
+        out["modes"] = args.modes
+    if args.steady is not None:
+        words = args.steady
+        if words == ["exact"]:
+            out["steady"] = "exact"
+        elif len(words) == 2 and words[0] == "lead-in":
+            try:
+                seconds = float(words[1])
+            except ValueError:
+                seconds = math.nan
+            if not (math.isfinite(seconds) and seconds >= 0):
+                raise ValueError(f"--steady lead-in {words[1]!r}: expected SECONDS >= 0")
+            out["steady"], out["settle_time"] = "lead-in", seconds
+        else:
+            raise ValueError(f"--steady {' '.join(words)!r}: expected 'exact' or 'lead-in SECONDS'")
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -66,9 +139,15 @@ def main(argv: list[str] | None = None) -> int:
 
     t0 = time.monotonic()
     try:
+        cases = _cases(args)
+    except ValueError as exc:
+        print(f"guideway_study.py: error: {exc}", file=sys.stderr)
+        return 2
+    try:
         with stop_on_signals():   # SIGINT / SIGTERM: the sweeps keep what is recorded (130 / 143)
             _, paths = run_study(args.out, quick=args.quick, figures=not args.no_figures, progress=not args.quiet,
-                                 workers=args.workers, scheduler=args.scheduler, retry_failed=args.retry_failed)
+                                 workers=args.workers, scheduler=args.scheduler, retry_failed=args.retry_failed,
+                                 cases=cases)
     except (ParameterError, ValueError, RuntimeError, SweepError) as exc:
         print(f"guideway_study.py: error: {exc}", file=sys.stderr)
         return 2

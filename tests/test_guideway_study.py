@@ -187,3 +187,51 @@ def _no_timing(obj):
     if isinstance(obj, list):
         return [_no_timing(v) for v in obj]
     return obj
+
+
+def _cli():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("guideway_study_cli", ROOT / "scripts" / "guideway_study.py")
+    cli = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cli)
+    return cli
+
+
+def test_study_by_case_writes_the_same_json_sections(tmp_path):
+    """--figures 5,7 with --alphas, --rate, --modes, --steady exact: only those runs (2 layouts x
+    2 couplings x 1 alpha + the quick grid's 2 magnet counts x 2 speeds = 8), the full study's
+    JSON sections for them, and the exact repetitive state beside the plant's lead-in."""
+    out = tmp_path / "cases"
+    assert _cli().main(["--quick", "--figures", "5,7", "--alphas", "0.28", "--rate", "250", "--modes", "5",
+                        "--steady", "exact", "--out", str(out), "--workers", "0", "--quiet"]) == 0
+    data = json.loads((out / "guideway_study.json").read_text())
+    assert data["meta"]["points"] == 8
+    assert data["cases"] == {"figures": [5, 7], "alphas": [0.28], "rate_hz": 250.0, "modes": 5, "steady": "exact",
+                             "lead_in_s": 1.0}
+    sw = data["two_dof"]["sweeps"]
+    assert sw["alphas"] == [0.28] and all(len(sw[k]) == 1 for k in sw if k != "alphas")
+    for coupling in ("uncoupled", "coupled"):
+        (row,) = data["two_dof"]["steady_exact"]["rows"][coupling]
+        assert row["residual"] < 1e-8
+        # the quick lead-in (1 s: 4 spans) is not the repetitive state, but near it
+        assert abs(row["lead_in_relative_difference"]) < 0.1
+    # coupled, near the resonance: the exact state is about 2.02 (the refined peak, docs/guideway.md)
+    assert 1.9 < data["two_dof"]["steady_exact"]["rows"]["coupled"][0]["max_yg_exact"] < 2.1
+    mag = data["magnets"]
+    assert sorted(mag["sweep"]) == ["1", "8"] and mag["speeds"] == [50.0, 150.0]
+    for n, rows in mag["sweep"].items():      # above the quasi-static sag of the same car, below twice it
+        assert all(mag["quasi_static"][n] < r["max_sag_m"] < 2 * mag["quasi_static"][n] for r in rows), n
+    assert "Exact repetitive state" in (out / "summary.md").read_text()
+    assert not list(out.glob("*.png"))
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--alphas", "0.3"], "--alphas without --figures"),
+    (["--figures", "6"], "--figures '6': [6] cannot be run by case"),
+    (["--figures", "5", "--steady", "lead-in", "x"], "--steady lead-in 'x': expected SECONDS >= 0"),
+    (["--figures", "5", "--steady", "exactly"], "expected 'exact' or 'lead-in SECONDS'"),
+    (["--figures", "5", "--alphas", "0.3,-1"], "expected a comma list of v/v_c values > 0"),
+])
+def test_bad_case_flags_exit_2(argv, words, tmp_path, capsys):
+    assert _cli().main([*argv, "--out", str(tmp_path / "x"), "--workers", "0", "--quiet"]) == 2
+    assert words in capsys.readouterr().err

@@ -19,7 +19,8 @@ Modules, by job:
 metrics from its arrays), ``store`` (points.jsonl, arrays/, the directory lock),
 ``progress`` (the progress bar), ``execution`` (run_sweep: Dask LocalCluster on 127.0.0.1,
 an existing scheduler, or in process), ``table`` (Arrow / Parquet / CSV), ``figures``,
-``summary`` (summary.md), ``refine`` (--refine: each curve's extremum by bounded Brent), ``verify`` (the ROS 2 graph check), ``cli_args`` (the shared
+``summary`` (summary.md), ``refine`` (--refine: each curve's extremum by bounded Brent),
+``verify`` (the ROS 2 graph check), ``cli_args`` (the shared
 execution flags), ``errors``.
 """
 from .axes import Axis, check_axis_name, parse_axis, parse_value, read_points_csv
@@ -36,7 +37,8 @@ from .verify import STATE_FIELDS, verify_points
 from .worker import code_fingerprint, probe_worker, run_point
 
 __all__ = ["HEADLINE", "METRICS", "RESULTS_FILE", "STATE_FIELDS", "SWEEP_FORMAT", "TIMING_COLUMNS", "Axis", "Point",
-           "ResultStore", "SweepError", "SweepInterrupted", "SweepOutcome", "add_execution_arguments", "axis_names",
-           "base_mapping", "build_points", "check_axis_name", "code_fingerprint", "config_key", "config_point",
-           "load_arrays", "local_cluster", "parse_axis", "parse_value", "parse_refine", "point_metrics", "probe_worker", "Refine", "read_points_csv",
-           "read_table", "run_point", "run_sweep", "sweep", "verify_points", "write_summary"]
+           "Refine", "ResultStore", "SweepError", "SweepInterrupted", "SweepOutcome", "add_execution_arguments",
+           "axis_names", "base_mapping", "build_points", "check_axis_name", "code_fingerprint", "config_key",
+           "config_point", "load_arrays", "local_cluster", "parse_axis", "parse_refine", "parse_value",
+           "point_metrics", "probe_worker", "read_points_csv", "read_table", "run_point", "run_sweep", "sweep",
+           "verify_points", "write_summary"]

@@ -40,6 +40,63 @@ def analyse(st: Study, progress: bool = False, stream: TextIO | None = None) -> 
     return out
 
 
+def analyse_cases(st: Study) -> dict[str, Any]:
+    """The numbers of a study run by case (``StudyGrid.figures``): the same JSON sections as
+    the whole study's for the figures chosen (Fig. 5: ``two_dof.sweeps``, and with ``steady:
+    exact`` ``two_dof.steady_exact``: the fixed point of the one-span map per v/v_c, single
+    span, beside the plant's lead-in; Fig. 7: ``magnets.sweep``); no statements are judged
+    (they need the whole study)."""
+    g = st.grid
+    out: dict[str, Any] = {"_plot": {}, "cases": {"figures": list(g.figures), "alphas": list(g.alphas),
+                                                  "rate_hz": g.sweep_rate, "modes": g.modes, "steady": g.steady,
+                                                  "lead_in_s": g.settle_time},
+                           "statements": []}
+    if g.wants(5):
+        vehicle = nondimensional_vehicle()
+        beam1 = two_dof_beam("single_span", g.modes)
+        y_m = reference_deflection(beam1, vehicle)
+        two: dict[str, Any] = {"vehicle_parameters": vehicle, "y_m": y_m, "critical_speed": beam1.critical_speed,
+                               "acc_reference": omega_1(beam1) ** 2 * abs(y_m)}
+        sweeps = {f"{layout}/{coupling}": [st.rec(sweep_key(layout, coupling, a))["two_dof"] for a in g.alphas]
+                  for layout in ("single_span", "two_span") for coupling in ("uncoupled", "coupled")}
+        two["sweeps"] = {"alphas": list(g.alphas), **sweeps}
+        if g.steady == "exact":
+            two["steady_exact"] = _steady_exact(g, vehicle, beam1, y_m, sweeps)
+        out["two_dof"] = two
+    if g.wants(7):
+        beam = table1_beam() if g.modes is None else table1_beam().replace(n_modes=g.modes)
+        w_car = table1_car_weight()
+        mag: dict[str, Any] = {"car_weight": w_car, "sweep": {}, "quasi_static": {}, "speeds": list(g.magnet_speeds)}
+        for n in g.magnets:
+            mag["sweep"][str(n)] = [st.rec(f"magnets/{n}/sweep/{v:.0f}")["table1"] for v in g.magnet_speeds]
+            offs = st.cfg(f"magnets/{n}/sweep/{g.magnet_speeds[0]:.0f}").consist().magnet_offsets
+            mag["quasi_static"][str(n)] = quasi_static_max_midspan(beam, offs, np.full(offs.size, w_car / offs.size))
+        out["magnets"] = mag
+    return out
+
+
+def _steady_exact(g: StudyGrid, vehicle: dict[str, float], beam1, y_m: float,
+                  sweeps: dict[str, Any]) -> dict[str, Any]:
+    """Fig. 5, single span: the exact repetitive state (maglev_studies.guideway.steady) per
+    v/v_c and coupling, its max Y_g (with the free vibration after the span) and residual,
+    beside the plant's lead-in (its last span) and their difference."""
+    from .steady import exact_state
+
+    out: dict[str, Any] = {"method": "fixed point of the one-span map of the moving-oscillator equations "
+                                     "(maglev_studies.guideway.steady: linear, one solve)", "rows": {}}
+    for coupling in ("uncoupled", "coupled"):
+        rows = []
+        for a, plant in zip(g.alphas, sweeps[f"single_span/{coupling}"]):
+            e = exact_state(vehicle, beam1, a * beam1.critical_speed, coupled=coupling == "coupled")
+            yg = e["max_sag_with_free_vibration_m"] / abs(y_m)
+            lead = plant["steady"]["max_yg"]
+            rows.append({"alpha": a, "max_yg_exact": yg, "xi_v_at_max": e["xi_v_at_max"],
+                         "residual": e["residual"], "spectral_radius": e["spectral_radius"],
+                         "max_yg_plant_lead_in": lead, "lead_in_relative_difference": (lead - yg) / yg})
+        out["rows"][coupling] = rows
+    return out
+
+
 def _two_dof(st: Study, plot: dict[str, Any], bar) -> dict[str, Any]:
     """Figs. 3-5: the nondimensional vehicle, its histories and sweeps, the checks (each
     moving-force and ODE check one step of ``bar``)."""

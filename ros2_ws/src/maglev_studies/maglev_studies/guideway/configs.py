@@ -41,6 +41,17 @@ class StudyGrid:
     ode_spans: int = 4
     rate_check: bool = True
     diagnostics: bool = True          # Fig. 14's k_v = 0 / uncoupled runs
+    figures: tuple[int, ...] = ()     # the figures to run (empty: the whole study; else cases only)
+    modes: int | None = None          # modes per beam (None: 5 per single span, 10 per two-span beam)
+    steady: str = "lead-in"           # Fig. 5: 'lead-in' (settle_time) or 'exact' (also the fixed point)
+
+    def wants(self, *figures: int) -> bool:
+        """Whether this run makes any of ``figures`` (every figure of a whole study)."""
+        return not self.figures or any(f in self.figures for f in figures)
+
+    @property
+    def partial(self) -> bool:
+        return bool(self.figures)
 
     @property
     def reference_speed(self) -> float:
@@ -67,9 +78,9 @@ def two_dof_spans(layout: str, speed: float, length: float, settle: float) -> in
 
 
 def two_dof_config(layout: str, coupling: str, alpha: float, rate: float, settle: float,
-                   vehicle: dict[str, float] | None = None) -> RunConfig:
+                   vehicle: dict[str, float] | None = None, modes: int | None = None) -> RunConfig:
     """Figs. 3-5: the nondimensional 2-DOF vehicle at v = alpha v_c over enough spans."""
-    beam = two_dof_beam(layout)
+    beam = two_dof_beam(layout, modes)
     speed = alpha * beam.critical_speed
     spans = two_dof_spans(layout, speed, beam.span_length, settle)
     duration = START_TIME + spans * beam.span_length / speed + SETTLE_AFTER_EXIT
@@ -83,7 +94,8 @@ def two_dof_config(layout: str, coupling: str, alpha: float, rate: float, settle
 
 def table1_config(cars: int, magnets: int, speed: float, rate: float, *, spans: int | None = None,
                   settle: float = 0.0, record: float = 0.0, intercar: float | None = None,
-                  coupling: str = "coupled") -> tuple[RunConfig, tuple[float, float] | None]:
+                  coupling: str = "coupled", modes: int | None = None
+                  ) -> tuple[RunConfig, tuple[float, float] | None]:
     """Figs. 6-17: Table 1 cars on Table 1's single spans.
 
     With ``spans``: that many spans, run until the last magnet left them (+ SETTLE_AFTER_EXIT).
@@ -93,7 +105,7 @@ def table1_config(cars: int, magnets: int, speed: float, rate: float, *, spans: 
     base = RunConfig(design="tr06_passive", scenario="crossing", guideway="single_span", vehicle="table1",
                      cars=cars, magnets_per_car=magnets, speed=speed, control_rate=rate,
                      intercar_stiffness=intercar, coupling=coupling, start_time=START_TIME, record=False, spans=1,
-                     touchdown="continue")
+                     touchdown="continue", beam_modes=modes)
     length = base.beam().span_length
     train = float(base.consist().magnet_offsets.max())
     if spans is not None:

@@ -51,13 +51,56 @@ def _strip_spectra(psd: dict[str, Any], every: int = 1) -> dict[str, Any]:
 
 def write_json(path: Path, result: dict[str, Any], meta: dict[str, Any]) -> None:
     data = {k: v for k, v in result.items() if k != "_plot"}
-    data["psd"] = _strip_spectra(result["psd"])
+    if "psd" in result:
+        data["psd"] = _strip_spectra(result["psd"])
     data["meta"] = meta
     path.write_text(json.dumps(_json_ready(data), indent=1), encoding="utf-8")
 
 
 def _fmt(x: float, d: int = 3) -> str:
     return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{d}f}"
+
+
+def write_cases_summary(path: Path, result: dict[str, Any], meta: dict[str, Any]) -> None:
+    """summary.md of a study run by case: the cases, Fig. 5's maxima (and the exact steady
+    state), Fig. 7's sags; the statements need the whole study and are not judged."""
+    c = result["cases"]
+    lines = ["# Section 2.5 by case", "",
+             f"Figures {', '.join(map(str, c['figures']))}; control rate {c['rate_hz']:g} Hz; modes "
+             f"{c['modes'] or 'the defaults (5 per span, 10 per two-span beam)'}; steady state: {c['steady']}"
+             + (f" (lead-in {c['lead_in_s']:g} s)" if c["steady"] == "lead-in" else
+                f" (the fixed point, beside the plant's lead-in of {c['lead_in_s']:g} s)")
+             + f"; {meta['points']} points ({meta['ran']} run, {meta['reused']} reused). The statements need "
+             "the whole study and are not judged here.", ""]
+    two = result.get("two_dof")
+    if two:
+        sw = two["sweeps"]
+        lines += ["## Fig. 5: max Y_g (steady state: the last span / beam)", "",
+                  "| v/v_c | single uncoupled | single coupled | two-span uncoupled | two-span coupled |",
+                  "|---|---|---|---|---|"]
+        for i, a in enumerate(sw["alphas"]):
+            lines.append(f"| {a:g} | " + " | ".join(_fmt(sw[k][i]["steady"]["max_yg"]) for k in
+                                                    ("single_span/uncoupled", "single_span/coupled",
+                                                     "two_span/uncoupled", "two_span/coupled")) + " |")
+        ex = two.get("steady_exact")
+        if ex:
+            lines += ["", f"Exact repetitive state, single span ({ex['method']}):", "",
+                      "| coupling | v/v_c | max Y_g exact | residual | plant lead-in | lead-in − exact (rel.) |",
+                      "|---|---|---|---|---|---|"]
+            for coupling, rows in ex["rows"].items():
+                for r in rows:
+                    lines.append(f"| {coupling} | {r['alpha']:g} | {r['max_yg_exact']:.5f} | {r['residual']:.1e} | "
+                                 f"{r['max_yg_plant_lead_in']:.5f} | {r['lead_in_relative_difference']:+.2e} |")
+    mag = result.get("magnets")
+    if mag:
+        lines += ["", "## Fig. 7: max midspan sag [mm] over speed, one car", "",
+                  "| v [m/s] | " + " | ".join(f"N = {n}" for n in mag["sweep"]) + " |",
+                  "|---" * (1 + len(mag["sweep"])) + "|"]
+        for i, v in enumerate(mag["speeds"]):
+            lines.append(f"| {v:g} | " + " | ".join(_fmt(1e3 * mag["sweep"][n][i]["max_sag_m"], 2)
+                                                    for n in mag["sweep"]) + " |")
+    lines += ["", "All numbers: `guideway_study.json`."]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
 def write_summary(path: Path, result: dict[str, Any], grid: StudyGrid, meta: dict[str, Any],

@@ -148,20 +148,30 @@ def plan_study(grid: StudyGrid) -> Study:
     y_m, a_ref = study_references()
     two = {"kind": "2dof", "y_m": y_m, "a_ref": a_ref}
     t1 = {"kind": "table1", "static": table1_static_sag()}
-    for alpha in g.history_alphas:
-        for coupling in ("uncoupled", "coupled"):
-            st.add(history_key("single_span", coupling, alpha),
-                   two_dof_config("single_span", coupling, alpha, g.history_rate, g.settle_time),
-                   f"Figs. 3-4: 2-DOF single span {coupling} v/v_c={alpha:.2f}", history=True, **two)
-    for layout in ("single_span", "two_span"):
-        for coupling in ("uncoupled", "coupled"):
-            for alpha in g.alphas:
-                st.add(sweep_key(layout, coupling, alpha),
-                       two_dof_config(layout, coupling, alpha, g.sweep_rate, g.settle_time),
-                       f"Fig. 5: 2-DOF {layout} {coupling} v/v_c={alpha:.2f}", history=False, **two)
-    if g.rate_check:
+    m = g.modes
+    if g.wants(3, 4):
+        for alpha in g.history_alphas:
+            for coupling in ("uncoupled", "coupled"):
+                st.add(history_key("single_span", coupling, alpha),
+                       two_dof_config("single_span", coupling, alpha, g.history_rate, g.settle_time, modes=m),
+                       f"Figs. 3-4: 2-DOF single span {coupling} v/v_c={alpha:.2f}", history=True, **two)
+    if g.wants(5):
+        for layout in ("single_span", "two_span"):
+            for coupling in ("uncoupled", "coupled"):
+                for alpha in g.alphas:
+                    st.add(sweep_key(layout, coupling, alpha),
+                           two_dof_config(layout, coupling, alpha, g.sweep_rate, g.settle_time, modes=m),
+                           f"Fig. 5: 2-DOF {layout} {coupling} v/v_c={alpha:.2f}", history=False, **two)
+    if g.rate_check and not g.partial:
         st.add("check/rate/2dof", two_dof_config("single_span", "coupled", 0.3, 1000.0, g.settle_time),
                "rate check: 2-DOF single span coupled v/v_c=0.30 at 1 kHz", history=False, **two)
+    if g.partial:   # cases: only Figs. 5 and 7 (and 3-4) are planned by case
+        if g.wants(7):
+            for n in g.magnets:
+                for v in g.magnet_speeds:
+                    st.add(f"magnets/{n}/sweep/{v:.0f}", table1_config(1, n, v, g.sweep_rate, spans=4, modes=m),
+                           f"Fig. 7: 1 car x {n} magnets at {v:.0f} m/s", arrays=False, psd=False, **t1)
+        return st
     v0 = g.reference_speed
     # Figs. 6-9: one car, N magnets, 100 m/s (steady runs) and max sag over speed (4 spans)
     for n in g.magnets + g.magnet_check:

@@ -48,10 +48,11 @@ def nondimensional_vehicle(beam: BeamParameters | None = None, **ratios: float) 
     return r.vehicle(beam.span_length, beam.bending_stiffness, beam.mass_per_length).as_dict()
 
 
-def two_dof_beam(layout: str) -> BeamParameters:
-    """Table 1's span with Sec. 2.5's zeta_n = 2 % (and 10 modes per two-span beam)."""
+def two_dof_beam(layout: str, modes: int | None = None) -> BeamParameters:
+    """Table 1's span with Sec. 2.5's zeta_n = 2 % (and 10 modes per two-span beam; ``modes``
+    instead, if given)."""
     return table1_beam().replace(modal_damping=TWO_DOF_MODAL_DAMPING,
-                                 n_modes=TWO_SPAN_MODES if layout == "two_span" else 5)
+                                 n_modes=modes or (TWO_SPAN_MODES if layout == "two_span" else 5))
 
 
 def reference_deflection(beam: BeamParameters, vehicle: dict[str, float]) -> float:

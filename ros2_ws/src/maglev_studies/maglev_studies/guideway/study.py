@@ -2,16 +2,17 @@
 JSON, the summary and the figures (what ``scripts/guideway_study.py`` calls)."""
 from __future__ import annotations
 
+import dataclasses
 import os
 import platform
 import time
 from pathlib import Path
 from typing import Any
 
-from .analysis import analyse
+from .analysis import analyse, analyse_cases
 from .configs import FULL, QUICK, StudyGrid
 from .figures import write_figures
-from .output import write_json, write_summary
+from .output import write_cases_summary, write_json, write_summary
 from .plan import plan_study
 
 JSON_NAME = "guideway_study.json"
@@ -28,16 +29,20 @@ def _load() -> str:
 
 def run_study(out_dir: str | Path, quick: bool = False, figures: bool = True, progress: bool = True,
               grid: StudyGrid | None = None, workers: int | None = None, scheduler: str | None = None,
-              retry_failed: bool = False) -> tuple[dict[str, Any], list[Path]]:
+              retry_failed: bool = False, cases: dict[str, Any] | None = None) -> tuple[dict[str, Any], list[Path]]:
     """Plan the study, run its points through ``maglev_sweeps.run_sweep`` into
     ``out_dir/sweep`` (a LocalCluster of ``workers`` (default one per core; 0: in this
     process) or the Dask ``scheduler``; points recorded there by an earlier run are
-    reused), analyse and write the study into ``out_dir``; returns (result, written paths)."""
+    reused), analyse and write the study into ``out_dir``; returns (result, written paths).
+    ``cases``: StudyGrid fields that pick cases (figures, alphas, sweep_rate, modes, steady,
+    settle_time): with ``figures`` only those figures' runs, the same JSON sections, no PNGs."""
     t_start = time.monotonic()
     cpu_start = time.process_time()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     grid = grid or (QUICK if quick else FULL)
+    if cases:
+        grid = dataclasses.replace(grid, **cases)
     load_start = _load()
     st = plan_study(grid)
     st.execute(out_dir / SWEEP_SUBDIR, workers=workers, scheduler=scheduler, retry_failed=retry_failed,
@@ -47,10 +52,10 @@ def run_study(out_dir: str | Path, quick: bool = False, figures: bool = True, pr
         print(f"[guideway_study] {len(st.points)} points done in {t_runs:.1f} s elapsed ({st.outcome.ran} run, "
               f"{st.outcome.skipped} reused); checks and analysis ...", flush=True)
     t0 = time.monotonic()
-    result = analyse(st, progress=bool(progress))
+    result = analyse_cases(st) if grid.partial else analyse(st, progress=bool(progress))
     t_analysis = time.monotonic() - t0
     t0 = time.monotonic()
-    paths = write_figures(out_dir, result, grid) if figures else []
+    paths = write_figures(out_dir, result, grid) if figures and not grid.partial else []
     t_fig = time.monotonic() - t0
     recs = [st.records[p.key] for p in st.points]
     meta = {"grid": grid.name, "points": len(st.points), "steps": int(sum(r["extra"]["steps"] for r in recs)),
@@ -66,6 +71,9 @@ def run_study(out_dir: str | Path, quick: bool = False, figures: bool = True, pr
     json_path = out_dir / JSON_NAME
     write_json(json_path, result, meta)
     summary = out_dir / SUMMARY_NAME
-    write_summary(summary, result, grid, meta, paths)
+    if grid.partial:
+        write_cases_summary(summary, result, meta)
+    else:
+        write_summary(summary, result, grid, meta, paths)
     meta["wall_time"] = time.monotonic() - t_start
     return result, [json_path, summary, *paths, st.outcome.files["summary"]]

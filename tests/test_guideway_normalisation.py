@@ -83,3 +83,31 @@ def test_free_vibration_counts_only_in_the_named_maximum(tmp_path) -> None:
     y_m = g["study_normalisation"]["y_m_m"]
     assert row["y_g_on_span"] == pytest.approx(span["max_abs_on_span_m"] / y_m, rel=1e-12)
     assert row["y_g_with_free_vibration"] == pytest.approx(span["max_abs_with_free_vibration_m"] / y_m, rel=1e-12)
+
+
+def test_simulate_writes_the_metrics_into_summary_json(tmp_path) -> None:
+    """simulate.py: the run's summary.json gets the report's guideway metrics (``guideway``);
+    Section 2.5's vehicle (--vehicle section25) on the same slow, damped, uncoupled crossing
+    (the beam carries the constant weight, so the vehicle's dynamics do not matter) gives
+    P L^3/48EI times the five-mode truncation, and Y_g the odd modes' sum."""
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    spec = importlib.util.spec_from_file_location("simulate_cli", root / "scripts" / "simulate.py")
+    cli = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cli)
+    argv = ["--scenario", "crossing", "--guideway", "single_span", "--coupling", "uncoupled", "--vehicle", "section25",
+            "--design", "tr06_passive", "--touchdown", "continue", "--spans", "1", "--speed", "2",
+            "--modal-damping", "0.5", "--control-rate", "100", "--duration", str(0.1 + L / 2.0 + 0.5),
+            "--out", str(tmp_path)]
+    assert cli.main(argv) == 0
+    (path,) = tmp_path.glob("*/crossing/summary.json")
+    s = json.loads(path.read_text())
+    (span,) = s["guideway"]["spans"]
+    weight = 0.5 * MASS * L * STANDARD_GRAVITY                  # (m_p + m_s) g, (m_p + m_s) = m L / 2
+    assert s["guideway"]["whole_weight_at_midspan_m"] == pytest.approx(weight * L ** 3 / (48 * EI), rel=1e-9)
+    assert span["amplification_on_span"] == pytest.approx(96.0 / math.pi ** 4 * FIVE_MODES, abs=3e-5)
+    assert span["y_g_on_span"] == pytest.approx(FIVE_MODES, abs=3e-5)
+    assert s["physics"]["beam"]["modal_damping"] == 0.5 and s["physics"]["vehicle_set"] == "section25"

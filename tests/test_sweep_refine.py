@@ -5,7 +5,7 @@ undamped, normalised by P L^3/48EI (Fryba), peaks at 1.7429 at v/v_c = 0.617. It
 form is written out here: q(theta) = (sin theta - a sin(theta/a)) / (1 - a^2) for the
 load on the span (theta = pi v t / L in [0, pi]), times 96/pi^4 (one mode's static value
 over P L^3/48EI); the maximum over a is found here on a fine grid, independently of the
-module. A coarse grid of six speeds (v/v_c 0.4 ... 0.9, step 0.1) misses it by 2e-3 in
+module. A coarse grid of six speeds (v/v_c 0.4 ... 0.9, step 0.1) misses it by 7e-4 in
 value; refinement through the numeric loop (uncoupled crossing of one Table 1 span by a 2 t
 load, 1 mode, zeta_n = 0, 4 kHz) must find it to 1e-4 in value and 1e-3 in v/v_c.
 """

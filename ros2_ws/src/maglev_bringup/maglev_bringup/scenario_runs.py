@@ -138,9 +138,38 @@ def _report(runner: str, bag: Path, run_dir: Path, args: argparse.Namespace) -> 
         print(f"[{runner}] cannot write the report to {err.filename or run_dir / 'analysis'}: "
               f"{err.strerror or err}; the run itself is complete in {run_dir}", file=sys.stderr)
         return False
+    add_guideway_summary(run_dir / "summary.json", analysis.numbers.get("guideway"))
     print("\n".join(summary_lines(analysis)))
     print(f"report: {report}")
     return True
+
+
+#: the per-span guideway metrics summary.json gets from the report (maglev_analysis.guideway_analysis)
+GUIDEWAY_SPAN_KEYS = ("max_abs_on_span_m", "max_abs_with_free_vibration_m", "peak_xi_on_span",
+                      "static_max_abs_m", "amplification_on_span", "amplification_with_free_vibration")
+GUIDEWAY_STUDY_KEYS = ("y_g_on_span", "y_g_with_free_vibration", "xi_v_at_max_on_span",
+                       "magnet_acceleration_ratio", "body_acceleration_ratio")
+
+
+def add_guideway_summary(path: Path, gw: dict[str, Any] | None) -> None:
+    """A flexible run's guideway metrics into its summary.json (``guideway``): per span the
+    maxima on the span and with the free vibration after it, both normalisations (by the
+    static P L^3/48EI-type maximum and by the study's y_m), xi_v at the maximum, the
+    acceleration ratios by omega_1^2 y_m. Nothing for a rigid guideway or a missing summary."""
+    if not gw or not path.exists():
+        return
+    from maglev_sim.loop import write_summary
+
+    study = gw.get("study_normalisation") or {}
+    rows = {r["span"]: r for r in study.get("spans", [])}
+    spans = [{"span": e["span"], **{k: e.get(k) for k in GUIDEWAY_SPAN_KEYS},
+              **{k: rows.get(e["span"], {}).get(k) for k in GUIDEWAY_STUDY_KEYS}} for e in gw.get("spans", [])]
+    s = json.loads(path.read_text(encoding="utf-8"))
+    s["guideway"] = {"speed_ratio": gw.get("speed_ratio"), "y_m_m": study.get("y_m_m"),
+                     "whole_weight_at_midspan_m": abs((gw.get("static_reference") or {}).get(
+                         "whole_weight_at_midspan_m") or 0.0) or None,
+                     "acceleration_reference_m_s2": study.get("acceleration_reference_m_s2"), "spans": spans}
+    write_summary(path, s)
 
 
 def claim_run_root(out: Path, name: str) -> Path:

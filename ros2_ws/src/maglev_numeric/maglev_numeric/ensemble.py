@@ -146,11 +146,11 @@ class LanePlant:
     def sense(self, accelerometer: str = "mean") -> SensorSample:
         o, y_i, T, k = self._o, self._yi[self._r], self.period, self.step_index
         return _new(SensorSample, (k, k * T, self.nominal_air_gap + o[0] - y_i, (o[2] - self._vp_prev) / T,
-                                   (o[3] - self._vs_prev) / T, y_i))
+                                   (o[3] - self._vs_prev) / T, y_i, None))
 
     def truth(self) -> PlantTruth:
         o, r = self._o, self._r
-        return _new(PlantTruth, (self._yi[r], self._dyi[r], o[0], o[2], o[1], o[3], self.f_p, self.f_s, None))
+        return _new(PlantTruth, (self._yi[r], self._dyi[r], o[0], o[2], o[1], o[3], self.f_p, self.f_s, None, None, None))
 
     def channel(self, name: str) -> np.ndarray:
         """y_p, y_s, v_p, v_s of every lane now (the loop's divergence report reads y_p)."""

@@ -75,14 +75,21 @@ class StateArrays(_Rows):
         n_magnets, n_cars, n_steps: the consist's M*N and M, the planned steps.
         n_spans: spans of a flexible guideway's line (0: rigid).
         period: control period T [s] (the state after step k is at (k + 1) T).
+        pitch: the car bodies pitch: also ``pitch`` [rad] and ``pitch_rate`` [rad/s] per car
+            (nose-up positive; maglev_sim.vehicle), from the truth's theta and omega.
     """
 
-    def __init__(self, n_magnets: int, n_cars: int, n_steps: int, n_spans: int = 0, period: float = 0.0) -> None:
+    def __init__(self, n_magnets: int, n_cars: int, n_steps: int, n_spans: int = 0, period: float = 0.0,
+                 pitch: bool = False) -> None:
         self.n_spans = n_spans
+        self.pitch = pitch
         self.period = period
         width = {"magnet": n_magnets, "car": n_cars, "link": n_magnets}
         arrays: dict[str, np.ndarray] = {"step": np.zeros(n_steps, dtype=np.int64), "time": np.zeros(n_steps)}
         arrays.update({name: np.zeros((n_steps, width[kind])) for name, kind in STATE_ARRAYS})
+        if pitch:
+            arrays["pitch"] = np.zeros((n_steps, n_cars))
+            arrays["pitch_rate"] = np.zeros((n_steps, n_cars))
         if n_spans:
             arrays["beam_deflection"] = np.zeros((n_steps, n_magnets))
             arrays["midspan_deflection_all"] = np.zeros((n_steps, n_spans))
@@ -120,6 +127,9 @@ class StateArrays(_Rows):
             _fill(a[name][rows], truth[field])
         for name, field in _COMMANDS.items():
             _fill(a[name][rows], col[field])
+        if self.pitch:
+            _fill(a["pitch"][rows], truth["theta"])
+            _fill(a["pitch_rate"][rows], truth["omega"])
         if self.n_spans:
             _fill(a["beam_deflection"][rows], truth["beam_deflection"])
             snapshots = col["guideway"]
@@ -129,12 +139,15 @@ class StateArrays(_Rows):
 
 
 class SensorArrays(_Rows):
-    """Each step's sensor sample (as sent to the controllers); arrays (steps, width)."""
+    """Each step's sensor sample (as sent to the controllers); arrays (steps, width); with
+    ``pitch`` also each car's ``pitch_rate`` gyro [rad/s]."""
 
-    def __init__(self, n_steps: int, n_magnets: int, n_cars: int) -> None:
+    def __init__(self, n_steps: int, n_magnets: int, n_cars: int, pitch: bool = False) -> None:
         width = {"body_acceleration": n_cars}
         arrays: dict[str, np.ndarray] = {"step": np.zeros(n_steps, dtype=np.int64), "time": np.zeros(n_steps)}
         arrays.update({ch: np.zeros((n_steps, width.get(ch, n_magnets))) for ch in CHANNELS})
+        if pitch:
+            arrays["pitch_rate"] = np.zeros((n_steps, n_cars))
         super().__init__(arrays)
 
     def add(self, s: SensorSample) -> None:
@@ -145,4 +158,5 @@ class SensorArrays(_Rows):
     def _store(self, i: int, n: int, columns: list[tuple]) -> None:
         rows = slice(i, i + n)
         for name, values in zip(_SAMPLE, columns):
-            _fill(self.arrays[name][rows], values)
+            if name in self.arrays:   # pitch_rate: with pitch only
+                _fill(self.arrays[name][rows], values)

@@ -108,9 +108,10 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
     loop = build_loop(setup, on_event=None, clock=None)   # no wall clock: round trips and cycle times NaN
     plant = loop.plant
     n = setup.n_steps
+    pitch = setup.consist.pitch
     state = StateArrays(plant.n_magnets, plant.n_cars, n, n_spans=plant.beam.n_spans if plant.beam is not None else 0,
-                        period=plant.period)
-    sensors = SensorArrays(n, plant.n_magnets, plant.n_cars)
+                        period=plant.period, pitch=pitch)
+    sensors = SensorArrays(n, plant.n_magnets, plant.n_cars, pitch=pitch)
     writer = output = None
     if bag is not None:
         messages = LoopMessages()

@@ -42,6 +42,13 @@ class Consist:
             [0, car_length]; empty means evenly spread (``default_magnet_positions``).
         intercar_stiffness: k_v [N/m] between neighbouring car bodies (>= 0).
         intercar_damping: c_v [N s/m] between neighbouring car bodies (>= 0).
+        pitch: each car body also pitches about its centre of mass (maglev_sim.vehicle;
+            needs N >= 2 magnets at two or more positions).
+        body_length: l_b, the car body's length [m] (> 0 with ``pitch``): its ends, where the
+            intercar coupling acts and the end accelerations are taken, lie l_b/2 ahead of and
+            behind its centre of mass, which sits car_length/2 behind the car's front.
+        pitch_inertia: J [kg m^2] of a car body about its centre of mass (0: a uniform body's
+            m_s l_b^2 / 12, ``maglev_sim.vehicle.pitch_inertia``).
     """
 
     n_cars: int = 1
@@ -50,20 +57,25 @@ class Consist:
     magnet_positions: tuple[float, ...] = field(default_factory=tuple)
     intercar_stiffness: float = 0.0
     intercar_damping: float = 0.0
+    pitch: bool = False
+    body_length: float = 0.0
+    pitch_inertia: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("n_cars", "magnets_per_car"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ParameterError(f"consist.{name} = {short_repr(value)}: expected an integer >= 1")
-        for name in ("car_length", "intercar_stiffness", "intercar_damping"):
+        if not isinstance(self.pitch, bool):
+            raise ParameterError(f"consist.pitch = {short_repr(self.pitch)}: expected true or false")
+        for name in ("car_length", "intercar_stiffness", "intercar_damping", "body_length", "pitch_inertia"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ParameterError(f"consist.{name} = {short_repr(value)}: expected a finite number")
             object.__setattr__(self, name, float(value))
         if self.car_length <= 0:
             raise ParameterError(f"consist.car_length = {short_repr(self.car_length)}: expected > 0 m")
-        for name in ("intercar_stiffness", "intercar_damping"):
+        for name in ("intercar_stiffness", "intercar_damping", "body_length", "pitch_inertia"):
             if getattr(self, name) < 0:
                 raise ParameterError(f"consist.{name} = {getattr(self, name)!r}: expected >= 0")
         positions = tuple(self.magnet_positions) if self.magnet_positions is not None else ()
@@ -82,6 +94,16 @@ class Consist:
             raise ParameterError(f"consist.magnet_positions = {list(positions)}: expected values in "
                                  f"[0, car_length = {self.car_length}] m")
         object.__setattr__(self, "magnet_positions", positions)
+        if self.pitch:
+            if self.magnets_per_car < 2:
+                raise ParameterError(f"pitch with magnets_per_car = {self.magnets_per_car}: expected at least 2 "
+                                     "magnets per car (on one magnet the car body's pitch is unsupported)")
+            if len(set(positions)) < 2:
+                raise ParameterError(f"pitch with every magnet at {positions[0]} m behind the car's front: expected "
+                                     "magnets at two or more positions (else the car body's pitch is unsupported)")
+            if self.body_length <= 0:
+                raise ParameterError(f"consist.body_length = {short_repr(self.body_length)} with pitch: expected "
+                                     "the car body's length > 0 m")
 
     # ----------------------------------------------------------------- derived indexing
     @property
@@ -106,6 +128,13 @@ class Consist:
         x = self.magnet_positions_along_train
         return x - float(np.min(x))
 
+    @property
+    def link_levers(self) -> np.ndarray:
+        """x_n of each secondary link (length M*N) [m]: its distance ahead of its car body's
+        centre of mass (car_length/2 behind the car's front), forward positive; link j moves
+        with y_s + x_j theta of its car (pitch, maglev_sim.vehicle)."""
+        return np.tile(0.5 * self.car_length - np.asarray(self.magnet_positions), self.n_cars)
+
     def magnet_label(self, j: int) -> str:
         """'car i magnet n' label of magnet j (1-based for people)."""
         return f"car {j // self.magnets_per_car + 1} magnet {j % self.magnets_per_car + 1}"
@@ -118,7 +147,7 @@ class Consist:
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], where: str = "consist") -> "Consist":
         known = {"n_cars", "magnets_per_car", "car_length", "magnet_positions", "intercar_stiffness",
-                 "intercar_damping"}
+                 "intercar_damping", "pitch", "body_length", "pitch_inertia"}
         unknown = sorted(set(values) - known)
         if unknown:
             raise ParameterError(f"{where}: unknown key(s) {unknown}; expected some of {sorted(known)}")

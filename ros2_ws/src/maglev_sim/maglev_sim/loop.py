@@ -232,7 +232,7 @@ class ControlLoop:
                 return None
         self._sent = True
         return SensorSample(k, plant.time, measured["air_gap"], measured["magnet_acceleration"],
-                            measured["body_acceleration"], measured["guideway_deflection"])
+                            measured["body_acceleration"], measured["guideway_deflection"], true.pitch_rate)
 
     # ------------------------------------------------------------------ update
     def offer(self, channel: str, step: int, forces, arrival: float | None = None) -> str | None:

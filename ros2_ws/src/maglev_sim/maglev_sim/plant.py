@@ -29,7 +29,7 @@ from .finite import all_finite
 from .guideway_coupling import FlexibleGuideway
 from .guideway_inputs import GuidewayInput
 from .parameters import ParameterError, VehicleParameters, check_period
-from .vehicle import SINGLE, vehicle_matrices
+from .vehicle import SINGLE, dofs, vehicle_matrices
 
 BLOCK_STEPS = 512  # steps of guideway input precomputed at once (ideal actuators)
 
@@ -44,6 +44,7 @@ class SensorSample(NamedTuple):
     magnet_acceleration: np.ndarray    # [m/s^2]
     body_acceleration: np.ndarray      # [m/s^2]
     guideway_deflection: np.ndarray    # [m]
+    pitch_rate: np.ndarray | None = None   # [rad/s] per car, nose-up positive (a gyro; pitch only)
 
     def as_dict(self) -> dict[str, np.ndarray]:
         """The four channels by name (maglev_sim.sensors.CHANNELS)."""
@@ -64,6 +65,8 @@ class PlantTruth(NamedTuple):
     f_p: np.ndarray
     f_s: np.ndarray
     beam_deflection: np.ndarray | None = None   # [m] w under each magnet (flexible guideway)
+    theta: np.ndarray | None = None     # [rad] pitch of each car body, nose-up positive (pitch only)
+    omega: np.ndarray | None = None     # [rad/s] its rate
 
 
 def affine4(phi: tuple, g: tuple, x: list, u: list, f_p: float, f_s: float) -> list[float]:
@@ -134,11 +137,16 @@ class Plant:
         self.primary = PrimaryActuator(primary or PrimaryActuatorConfig(), n)
         self.secondary = SecondaryActuator(secondary or SecondaryActuatorConfig(), n)
         m = vehicle_matrices(vehicle, consist)
-        nd = n + cars
-        # output row blocks: y_p, y_s, v_p, v_s, a_p, a_s
-        self._rows = {"y_p": slice(0, n), "y_s": slice(n, nd), "v_p": slice(nd, nd + n),
-                      "v_s": slice(nd + n, 2 * nd), "a_p": slice(2 * nd, 2 * nd + n),
-                      "a_s": slice(2 * nd + n, 3 * nd)}
+        nd = dofs(consist)
+        # output row blocks: y_p, y_s, v_p, v_s, a_p, a_s (and theta, omega, alpha with pitch)
+        self.pitch = consist.pitch
+        self._rows = {"y_p": slice(0, n), "y_s": slice(n, n + cars), "v_p": slice(nd, nd + n),
+                      "v_s": slice(nd + n, nd + n + cars), "a_p": slice(2 * nd, 2 * nd + n),
+                      "a_s": slice(2 * nd + n, 2 * nd + n + cars)}
+        if self.pitch:
+            self._rows.update(theta=slice(n + cars, nd), omega=slice(nd + n + cars, 2 * nd),
+                              alpha=slice(2 * nd + n + cars, 3 * nd))
+            self._lever = consist.link_levers   # x_j of each link [m] (maglev_sim.consist)
         self._c, self._d_y, self._d_f = m.c, m.d[:, :n], m.d[:, n:]
         self._n_pv, self._n_out = 2 * nd, 3 * nd      # position + velocity rows; all rows
         # the C rows of positions and velocities are identities and D_f is zero there: the
@@ -256,8 +264,9 @@ class Plant:
         return None if self.beam is None else self.beam.snapshot(self.time)
 
     def channel(self, name: str) -> np.ndarray:
-        """One output block now: y_p, y_s, v_p, v_s, a_p, a_s (per magnet or per car)."""
-        out = self._accelerations() if name in ("a_p", "a_s") else self._now()[2]
+        """One output block now: y_p, y_s, v_p, v_s, a_p, a_s (per magnet or per car); with
+        pitch also theta, omega, alpha (per car)."""
+        out = self._accelerations() if name in ("a_p", "a_s", "alpha") else self._now()[2]
         return out[self._rows[name]]
 
     def truth(self) -> PlantTruth:
@@ -265,6 +274,11 @@ class Plant:
         y_i, dy_i, out = self._now()
         r = self._rows
         # f_p, f_s are replaced (never changed in place) by advance(): no copies needed
+        if self.pitch:
+            return PlantTruth(y_i=y_i, dy_i=dy_i, y_p=out[r["y_p"]], v_p=out[r["v_p"]], y_s=out[r["y_s"]],
+                              v_s=out[r["v_s"]], f_p=self.f_p, f_s=self.f_s,
+                              beam_deflection=self._w_under if self.beam is not None else None,
+                              theta=out[r["theta"]], omega=out[r["omega"]])
         return PlantTruth(y_i=y_i, dy_i=dy_i, y_p=out[r["y_p"]], v_p=out[r["v_p"]], y_s=out[r["y_s"]],
                           v_s=out[r["v_s"]], f_p=self.f_p, f_s=self.f_s,
                           beam_deflection=self._w_under if self.beam is not None else None)
@@ -289,11 +303,22 @@ class Plant:
             a_p, a_s = out[r["a_p"]], out[r["a_s"]]
         else:
             raise ParameterError(f"accelerometer = {accelerometer!r}: expected 'mean' or 'instantaneous'")
+        if self.pitch:   # an ideal gyro per car
+            return SensorSample(self.step_index, self.time, air_gap=self.nominal_air_gap + out[r["y_p"]] - y_i,
+                                magnet_acceleration=a_p, body_acceleration=a_s, guideway_deflection=y_i,
+                                pitch_rate=out[r["omega"]])
         return SensorSample(self.step_index, self.time, air_gap=self.nominal_air_gap + out[r["y_p"]] - y_i,
                             magnet_acceleration=a_p,
                            body_acceleration=a_s, guideway_deflection=y_i)
 
     # ------------------------------------------------------------------ stepping
+    def _link_velocity(self, body: np.ndarray) -> np.ndarray:
+        """Each link's body-side velocity [m/s] from the body rates ``body`` = [v_s (M)] or, with
+        pitch, [v_s (M), omega (M)]: v_s[car] (+ x_j omega[car])."""
+        cars = self.n_cars
+        v = body[:cars][self._car]
+        return v + self._lever * body[cars:2 * cars][self._car] if self.pitch else v
+
     def _check_command(self, name: str, command: np.ndarray) -> np.ndarray:
         f = np.asarray(command, dtype=float)
         if f.shape != (self.n_magnets,):
@@ -313,7 +338,7 @@ class Plant:
         else:
             def forces(s: int, y_p: np.ndarray, y_i: np.ndarray, v_p: np.ndarray, v_s: np.ndarray):
                 self.f_p = self.primary.force(self.f_p_cmd, y_p - y_i, self.h)
-                self.f_s = self.secondary.force(self.f_s_cmd, v_s[self._car] - v_p, self.h)
+                self.f_s = self.secondary.force(self.f_s_cmd, self._link_velocity(v_s) - v_p, self.h)
                 return self.f_p, self.f_s
         self.x = self.beam.step(self.x, t0, self.period, r_mid, r0, r1, forces)
 
@@ -350,11 +375,12 @@ class Plant:
             else:
                 self.x = self._phi @ self.x + self._block["x_u"][row] + self._gf @ f
         else:
+            nd_v = slice(r["v_s"].start, r["omega"].stop if self.pitch else r["v_s"].stop)
             for s in range(self.substeps):
                 y_i, dy_i = self.guideway.sample(t0 + self._mid[s])
                 out = self._outputs(self.x, y_i, dy_i, self.f_p, self.f_s)
                 stroke = out[r["y_p"]] - y_i
-                v_rel = out[r["v_s"]][self._car] - out[r["v_p"]]
+                v_rel = self._link_velocity(out[nd_v]) - out[r["v_p"]]
                 self.f_p = self.primary.force(self.f_p_cmd, stroke, self.h)
                 self.f_s = self.secondary.force(self.f_s_cmd, v_rel, self.h)
                 u = np.concatenate([y_i, self.f_p, self.f_s])

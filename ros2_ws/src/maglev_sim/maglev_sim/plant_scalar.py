@@ -85,11 +85,11 @@ class ScalarPlant(Plant):
         k = self.step_index
         # tuple.__new__: the named tuple without its Python-level constructor (the hot path)
         return _new(SensorSample, (k, k * T, [self.nominal_air_gap + y_p - y_i], [(v_p - self._vp_prev) / T],
-                                   [(v_s - self._vs_prev) / T], [y_i]))
+                                   [(v_s - self._vs_prev) / T], [y_i], None))
 
     def truth(self) -> PlantTruth:
         y_i, dy_i, y_p, y_s, v_p, v_s = self._o
-        return _new(PlantTruth, ([y_i], [dy_i], [y_p], [v_p], [y_s], [v_s], self.f_p, self.f_s, None))
+        return _new(PlantTruth, ([y_i], [dy_i], [y_p], [v_p], [y_s], [v_s], self.f_p, self.f_s, None, None, None))
 
     def max_displacement(self) -> float:
         x = self._xs

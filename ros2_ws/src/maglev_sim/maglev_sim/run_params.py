@@ -188,6 +188,12 @@ PLANT_PARAMS: tuple[Param, ...] = (
           kind=float),
     Param("intercar_damping", None, "c_v between neighbouring cars (default: the set's)", "N s/m", minimum=0.0,
           kind=float),
+    Param("pitch", False, "car bodies pitch as well as heave (needs magnets at two or more positions per car; "
+                          "docs/conventions.md)"),
+    Param("body_length", None, "pitch: the car body's length l_b (default: the vehicle set's vehicle length l, "
+                               "25 m for both study sets)", "m", minimum=0.0, exclusive=True, kind=float),
+    Param("pitch_inertia", None, "pitch: J of a car body about its centre of mass (default: a uniform body's "
+                                 "m_s l_b^2 / 12)", "kg m^2", minimum=0.0, exclusive=True, kind=float),
     Param("guideway", "rigid", "guideway: rigid, or flexible Bernoulli-Euler spans (Section 2.3)",
           choices=GUIDEWAY_KINDS),
     Param("coupling", "coupled", "flexible guideway: coupled, or uncoupled (the beams carry the moving weights "
@@ -262,7 +268,10 @@ class PlantRun:
                        intercar_stiffness=vs.intercar_stiffness if self.intercar_stiffness is None
                        else self.intercar_stiffness,
                        intercar_damping=vs.intercar_damping if self.intercar_damping is None
-                       else self.intercar_damping)
+                       else self.intercar_damping,
+                       pitch=self.pitch, body_length=(vs.car_length if self.body_length is None else
+                                                      self.body_length) if self.pitch else 0.0,
+                       pitch_inertia=(self.pitch_inertia or 0.0) if self.pitch else 0.0)
 
     def crossing_duration(self) -> float:
         """[s] until the last magnet left the last span, plus CROSSING_SETTLE."""

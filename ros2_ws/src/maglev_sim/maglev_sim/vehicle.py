@@ -32,6 +32,20 @@ and measured profiles exact inputs:
     outputs [y_p (MN), y_s (M), v_p (MN), v_s (M), a_p (MN), a_s (M)]
 
 For M = N = 1: x = [y_p, y_s, w_p, v_s], u = [y_i, f_p, f_s], outputs as OUTPUT_NAMES.
+
+Pitch (``consist.pitch``, issue 24): each car body i also rotates by theta[i] [rad] about
+its centre of mass, nose-up positive (its front rises). Link j of car i sits x_j ahead of
+the centre (``Consist.link_levers``, forward positive) and moves with y_s[i] + x_j theta[i]
+(small angles); the body's ends at +-l_b/2 (``Consist.body_length``). Then
+    J theta[i]'' = sum_{j of car i} x_j [-c_s (y_s[i]' + x_j theta[i]' - y_p[j]') - k_s (...) + f_s[j]]
+                   + intercar moments,
+with J = ``pitch_inertia`` (the consist's value, or a uniform body's m_s l_b^2 / 12), the
+link terms of m_p y_p'' and m_s y_s'' on y_s + x_j theta in place of y_s, and the intercar
+k_v, c_v acting between car i's rear end (y_s[i] - theta[i] l_b/2) and car i+1's front end
+(y_s[i+1] + theta[i+1] l_b/2). DOFs y = [y_p (MN), y_s (M), theta (M)]; the state, input
+and output blocks as above with theta and its rate omega = theta' after y_s and v_s:
+    x = [y_p, y_s, theta, w_p, v_s, omega],  outputs [y_p, y_s, theta, v_p, v_s, omega, a_p, a_s, alpha]
+Without pitch the matrices are the heave-only ones above, computed as before (bit-identical).
 """
 from __future__ import annotations
 
@@ -88,8 +102,60 @@ def _spring(mat: np.ndarray, a: int, b: int | None, value: float) -> None:
         mat[b, a] -= value
 
 
+def _element(mat: np.ndarray, e: np.ndarray, value: float) -> None:
+    """Add an element of stiffness/damping ``value`` whose elongation is e . y."""
+    mat += value * np.outer(e, e)
+
+
+def pitch_inertia(p: VehicleParameters, consist: Consist) -> float:
+    """J [kg m^2] of one car body about its centre of mass: ``consist.pitch_inertia``, or
+    (0 there) a uniform body's m_s l_b^2 / 12, l_b = ``consist.body_length`` (an assumption:
+    the study gives no pitch inertia, docs/conventions.md)."""
+    if consist.pitch_inertia > 0:
+        return consist.pitch_inertia
+    return p.secondary_mass * consist.body_length ** 2 / 12.0
+
+
+def _mck_pitch(p: VehicleParameters, consist: Consist) -> MCKMatrices:
+    """``mck_matrices`` with a pitch DOF per car: y = [y_p (MN), y_s (M), theta (M)]."""
+    n, cars = consist.n_magnets, consist.n_cars
+    nd = n + 2 * cars
+    inertia = pitch_inertia(p, consist)
+    mass = np.diag(np.concatenate([np.full(n, p.primary_mass), np.full(cars, p.secondary_mass),
+                                   np.full(cars, inertia)]))
+    damp, stiff = np.zeros((nd, nd)), np.zeros((nd, nd))
+    lever = consist.link_levers
+    b_f = np.zeros((nd, 2 * n))
+    b_f[:n, :n] = np.eye(n)
+    for j, i in enumerate(consist.magnet_car):
+        _spring(damp, j, None, p.primary_damping)
+        _spring(stiff, j, None, p.primary_stiffness)
+        e = np.zeros(nd)                     # link j's stroke: y_s + x_j theta - y_p
+        e[j], e[n + int(i)], e[n + cars + int(i)] = -1.0, 1.0, lever[j]
+        _element(damp, e, p.secondary_damping)
+        _element(stiff, e, p.secondary_stiffness)
+        b_f[:, n + j] = e                    # +f_s at the body point (force and moment), -f_s on the magnet
+    half = 0.5 * consist.body_length
+    for i in range(cars - 1):
+        e = np.zeros(nd)                     # car i's rear end minus car i+1's front end
+        e[n + i], e[n + cars + i], e[n + i + 1], e[n + cars + i + 1] = 1.0, -half, -1.0, -half
+        _element(damp, e, consist.intercar_damping)
+        _element(stiff, e, consist.intercar_stiffness)
+    c_g, k_g = np.zeros((nd, n)), np.zeros((nd, n))
+    c_g[:n, :n] = np.eye(n) * p.primary_damping
+    k_g[:n, :n] = np.eye(n) * p.primary_stiffness
+    return MCKMatrices(mass, damp, stiff, c_g, k_g, b_f)
+
+
+def dofs(consist: Consist) -> int:
+    """Degrees of freedom of the vehicle: M*N + M, and M more with pitch."""
+    return consist.n_magnets + consist.n_cars * (2 if consist.pitch else 1)
+
+
 def mck_matrices(p: VehicleParameters, consist: Consist = SINGLE) -> MCKMatrices:
     """Mass, damping, stiffness and input matrices of the M x N vehicle (``p`` per magnet/link)."""
+    if consist.pitch:
+        return _mck_pitch(p, consist)
     n, cars = consist.n_magnets, consist.n_cars
     nd = n + cars
     mass = np.diag(np.concatenate([np.full(n, p.primary_mass), np.full(cars, p.secondary_mass)]))
@@ -145,7 +211,7 @@ def vehicle_matrices(p: VehicleParameters, consist: Consist = SINGLE) -> Vehicle
     """
     mck = mck_matrices(p, consist)
     n = consist.n_magnets
-    nd = n + consist.n_cars
+    nd = dofs(consist)
     a, b, g = first_order(mck.m, mck.c, mck.k, mck.c_g, mck.k_g, mck.b_f)
     nu = 3 * n
     c = np.vstack([np.eye(2 * nd), a[nd:]])

@@ -100,6 +100,9 @@ def make_secondary(values: dict[str, Any]) -> SecondaryController | PluginContro
         law=SecondaryControlParameters(skyhook_damping=p["skyhook_damping"]),
         control_period=p["control_period"], nominal_air_gap=p["nominal_air_gap"],
         semi_active=p["semi_active"], velocity_washout_hz=p["velocity_washout_hz"],
-        integrator=p["integrator"], n_cars=p["n_cars"], n_magnets=p["n_magnets"])
+        integrator=p["integrator"], n_cars=p["n_cars"], n_magnets=p["n_magnets"],
+        # the pitch skyhook (issue 24): in the values only with pitch (law_params._pitch_skyhook)
+        skyhook=values.get("skyhook", "heave"), link_levers=tuple(values.get("link_levers", ())),
+        pitch_damping=float(values.get("pitch_skyhook_damping", 0.0)))
     scalar = config.n_cars == 1 and config.n_magnets == 1 and config.integrator == "rectangular"
     return (ScalarSecondaryController if scalar else SecondaryController)(config)

@@ -23,6 +23,11 @@ from .lag_lead import LagLeadFilter
 from .skyhook import clip_semi_active, skyhook_force
 
 
+#: the secondary skyhook laws (SecondaryControllerConfig.skyhook): heave on each car's centre
+#: velocity; with pitch, local per link or modal (heave + pitch gains)
+SKYHOOKS = ("heave", "local", "modal")
+
+
 class SensorSampleError(ValueError):
     """A sensor sample cannot be used (wrong length, NaN/Inf)."""
 
@@ -153,6 +158,9 @@ class SecondaryControllerConfig:
     integrator: str = "rectangular"    # rectangular (mean accelerometer) | trapezoidal
     n_cars: int = 1
     n_magnets: int = 1                 # M * N: one secondary link (actuator) per magnet
+    skyhook: str = "heave"             # SKYHOOKS; local and modal read the pitch-rate gyro
+    link_levers: tuple[float, ...] = ()   # x_n [m] of a car's N links ahead of its centre (local, modal)
+    pitch_damping: float = 0.0         # c_theta [N m s/rad] per car (modal)
 
     def __post_init__(self) -> None:
         _check_period_and_count(self.control_period, "n_cars", self.n_cars)
@@ -160,6 +168,18 @@ class SecondaryControllerConfig:
         if self.n_magnets % self.n_cars:
             raise ParameterError(f"n_magnets = {self.n_magnets} is not a multiple of n_cars = {self.n_cars}: "
                                  "expected the same number of magnets on every car")
+        if self.skyhook not in SKYHOOKS:
+            raise ParameterError(f"skyhook = {self.skyhook!r}: expected one of {list(SKYHOOKS)}")
+        if self.skyhook != "heave":
+            per_car = self.n_magnets // self.n_cars
+            levers = tuple(float(x) for x in self.link_levers)
+            if len(levers) != per_car or len(set(levers)) < 2 or not all(map(isfinite, levers)):
+                raise ParameterError(f"link_levers = {list(self.link_levers)} with skyhook = {self.skyhook!r}: "
+                                     f"expected {per_car} finite positions [m] of a car's links ahead of its centre, "
+                                     "at least two of them different")
+            object.__setattr__(self, "link_levers", levers)
+            if not (isfinite(self.pitch_damping) and self.pitch_damping >= 0):
+                raise ParameterError(f"pitch_damping = {self.pitch_damping!r}: expected a finite value >= 0 N m s/rad")
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -168,7 +188,16 @@ class SecondaryControllerConfig:
 class SecondaryController:
     """Skyhook per car on its integrated body accelerometer, acting through the car's N
     secondary links (each link 1/N of the car's force), optionally semi-active clipped
-    per link on that link's relative velocity."""
+    per link on that link's relative velocity.
+
+    With pitch (``skyhook`` local or modal) the body's pitch rate omega [rad/s] comes from the
+    sample's ``pitch_rate`` gyro, its heave velocity v_s from the integrated accelerometer at
+    its centre, and link n at x_n ahead of the centre:
+        local  f_n = -(c_sky / N) (v_s + x_n omega)            (a skyhook at each link)
+        modal  F = -c_sky v_s, M = -c_theta omega;  f = A^T (A A^T)^-1 [F; M],  A = [1 ... 1; x_1 ... x_N]
+               (the least-norm link forces of that heave force and pitch moment)
+    The semi-active clipping then acts on each link's v_s + x_n omega - v_p.
+    """
 
     def __init__(self, config: SecondaryControllerConfig) -> None:
         self.config = config
@@ -178,16 +207,28 @@ class SecondaryController:
         self._car = np.repeat(np.arange(config.n_cars), per_car)   # car of each link (maglev_sim.consist)
         self.share = 1.0 / per_car        # each link's part of its car's force
         self._y_p_prev: np.ndarray | None = None
+        self._pitch = config.skyhook != "heave"
+        if self._pitch:
+            x = np.asarray(config.link_levers)
+            self._lever = np.tile(x, config.n_cars)                     # x_n of each link [m]
+            a = np.vstack([np.ones_like(x), x])
+            self._modal_share = a.T @ np.linalg.inv(a @ a.T)           # N x 2: [F, M] -> link forces
 
     def fresh(self) -> bool:
         """No sample seen yet."""
         return self._y_p_prev is None and self.body_velocity.at_rest
 
-    def update(self, body_acceleration, air_gap=None, guideway_deflection=None) -> np.ndarray:
+    def update(self, body_acceleration, air_gap=None, guideway_deflection=None, pitch_rate=None) -> np.ndarray:
         """Force per secondary link [N] on the body (reaction on the bogie). Raises SensorSampleError."""
         c = self.config
         acc = check_channel("body_acceleration", body_acceleration, c.n_cars)
         v_s = self.body_velocity.update(acc)
+        if self._pitch:
+            if pitch_rate is None:
+                raise SensorSampleError(f"pitch_rate: none in the sample, expected {c.n_cars} value(s) (the "
+                                        f"{c.skyhook} skyhook needs each car's pitch-rate gyro)")
+            return self._pitch_forces(v_s, check_channel("pitch_rate", pitch_rate, c.n_cars), air_gap,
+                                      guideway_deflection)
         force = skyhook_force(v_s, c.law.skyhook_damping)
         if self.share != 1.0:
             force = force * self.share
@@ -201,8 +242,34 @@ class SecondaryController:
             force = clip_semi_active(force, v_s[self._car] - v_p)
         return force
 
+    def _pitch_forces(self, v_s: np.ndarray, omega: np.ndarray, air_gap, guideway_deflection) -> np.ndarray:
+        """The local / modal skyhook's link forces [N] (class docstring)."""
+        c = self.config
+        v_link = v_s[self._car] + self._lever * omega[self._car]      # body velocity at each link [m/s]
+        if c.skyhook == "local":
+            force = -c.law.skyhook_damping * self.share * v_link
+        else:
+            modal = np.column_stack([-c.law.skyhook_damping * v_s, -c.pitch_damping * omega])   # M x 2
+            force = (modal @ self._modal_share.T).reshape(-1)
+        if c.semi_active:
+            force = clip_semi_active(force, v_link - self._magnet_velocity(air_gap, guideway_deflection))
+        return force
+
+    def _magnet_velocity(self, air_gap, guideway_deflection) -> np.ndarray:
+        """v_p per magnet [m/s]: the difference of the gap/guideway estimate of y_p (0 at the first sample)."""
+        c = self.config
+        gap = check_channel("air_gap", air_gap, c.n_magnets)
+        guide = check_channel("guideway_deflection", guideway_deflection, c.n_magnets)
+        y_p = gap - c.nominal_air_gap + guide
+        v_p = np.zeros_like(y_p) if self._y_p_prev is None else (y_p - self._y_p_prev) / c.control_period
+        self._y_p_prev = y_p
+        return v_p
+
     def answer(self, sample: Any) -> np.ndarray:
         """Force per secondary link [N] for a whole sensor sample (see PrimaryController.answer)."""
+        if self._pitch:
+            return self.update(sample.body_acceleration, sample.air_gap, sample.guideway_deflection,
+                               getattr(sample, "pitch_rate", None))
         return self.update(sample.body_acceleration, sample.air_gap, sample.guideway_deflection)
 
     def reset(self) -> None:

@@ -16,6 +16,8 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from maglev_sim.consist import Consist
 from maglev_sim.parameters import (ParameterError, PrimaryControlParameters, SecondaryControlParameters,
                                    VehicleParameters, load_study_parameters, short_repr)
@@ -23,6 +25,7 @@ from maglev_sim.run_params import PLANT_PARAMS, NodeSpec, Param, PlantRun
 from maglev_sim.topics import COMMAND_TOPICS
 
 from .designs import DESIGN_NAMES, get_design
+from .controllers import SKYHOOKS
 from .estimators import INTEGRATORS, PRIMARY_ESTIMATORS
 from .lag_lead import DISCRETISATIONS
 from .plugins import LAW_CHANNELS, LawContext, PluginError, PluginSource, build_law, check_parameters, load, locate
@@ -37,6 +40,12 @@ LAW_PARAMS: tuple[Param, ...] = (
     Param("primary_gain", None, "override the lag-lead gain K (per car)", "N/m", minimum=0.0, kind=float),
     Param("skyhook_damping", None, "override the skyhook damping c_sky (per car)", "N s/m", minimum=0.0,
           kind=float),
+    Param("skyhook", None, "secondary skyhook: heave (each car's c_sky on its centre's velocity, 1/N per link), "
+                           "local (each link's c_sky/N on the body's velocity at the link, y_s' + x_n theta'), or "
+                           "modal (c_sky on heave, pitch_skyhook_damping on pitch, shared over the links); local and "
+                           "modal need pitch (default: local with pitch, heave without)", choices=SKYHOOKS, kind=str),
+    Param("pitch_skyhook_damping", None, "modal skyhook: c_theta per car of M = -c_theta theta' (default: "
+                                         "(c_sky/N) sum x_n^2, the local law's)", "N m s/rad", minimum=0.0, kind=float),
     Param("primary_law", "", "a plug-in law for the primary instead of the design's lag-lead: module:Class or "
                              "path/to/file.py:Class (docs/control-laws.md)"),
     Param("primary_law_params", {}, "the primary plug-in's parameters (its PARAMETERS; --primary-law-param "
@@ -67,8 +76,21 @@ class LawRun:
         parameters (maglev_control.plugins). Raises ParameterError."""
         for p in LAW_PARAMS:
             setattr(self, p.name, p.check(getattr(self, p.name)))
+        pitch = bool(getattr(self, "pitch", False))
+        if self.skyhook in ("local", "modal") and not pitch:
+            raise ParameterError(f"skyhook = {self.skyhook!r} without pitch: expected skyhook: heave (or pitch: true; "
+                                 "a heave-only car body has one velocity for all its links)")
+        if self.pitch_skyhook_damping is not None and self.resolved_skyhook() != "modal":
+            raise ParameterError(f"pitch_skyhook_damping = {short_repr(self.pitch_skyhook_damping)} with skyhook = "
+                                 f"{self.resolved_skyhook()!r}: expected skyhook: modal (the only law that uses it)")
         for channel in LAW_CHANNELS:
             self.plugin(channel)
+
+    def resolved_skyhook(self) -> str:
+        """The secondary skyhook of the run: the ``skyhook`` set, else local with pitch, heave without."""
+        if self.skyhook is not None:
+            return self.skyhook
+        return "local" if getattr(self, "pitch", False) else "heave"
 
     def law_kind(self, channel: str) -> str:
         """'external' (a node the project does not start), 'plugin' or 'project' (the design's law)."""
@@ -192,7 +214,20 @@ def secondary_node_parameters(run: Any, law: SecondaryControlParameters, consist
     return {"skyhook_damping": law.skyhook_damping, "control_period": run.control_period,
             "nominal_air_gap": run.nominal_air_gap, "semi_active": run.semi_active, "integrator": run.integrator,
             "executor": run.executor, "n_cars": consist.n_cars, "n_magnets": consist.n_magnets,
-            **plugin_node_parameters(run, "secondary", consist)}
+            **_pitch_skyhook(run, law, consist), **plugin_node_parameters(run, "secondary", consist)}
+
+
+def _pitch_skyhook(run: Any, law: SecondaryControlParameters, consist: Consist) -> dict[str, Any]:
+    """The pitch skyhook's settings (local / modal, the links' levers x_n [m], c_theta [N m s/rad]);
+    none for the heave skyhook (so a heave-only run's parameters are as before)."""
+    kind = run.resolved_skyhook() if hasattr(run, "resolved_skyhook") else "heave"
+    if kind == "heave":
+        return {}
+    levers = consist.link_levers[:consist.magnets_per_car]
+    c_theta = run.pitch_skyhook_damping
+    if c_theta is None:
+        c_theta = law.skyhook_damping / consist.magnets_per_car * float(np.sum(levers ** 2))
+    return {"skyhook": kind, "link_levers": [float(x) for x in levers], "pitch_skyhook_damping": float(c_theta)}
 
 
 def plugin_node_parameters(run: Any, channel: str, consist: Consist) -> dict[str, Any]:

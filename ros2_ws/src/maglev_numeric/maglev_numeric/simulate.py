@@ -28,6 +28,7 @@ from maglev_control.controller_setup import make_primary, make_secondary
 from maglev_sim import topics
 from maglev_sim.topics import NODE_NAMES
 from maglev_sim.exit_codes import ExitCode
+from maglev_sim.body_points import body_point_accelerations
 from maglev_sim.loop import write_summary
 from maglev_sim.loop_messages import LoopMessages
 from maglev_sim.pacing import Lockstep
@@ -48,7 +49,8 @@ GC_THRESHOLD = 100_000   # allocations between first-generation collections duri
 class SimulationResult:
     """A numeric run: arrays per completed step, the loop summary, the resolved parameters."""
 
-    state: dict[str, np.ndarray]        # /maglev/state fields + 'step', 'time' (after each step)
+    state: dict[str, np.ndarray]        # /maglev/state fields + 'step', 'time' (after each step); with pitch
+                                        # also pitch, pitch_rate, body_acceleration_{centre,front,rear} per car
     sensors: dict[str, np.ndarray]      # sensor channels + 'step', 'time' (each step's sample)
     summary: dict[str, Any]
     parameters: dict[str, dict[str, Any]]
@@ -136,7 +138,12 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
         summary["wall_time"] = time.monotonic() - wall0
         summary["steps_per_second"] = summary["steps"] / summary["wall_time"] if summary["wall_time"] > 0 else None
         summary["runner"] = "simulate"
-        return SimulationResult(state.trimmed(), sensors.trimmed(), summary, params,
+        arrays = state.trimmed()
+        if pitch:   # each car body's acceleration at its centre and ends (maglev_sim.body_points)
+            for name, acc in body_point_accelerations(arrays["secondary_velocity"], arrays["pitch_rate"],
+                                                      setup.consist.body_length, plant.period).items():
+                arrays[f"body_acceleration_{name}"] = acc
+        return SimulationResult(arrays, sensors.trimmed(), summary, params,
                                 bag_path=bag, exit_code=int(loop.exit_code or 0))
     try:
         runner.begin("numeric path, controllers in process")   # lockstep in process: the whole run

@@ -1,0 +1,65 @@
+"""Wheelbase filtering (issue 24): a car whose magnets stand in two groups b apart, symmetric
+about its centre, at speed v. The rear group sees the profile b/v later, so (a textbook
+result) the roughness-driven heave response is |cos(w b / 2v)| times the response to both
+groups moving together, and the pitch response |sin(w b / 2v)| times the response to the
+groups moving in opposition; the PSDs (|H|^2 S) carry the squares. Checked here against the
+model's frequency responses (``maglev_sim.body_points.profile_response``, from
+``maglev_sim.vehicle``), and the body-point accelerations of a numeric run against their
+definition y_s'' + x theta''.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from maglev_sim.body_points import body_point_accelerations, profile_response
+from maglev_sim.consist import Consist
+from maglev_sim.parameters import load_study_parameters
+
+TABLE1 = load_study_parameters().vehicle_sets["table1"]
+
+
+@pytest.mark.parametrize("b, speed", [(15.0, 100.0), (9.0, 50.0)])
+def test_heave_and_pitch_psds_follow_the_wheelbase_filter(b: float, speed: float) -> None:
+    front, rear = 12.5 - b / 2, 12.5 + b / 2
+    consist = Consist(n_cars=1, magnets_per_car=4, car_length=25.0, magnet_positions=(front, front, rear, rear),
+                      pitch=True, body_length=25.0)
+    p = TABLE1.per_magnet(4)
+    f = np.linspace(0.05, 30.0, 600)
+    w = 2 * np.pi * f
+    delays = consist.magnet_offsets / speed
+    assert delays[-1] == pytest.approx(b / speed)
+    h_s, h_t = profile_response(p, consist, f, delays)
+    together_s, together_t = profile_response(p, consist, f)
+    opposed_s, opposed_t = profile_response(p, consist, f, signs=np.array([1.0, 1.0, -1.0, -1.0]))
+    # symmetry: together moves no pitch, opposition no heave
+    assert np.abs(together_t).max() < 1e-12 * np.abs(opposed_t).max()
+    assert np.abs(opposed_s).max() < 1e-12 * np.abs(together_s).max()
+    cos2, sin2 = np.cos(w * b / (2 * speed)) ** 2, np.sin(w * b / (2 * speed)) ** 2
+    heave, pitch = np.abs(h_s[:, 0]) ** 2, np.abs(h_t[:, 0]) ** 2
+    assert np.max(np.abs(heave - cos2 * np.abs(together_s[:, 0]) ** 2)) < 1e-9 * heave.max()
+    assert np.max(np.abs(pitch - sin2 * np.abs(opposed_t[:, 0]) ** 2)) < 1e-9 * pitch.max()
+    # the filter's zeros are real: heave vanishes at w b / 2v = pi/2, pitch at w b / v = 2 pi
+    f_heave_zero, f_pitch_zero = speed / (2 * b), speed / b
+    zs, _ = profile_response(p, consist, [f_heave_zero], delays)
+    _, zt = profile_response(p, consist, [f_pitch_zero], delays)
+    near = profile_response(p, consist, [0.8 * f_heave_zero, 0.8 * f_pitch_zero], delays)
+    assert abs(zs[0, 0]) < 1e-9 * abs(near[0][0, 0])
+    assert abs(zt[0, 0]) < 1e-9 * abs(near[1][1, 0])
+
+
+def test_body_point_accelerations_are_the_rigid_body_points() -> None:
+    period = 1e-3
+    t = np.arange(1, 2001) * period
+    y_s, theta = 1e-3 * np.sin(2 * np.pi * 1.3 * t), 2e-4 * np.sin(2 * np.pi * 0.7 * t + 0.4)
+    # velocities of the body's centre and rotation, as the plant reports them (analytic here)
+    v_s, omega = 1e-3 * 2 * np.pi * 1.3 * np.cos(2 * np.pi * 1.3 * t), 2e-4 * 2 * np.pi * 0.7 * np.cos(
+        2 * np.pi * 0.7 * t + 0.4)
+    acc = body_point_accelerations(v_s[:, None], omega[:, None], 20.0, period)
+    # the front end at +10 m: y = y_s + 10 theta, its acceleration by the second derivative
+    a_front = -(2 * np.pi * 1.3) ** 2 * y_s - 10.0 * (2 * np.pi * 0.7) ** 2 * theta
+    a_rear = -(2 * np.pi * 1.3) ** 2 * y_s + 10.0 * (2 * np.pi * 0.7) ** 2 * theta
+    # mean over a period = the value half a period earlier, to O(T^2)
+    shift = lambda a: np.interp(t - period / 2, t, a)   # noqa: E731
+    assert np.max(np.abs(acc["front"][1:-1, 0] - shift(a_front)[1:-1])) < 1e-4 * np.abs(a_front).max()
+    assert np.max(np.abs(acc["rear"][1:-1, 0] - shift(a_rear)[1:-1])) < 1e-4 * np.abs(a_rear).max()

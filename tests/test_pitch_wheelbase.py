@@ -63,3 +63,44 @@ def test_body_point_accelerations_are_the_rigid_body_points() -> None:
     shift = lambda a: np.interp(t - period / 2, t, a)   # noqa: E731
     assert np.max(np.abs(acc["front"][1:-1, 0] - shift(a_front)[1:-1])) < 1e-4 * np.abs(a_front).max()
     assert np.max(np.abs(acc["rear"][1:-1, 0] - shift(a_rear)[1:-1])) < 1e-4 * np.abs(a_rear).max()
+
+
+def test_recorded_psds_at_the_centre_and_in_pitch_match_the_model_within_their_band() -> None:
+    """A numeric roughness run of the passive car with its magnets in two groups 15 m apart at
+    100 m/s: the centre's heave acceleration PSD and the pitch acceleration PSD (from the two
+    ends: (a_front - a_rear) / l_b) against 2 pi A v w^2 |H|^2 (the boxcar accelerometer's
+    sinc^2 included), H the model's wheelbase-filtered response; and the ride comfort at the
+    ends, which pitch reaches, above the centre's."""
+    from maglev_analysis.body_points import body_point_comfort
+    from maglev_analysis.spectra import welch_psd
+    from maglev_bringup.graph_config import RunConfig
+    from maglev_numeric.simulate import simulate
+
+    b, speed, period, amplitude, l_b = 15.0, 100.0, 1e-3, 1e-6, 25.0
+    front, rear = 12.5 - b / 2, 12.5 + b / 2
+    cfg = RunConfig(pitch=True, vehicle="table1", magnets_per_car=4, magnet_positions=[front, front, rear, rear],
+                    design="tr06_passive", scenario="roughness", duration=25.0, speed=speed, roughness=amplitude)
+    result = simulate(cfg)
+    assert result.exit_code == 0
+    s = result.state
+    keep = s["time"] > cfg.start_time + cfg.fade_in + 1.0
+    consist = Consist(n_cars=1, magnets_per_car=4, car_length=25.0, magnet_positions=(front, front, rear, rear),
+                      pitch=True, body_length=l_b)
+    p = TABLE1.per_magnet(4)
+    records = {"heave": s["body_acceleration_centre"][keep, 0],
+               "pitch": (s["body_acceleration_front"][keep, 0] - s["body_acceleration_rear"][keep, 0]) / l_b}
+    for name, x in records.items():
+        psd = welch_psd(x, 1.0 / period)
+        f = psd.f_hz
+        h_s, h_t = profile_response(p, consist, f, consist.magnet_offsets / speed)
+        h = h_s[:, 0] if name == "heave" else h_t[:, 0]
+        w = 2 * np.pi * f
+        model = 2 * np.pi * amplitude * speed * w ** 2 * np.abs(h) ** 2 * np.sinc(f * period) ** 2
+        band = (f >= 0.5) & (f <= 20.0)
+        inside = (model[band] >= psd.lower[band]) & (model[band] <= psd.upper[band])
+        assert inside.mean() > 0.85, (name, inside.mean())          # 95 % bands: ~95 % expected
+        ratio = psd.psd[band].sum() / model[band].sum()
+        assert 0.85 < ratio < 1.18, (name, ratio)
+    comfort = {c["point"]: c for c in body_point_comfort(s, period, start=cfg.start_time + cfg.fade_in + 1.0)}
+    assert comfort["front"]["a_w_m_s2"] > 1.3 * comfort["centre"]["a_w_m_s2"]
+    assert comfort["rear"]["a_w_m_s2"] > 1.3 * comfort["centre"]["a_w_m_s2"]

@@ -229,6 +229,9 @@ def _consist_of(config: Mapping[str, Any], n_cars: int | None, magnets_per_car: 
 def _left_out(config: Mapping[str, Any]) -> list[str]:
     """What of the run the LTI model does not contain."""
     out: list[str] = []
+    if (config.get("consist") or {}).get("pitch"):
+        out.append("the car bodies' pitch (the run has pitch: true; this model is heave-only, issue 24: its body "
+                   "acceleration is a point mass's, the run's is at the body's centre)")
     pa = config.get("primary_actuator") or {}
     if pa.get("model") == "electrohydraulic":
         out.append("the electro-hydraulic actuator's force and stroke limits (its lag is in the model)")

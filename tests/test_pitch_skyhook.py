@@ -89,3 +89,20 @@ def test_pitch_skyhooks_are_refused_where_they_cannot_work() -> None:
         RunConfig(pitch=True, magnets_per_car=2, pitch_skyhook_damping=1e6)
     with pytest.raises(ParameterError, match="gyro has no topic"):
         check_runs([RunConfig(pitch=True, magnets_per_car=2)], "graph")
+
+
+def test_graph_runs_a_pitching_car_with_the_heave_skyhook_as_the_numeric_path(ros_domain: int, tmp_path) -> None:
+    """The graph's plant pitches too (its sensors and state messages unchanged): with the heave
+    skyhook (no gyro needed) the recorded /maglev/state is the numeric path's, bit for bit."""
+    from maglev_analysis import read_bag
+    from maglev_bringup.graph_runner import run_graph
+
+    cfg = RunConfig(pitch=True, vehicle="table1", magnets_per_car=4, skyhook="heave", duration=0.4,
+                    design="active_primary_semiactive_secondary")
+    numeric = simulate(cfg)
+    graph = run_graph(cfg, tmp_path / "run", domain_id=ros_domain, quiet=True)
+    state = read_bag(graph.bag_path).topic("/maglev/state")
+    for name in ("primary_displacement", "secondary_displacement", "secondary_velocity", "secondary_force"):
+        assert state[name].shape == numeric.state[name].shape
+        assert np.array_equal(state[name], numeric.state[name]), name
+    assert np.abs(numeric.state["pitch"]).max() > 1e-6     # and the car did pitch

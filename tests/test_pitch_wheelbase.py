@@ -104,3 +104,23 @@ def test_recorded_psds_at_the_centre_and_in_pitch_match_the_model_within_their_b
     comfort = {c["point"]: c for c in body_point_comfort(s, period, start=cfg.start_time + cfg.fade_in + 1.0)}
     assert comfort["front"]["a_w_m_s2"] > 1.3 * comfort["centre"]["a_w_m_s2"]
     assert comfort["rear"]["a_w_m_s2"] > 1.3 * comfort["centre"]["a_w_m_s2"]
+
+
+def test_a_pitch_run_directory_holds_the_ride_comfort_at_each_body_point(tmp_path) -> None:
+    import json
+
+    from maglev_bringup.graph_config import RunConfig
+    from maglev_numeric.simulate import simulate_run
+
+    cfg = RunConfig(pitch=True, cars=2, vehicle="table1", magnets_per_car=4, scenario="roughness", duration=14.0,  # 12 s stationary: the PSD resolves the body modes
+                    record=False)
+    result = simulate_run(cfg, tmp_path / "run")
+    doc = json.loads((tmp_path / "run" / "body_points.json").read_text())
+    assert doc["from_s"] == pytest.approx(cfg.start_time + cfg.fade_in)
+    points = {(p["car"], p["point"]): p for p in doc["points"]}
+    assert set(points) == {(c, p) for c in (0, 1) for p in ("centre", "front", "rear")}
+    keep = result.state["time"] > doc["from_s"]
+    for (car, point), p in points.items():   # the unweighted r.m.s. is the record's (Parseval, Welch)
+        rms = np.std(result.state[f"body_acceleration_{point}"][keep, car])
+        assert p["rms_m_s2"] == pytest.approx(rms, rel=0.15)
+        assert 0 < p["a_w_m_s2"] < p["rms_m_s2"] * 1.5 and p["sperling_wz"] > 0

@@ -112,7 +112,8 @@ def test_a_pitch_run_directory_holds_the_ride_comfort_at_each_body_point(tmp_pat
     from maglev_bringup.graph_config import RunConfig
     from maglev_numeric.simulate import simulate_run
 
-    cfg = RunConfig(pitch=True, cars=2, vehicle="table1", magnets_per_car=4, scenario="roughness", duration=14.0,  # 12 s stationary: the PSD resolves the body modes
+    # 12 s stationary: the PSD resolves the body modes, so its r.m.s. is the record's
+    cfg = RunConfig(pitch=True, cars=2, vehicle="table1", magnets_per_car=4, scenario="roughness", duration=14.0,
                     record=False)
     result = simulate_run(cfg, tmp_path / "run")
     doc = json.loads((tmp_path / "run" / "body_points.json").read_text())

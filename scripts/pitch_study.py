@@ -74,7 +74,8 @@ def summary_md(results: list[dict]) -> str:
             cells = [c["heave_only_centre_pp_m_s2"], c["pitch_centre_pp_m_s2"], c["pitch_front_pp_m_s2"],
                      c["pitch_rear_pp_m_s2"]]
             text = " | ".join(f"{v:.3g} ({v / G0:.3g} g)" for v in cells)
-            lines.append(f"| {r['cars']} | {r['speed_m_s']:.0f} | {c['car']} | {text} | {1e3 * c['pitch_pp_rad']:.3g} |")
+            angle = 1e3 * c["pitch_pp_rad"]
+            lines.append(f"| {r['cars']} | {r['speed_m_s']:.0f} | {c['car']} | {text} | {angle:.3g} |")
     return "\n".join(lines) + "\n"
 
 

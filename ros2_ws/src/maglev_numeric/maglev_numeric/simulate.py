@@ -28,6 +28,7 @@ from maglev_control.controller_setup import make_primary, make_secondary
 from maglev_sim import topics
 from maglev_sim.topics import NODE_NAMES
 from maglev_sim.exit_codes import ExitCode
+from maglev_sim.body_points import body_point_accelerations
 from maglev_sim.loop import write_summary
 from maglev_sim.loop_messages import LoopMessages
 from maglev_sim.pacing import Lockstep
@@ -48,7 +49,8 @@ GC_THRESHOLD = 100_000   # allocations between first-generation collections duri
 class SimulationResult:
     """A numeric run: arrays per completed step, the loop summary, the resolved parameters."""
 
-    state: dict[str, np.ndarray]        # /maglev/state fields + 'step', 'time' (after each step)
+    state: dict[str, np.ndarray]        # /maglev/state fields + 'step', 'time' (after each step); with pitch
+                                        # also pitch, pitch_rate, body_acceleration_{centre,front,rear} per car
     sensors: dict[str, np.ndarray]      # sensor channels + 'step', 'time' (each step's sample)
     summary: dict[str, Any]
     parameters: dict[str, dict[str, Any]]
@@ -108,9 +110,10 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
     loop = build_loop(setup, on_event=None, clock=None)   # no wall clock: round trips and cycle times NaN
     plant = loop.plant
     n = setup.n_steps
+    pitch = setup.consist.pitch
     state = StateArrays(plant.n_magnets, plant.n_cars, n, n_spans=plant.beam.n_spans if plant.beam is not None else 0,
-                        period=plant.period)
-    sensors = SensorArrays(n, plant.n_magnets, plant.n_cars)
+                        period=plant.period, pitch=pitch)
+    sensors = SensorArrays(n, plant.n_magnets, plant.n_cars, pitch=pitch)
     writer = output = None
     if bag is not None:
         messages = LoopMessages()
@@ -135,7 +138,12 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
         summary["wall_time"] = time.monotonic() - wall0
         summary["steps_per_second"] = summary["steps"] / summary["wall_time"] if summary["wall_time"] > 0 else None
         summary["runner"] = "simulate"
-        return SimulationResult(state.trimmed(), sensors.trimmed(), summary, params,
+        arrays = state.trimmed()
+        if pitch:   # each car body's acceleration at its centre and ends (maglev_sim.body_points)
+            for name, acc in body_point_accelerations(arrays["secondary_velocity"], arrays["pitch_rate"],
+                                                      setup.consist.body_length, plant.period).items():
+                arrays[f"body_acceleration_{name}"] = acc
+        return SimulationResult(arrays, sensors.trimmed(), summary, params,
                                 bag_path=bag, exit_code=int(loop.exit_code or 0))
     try:
         runner.begin("numeric path, controllers in process")   # lockstep in process: the whole run
@@ -173,7 +181,26 @@ def simulate_run(cfg: RunConfig, run_dir: Path, progress: Callable[[int, int], N
             write_summary(summary_path, err.result.summary)
         raise
     write_summary(summary_path, result.summary)
+    if cfg.pitch:   # ride comfort at each car body's centre and ends (the bag has no pitch yet)
+        write_body_points(run_dir / "body_points.json", cfg, result)
     return result
+
+
+def write_body_points(path: Path, cfg: RunConfig, result: SimulationResult) -> None:
+    """``body_points.json``: per car and body point (centre, front, rear) the r.m.s., ISO 2631-1
+    a_w and Sperling W_z of the acceleration (maglev_analysis.body_points), from the stationary
+    part (a roughness run: after start_time + fade_in)."""
+    import json
+
+    from maglev_analysis.body_points import body_point_comfort
+
+    start = cfg.start_time + cfg.fade_in if cfg.scenario == "roughness" else 0.0
+    state = result.state
+    if int(np.sum(state["time"] > start)) < 16:
+        return
+    doc = {"format": "maglev_body_points/1", "from_s": start,
+           "points": body_point_comfort(state, 1.0 / cfg.control_rate, start)}
+    path.write_text(json.dumps(doc, indent=1), encoding="utf-8")
 
 
 def run_one(cfg: RunConfig, run_dir: Path, args: Any = None) -> tuple[Path, Path | None]:

@@ -137,7 +137,7 @@ def test_slow_two_magnet_car_gives_the_influence_line_sum():
 def test_quick_script_writes_its_files(tmp_path):
     out = tmp_path / "study"
     proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "guideway_study.py"), "--quick", "--out", str(out)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=240)
+                          cwd=ROOT, capture_output=True, text=True, timeout=1200)   # a guard only: a loaded CI machine took 238 s
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "points" in proc.stdout and "elapsed" in proc.stdout     # progress: points done / total
     names = ["guideway_study.json", "summary.md", "fig03_04_time_histories.png", "fig05_max_ratios.png",

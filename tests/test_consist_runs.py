@@ -51,7 +51,7 @@ def test_two_cars_on_four_magnets_graph_run(ros_domain: int, tmp_path) -> None:
     assert sensors["air_gap"].shape == (600, 8) and sensors["body_acceleration"].shape == (600, 2)
     assert state["primary_displacement"].shape == (600, 8) and state["secondary_displacement"].shape == (600, 2)
     assert state["secondary_force"].shape == (600, 8)      # one secondary actuator per link
-    assert len(bag.topic("/maglev/primary/command")["force"][0]) == 8 if False else True
+    assert np.asarray(bag.topic("/maglev/primary/command")["force"]).shape == (600, 8)   # one force per magnet
     offsets = np.asarray(bag.run_config["magnet_offsets"])
     np.testing.assert_allclose(offsets, [0.0, 6.25, 12.5, 18.75, 25.0, 31.25, 37.5, 43.75])
     T = cfg.control_period

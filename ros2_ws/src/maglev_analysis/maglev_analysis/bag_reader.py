@@ -24,6 +24,7 @@ from .cdr_bulk import DecodedMessages, decode_messages
 from .errors import BagError
 from .mcap_scan import McapScan, scan_mcap
 
+from maglev_sim.recording import split_file_index  # noqa: E402  (rosbag2's names of a split bag's files)
 from maglev_sim.step_batch import pad_ragged, rows_reader  # noqa: E402
 from maglev_sim.topics import RUN_CONFIG as RUN_CONFIG_TOPIC  # noqa: E402  (topic names: one place)
 from maglev_sim.topics import BATCHED, RUN_CONFIG_FORMAT, PER_STEP_TOPIC_TYPES  # noqa: E402,F401
@@ -136,7 +137,10 @@ def _listed_files(path: Path) -> tuple[list[Path], dict[str, int], list[str], bo
     metadata.yaml listed the files. A rosbag2 directory is the files its metadata.yaml lists
     (as rosbag2 reads it: an .mcap file beside them that it does not list is not part of the
     bag, and is named in a warning); without metadata.yaml (a recorder that did not finish)
-    it is every .mcap file in the directory."""
+    it is every .mcap file in the directory, a split bag's ``<dir>_0.mcap``, ``<dir>_1.mcap``,
+    ... in the order of their numbers (``_10`` after ``_9``). The flag is also true for such
+    files when they are exactly ``<dir>_0`` .. ``<dir>_<N-1>``: one recording split in files
+    (maglev_sim.recording), whose messages may share log times across a split."""
     warnings: list[str] = []
     counts: dict[str, int] = {}
     if path.is_file():
@@ -176,12 +180,20 @@ def _listed_files(path: Path) -> tuple[list[Path], dict[str, int], list[str], bo
     else:
         warnings.append(f"{path}: no metadata.yaml (the recorder did not finish); reading the "
                         f".mcap files found in the directory")
+    split = False
     if not files:
-        files = sorted(path.glob("*.mcap"))
+        files = sorted(path.glob("*.mcap"), key=lambda f: _split_key(path, f))
+        split = len(files) > 1 and [split_file_index(path, f) for f in files] == list(range(len(files)))
     if not files:
         raise BagError(f"{path}: no .mcap file in the directory (expected a run directory with bag/, a "
                        f"rosbag2 directory with metadata.yaml and <name>_0.mcap, or an .mcap file)")
-    return files, counts, warnings, bool(files) and meta_path.exists() and bool(listed)
+    return files, counts, warnings, split or (bool(files) and meta_path.exists() and bool(listed))
+
+
+def _split_key(bag: Path, file: Path) -> tuple[int, str]:
+    """Sort key of a bag's files without metadata.yaml: a split file by its number, others after, by name."""
+    index = split_file_index(bag, file)
+    return (index if index is not None else 2**62, file.name)
 
 
 def _check_duplicates(path: Path, scans: list[McapScan], listed: bool) -> None:
@@ -198,7 +210,7 @@ def _check_duplicates(path: Path, scans: list[McapScan], listed: bool) -> None:
             if not same and (listed or not other):
                 continue
             names = f"{scans[a].path.name} and {scans[b].path.name}"
-            where = ("metadata.yaml lists both" if listed else
+            where = ("metadata.yaml lists both (or they are numbered as one split recording)" if listed else
                      "there is no metadata.yaml to say which files are the bag")
             if same:
                 n = sum(same.values())
@@ -234,7 +246,10 @@ def _shared_messages(a: McapScan, b: McapScan) -> tuple[dict[str, int], dict[str
     for topic in ta.keys() & tb.keys():
         for ca in ta[topic]:
             for cb in tb[topic]:
-                common = np.intersect1d(a.log_times[ca], b.log_times[cb])
+                la, lb = a.log_times[ca], b.log_times[cb]
+                if la.min() > lb.max() or lb.min() > la.max():   # a split bag's files: one after the other
+                    continue
+                common = np.intersect1d(la, lb)
                 if not len(common):
                     continue
                 payloads: dict[int, set[bytes]] = {}

@@ -60,6 +60,10 @@ class RecorderNode(Node):
             ("executor", "events", "events | single"),
             ("bag_layout", topics.DEFAULT_BAG_LAYOUT, "per_step: the state / loop-status batches written as one "
                                                       "message per step; batched: as they arrive"),
+            ("max_bag_size", 0, "split: a file ends once it holds this many bytes [B] (0: one file; run parameter "
+                                "max_bag_size)"),
+            ("max_bag_duration", 0.0, "split: a message this long after its file's first starts the next file [s] "
+                                      "(0: one file; run parameter max_bag_duration)"),
         ])
         from .parameters import ParameterError
         if not p["bag_path"]:
@@ -69,6 +73,12 @@ class RecorderNode(Node):
         for name in ("flush_period", "drain_timeout"):
             if not (math.isfinite(p[name]) and p[name] > 0):
                 raise ParameterError(f"parameter '{name}' = {p[name]!r}: expected a finite value > 0 s")
+        if p["max_bag_size"] < 0:
+            raise ParameterError(f"parameter 'max_bag_size' = {p['max_bag_size']!r}: expected an integer >= 0 bytes "
+                                 "(0: one file)")
+        if not (math.isfinite(p["max_bag_duration"]) and p["max_bag_duration"] >= 0):
+            raise ParameterError(f"parameter 'max_bag_duration' = {p['max_bag_duration']!r}: expected a finite value "
+                                 ">= 0 s (0: one file)")
         if p["bag_layout"] not in topics.BAG_LAYOUTS:
             raise ParameterError(f"parameter 'bag_layout' = {p['bag_layout']!r}: expected one of "
                                  f"{list(topics.BAG_LAYOUTS)}")
@@ -76,7 +86,8 @@ class RecorderNode(Node):
         self.p = p
         store = maglev_typestore()
         self.writer = SafeBagWriter(p["bag_path"], topics.recorded_topic_types(p["bag_layout"]), store,
-                                    p["flush_period"])
+                                    p["flush_period"], max_bytes=p["max_bag_size"],
+                                    max_duration=p["max_bag_duration"])
         self._messages = LoopMessages(store) if p["bag_layout"] == "per_step" else None
         #: messages received per topic (what the drain after run_finished counts)
         self.received = {topic: 0 for topic in topics.TOPIC_TYPES}

@@ -217,6 +217,12 @@ PLANT_PARAMS: tuple[Param, ...] = (
                                     "batches that travel on the wire; Foxglove and PlotJuggler plot them as they "
                                     "are), or batched, the /maglev/state_batch and /maglev/loop_status_batch "
                                     "messages as they travel (docs/viewing-bags.md)", choices=BAG_LAYOUTS),
+    Param("max_bag_size", 0, "split the bag like ros2 bag record --max-bag-size: a file ends once it holds this many "
+                             "bytes, the next message starts <bag>_<n+1>.mcap (0: one file; docs/viewing-bags.md)",
+          "B", minimum=0),
+    Param("max_bag_duration", 0.0, "split the bag like ros2 bag record --max-bag-duration: a message this long or "
+                                   "longer after its file's first (bag time, the simulation's) starts the next file "
+                                   "(0: one file)", "s", minimum=0.0),
     Param("clock_every", 10, "publish /clock on every this many steps (tools only: the lockstep handshake keys on "
                              "the step index in the messages)", "steps", minimum=1),
     Param("batch_steps", DEFAULT_BATCH_STEPS, "steps of ground truth and loop status per message "

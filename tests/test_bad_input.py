@@ -412,7 +412,7 @@ def test_node_parameter_files_name_only_declared_parameters(ros_domain: int) -> 
         assert set(params[NODE_NAMES["recorder"]]["ros__parameters"]) <= {"bag_path", "executor", "flush_period",
                                                                            "drain_timeout", "exit_on_run_finished",
                                                                            "bag_layout", "max_bag_size",
-                                                                           "max_bag_duration"}
+                                                                           "max_bag_duration", "min_free_disk_mb"}
 
 
 def test_undeclared_ros_parameter_stops_the_node_with_exit_2(ros_domain: int, tmp_path: Path) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from maglev_sim.exit_codes import LOOP_STOPS, MEANINGS, STOP_EVENTS, ExitCode, meaning
+from maglev_sim.exit_codes import LOOP_STOPS, MEANINGS, STOP_EVENTS, STOP_REQUEST_CODES, ExitCode, meaning
 from maglev_sim import loop
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -20,6 +20,7 @@ def test_docs_table_lists_every_code_with_its_meaning() -> None:
 def test_the_loop_stops_with_the_table_codes() -> None:
     assert (loop.EXIT_DIVERGED, loop.EXIT_TOUCHDOWN) == (ExitCode.DIVERGED, ExitCode.TOUCHDOWN)
     assert set(LOOP_STOPS) == {ExitCode.DIVERGED, ExitCode.TOUCHDOWN}
+    assert STOP_REQUEST_CODES == {"disk_low": ExitCode.DISK_LOW}   # asked by the recorder (tests/test_disk_guard.py)
     assert set(STOP_EVENTS) == {"plant_diverged", "unstable", "touchdown"}
 
 

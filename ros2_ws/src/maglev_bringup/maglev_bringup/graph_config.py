@@ -190,7 +190,8 @@ def node_parameters(cfg: Any, bag_path: str = "", summary_path: str = "",
     if expect_recorder:
         nodes[NODE_NAMES["recorder"]] = {"bag_path": bag_path, "executor": cfg.executor, "bag_layout": cfg.bag_layout,
                                          "max_bag_size": int(cfg.max_bag_size),
-                                         "max_bag_duration": float(cfg.max_bag_duration)}
+                                         "max_bag_duration": float(cfg.max_bag_duration),
+                                         "min_free_disk_mb": float(cfg.min_free_disk_mb)}
     if cfg.foxglove:   # a viewer only: the plant never waits for it (maglev_analysis.foxglove_bridge_node)
         nodes[NODE_NAMES["foxglove"]] = {"host": cfg.foxglove_host, "port": int(cfg.foxglove_port),
                                          "stats_path": foxglove_stats_path, "executor": cfg.executor}

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from maglev_sim.parameters import ParameterError
-from maglev_sim.exit_codes import LOOP_STOPS, STOP_EVENTS, ExitCode, meaning
+from maglev_sim.exit_codes import CLEAN_STOPS, ExitCode, meaning
 from maglev_sim.topics import COMMAND_TOPICS, CONTROLLER_PROTOCOL, SENSORS
 
 from .rotating_log import RotatingLog
@@ -338,10 +338,10 @@ class _GraphRun:
             why = events[0]["detail"] if events else meaning(main_code)
             raise GraphRunError(f"{why} (exit code {main_code}; the plant's log: {run_dir / 'logs'})",
                                 exit_code=main_code, result=r)
-        if main_code in LOOP_STOPS and r.summary:
-            events = [e for e in r.summary.get("events", []) if e.get("code") in STOP_EVENTS]
+        if main_code in CLEAN_STOPS and r.summary:   # the loop stopped it, or another node asked it to stop
+            events = [e for e in r.summary.get("events", []) if e.get("code") in CLEAN_STOPS[main_code]]
             why = events[0]["detail"] if events else meaning(main_code)
-            raise GraphRunError(f"the loop stopped the run at step {r.summary.get('steps')}: {why} "
+            raise GraphRunError(f"the run was stopped at step {r.summary.get('steps')}: {why} "
                                 f"(exit code {main_code}; the bag and summary are complete in {run_dir})",
                                 exit_code=main_code, result=r)
         if main_code != 0:

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-from maglev_sim.exit_codes import STOP_EVENTS, ExitCode
+from maglev_sim.exit_codes import CLEAN_STOPS, ExitCode
 from maglev_sim.parameters import ParameterError
 
 from .cli import configs_from_args
@@ -67,7 +67,7 @@ def run_and_report(args: argparse.Namespace, runner: str, run_one: RunOne) -> in
             code = exit_code(err)
         finally:
             _write_runs_index(runner, root / "runs.json", results)
-        if code in (ExitCode.OK,) or code in (ExitCode.DIVERGED, ExitCode.TOUCHDOWN):
+        if code == ExitCode.OK or code in CLEAN_STOPS:
             print(f"[{runner}] all runs in {root}", file=sys.stderr)
         return code
 
@@ -118,8 +118,8 @@ def _run_scenario(runner: str, run_one: RunOne, cfg: Any, run_dir: Path, which: 
           f"{s['steps_per_second'] or 0:.0f} steps/s{trip_text}", file=sys.stderr)
     if s.get("exit_code"):
         stopped = ExitCode(int(s["exit_code"]))
-        stops = [e for e in s.get("events", []) if e.get("code") in STOP_EVENTS]
-        print(f"[{runner}] the loop stopped the run with exit code {int(stopped)}"
+        stops = [e for e in s.get("events", []) if e.get("code") in CLEAN_STOPS.get(stopped, ())]
+        print(f"[{runner}] the run was stopped early with exit code {int(stopped)}"
               + (f": {stops[0]['detail']}" if stops else "") + f" (summary: {summary_path})", file=sys.stderr)
     if not args.no_report and bag is not None:
         if not _report(runner, bag, run_dir, args):

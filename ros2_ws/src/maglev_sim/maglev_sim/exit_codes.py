@@ -18,6 +18,7 @@ class ExitCode(IntEnum):
     DIVERGED = 4              # the loop stopped a run that diverged (plant_diverged, unstable)
     RECORDING_INCOMPLETE = 5  # the recorder closed the bag with messages missing after its drain timeout
     TOUCHDOWN = 6             # the loop stopped the run at a touchdown (air gap < 0, touchdown: stop)
+    DISK_LOW = 7              # the free disk space fell below min_free_disk_mb: the run stopped before the disk filled
     INTERRUPTED = 130         # SIGINT (Ctrl-C): every node stopped, the bag closed
     TERMINATED = 143          # SIGTERM: as SIGINT
 
@@ -33,6 +34,8 @@ MEANINGS: dict[ExitCode, str] = {
     ExitCode.RECORDING_INCOMPLETE: "the recorder closed the bag with messages missing after its drain timeout",
     ExitCode.TOUCHDOWN: "a magnet touched the guideway (air gap < 0) and the loop stopped the run (touchdown: "
                         "stop); the run directory is complete up to the stop",
+    ExitCode.DISK_LOW: "the free disk space fell below min_free_disk_mb (event disk_low) and the run was stopped "
+                       "before the disk filled; the run directory is complete up to the stop",
     ExitCode.INTERRUPTED: "interrupted by SIGINT (Ctrl-C): every node stopped, the bag closed",
     ExitCode.TERMINATED: "terminated by SIGTERM: every node stopped, the bag closed",
 }
@@ -44,6 +47,19 @@ LOOP_STOPS: dict[ExitCode, tuple[str, ...]] = {
 }
 #: every stop event of the loop (maglev_sim.loop)
 STOP_EVENTS: tuple[str, ...] = tuple(code for codes in LOOP_STOPS.values() for code in codes)
+#: the codes with which another node asks the plant to stop a run, and the events that ask
+#: (published on /maglev/events by that node; the plant stops between two steps:
+#: maglev_sim.runner.LoopRunner.request_stop)
+REQUESTED_STOPS: dict[ExitCode, tuple[str, ...]] = {
+    ExitCode.DISK_LOW: ("disk_low",),
+}
+#: event code -> the exit code of the run it stops
+STOP_REQUEST_CODES: dict[str, ExitCode] = {e: code for code, events in REQUESTED_STOPS.items() for e in events}
+#: the plant's event (in its summary) when it stops a run another node asked it to stop
+STOP_REQUESTED_EVENT = "stop_requested"
+#: the codes and events with which a run stops before its end, cleanly (complete up to the stop)
+CLEAN_STOPS: dict[ExitCode, tuple[str, ...]] = {**LOOP_STOPS,
+                                                **{code: (STOP_REQUESTED_EVENT,) for code in REQUESTED_STOPS}}
 
 
 def meaning(code: int) -> str:

@@ -28,7 +28,7 @@ from maglev_msgs.msg import ActuatorCommand, RunEvent
 
 from . import topics
 from .cdr_wire import WireFormatError, read_command
-from .exit_codes import ExitCode
+from .exit_codes import STOP_REQUEST_CODES, STOP_REQUESTED_EVENT, ExitCode
 from .loop import ERROR, WARN, Event, SensorSample, StepRecord, write_summary
 from .loop_messages import LoopMessages
 from .pacing import Lockstep, make_pacing
@@ -199,6 +199,10 @@ class PlantNode(Node):
                 self.runner.on_node_ready(role)
         elif msg.code in NO_ANSWER_CODES and role in topics.COMMAND_TOPICS:
             self.runner.on_sample_rejected(role, int(msg.step), msg.code)
+        elif msg.code in STOP_REQUEST_CODES and role == "recorder":
+            if self.runner.request_stop(STOP_REQUEST_CODES[msg.code], STOP_REQUESTED_EVENT,
+                                        f"{msg.source} asked to stop the run ({msg.code}: {msg.detail})"):
+                self.get_logger().error(f"stopping the run: {msg.source} reported {msg.code}: {msg.detail}")
 
     # ------------------------------------------------------------------ start-up
     def _graph_connected(self) -> tuple[bool, str]:

@@ -14,6 +14,11 @@ until it has that many messages of each data topic (or ``drain_timeout``), and f
 commands answering the last step (they come from the controllers, which the plant does not
 count: at most ``LAST_COMMAND_WAIT``; a controller in fallback at the end sends none), closes
 the bag and exits: the orchestrator knows the bag is complete when this process has ended.
+
+The disk guard: from run_started on, every ``disk_check_period`` the free space where the
+bag is written (``shutil.disk_usage``) is held against ``min_free_disk_mb``; below it the
+recorder publishes an ERROR event ``disk_low`` naming both, and the plant stops the run
+(exit 7, maglev_sim.exit_codes.REQUESTED_STOPS); the bag is then closed as after any run.
 """
 from __future__ import annotations
 
@@ -33,11 +38,12 @@ from . import topics
 from .cdr_wire import WireFormatError, read_command
 from .loop_messages import LoopMessages
 from .msg_types import maglev_typestore
-from .recording import SafeBagWriter
+from .recording import SafeBagWriter, free_disk_mb
 from .ros_common import declare, message_class, qos_for, run_node
 from .exit_codes import ExitCode
 
 STAMPED_TYPES = {t for t in topics.TOPIC_TYPES.values() if t.startswith(("maglev_msgs/", "rosgraph_msgs/"))}
+DISK_CHECK_PERIOD = 1.0   # [s] between two checks of the free disk space during a run (shutil.disk_usage: ~10 µs)
 LAST_COMMAND_WAIT = 1.0   # [s] after run_finished, for the commands of the last step (another writer than the plant's)
 
 
@@ -64,15 +70,21 @@ class RecorderNode(Node):
                                 "max_bag_size)"),
             ("max_bag_duration", 0.0, "split: a message this long after its file's first starts the next file [s] "
                                       "(0: one file; run parameter max_bag_duration)"),
+            ("min_free_disk_mb", 200.0, "disk guard: below this much free space [MB] ask the plant to stop the run "
+                                        "(event disk_low; 0: no guard; run parameter min_free_disk_mb)"),
+            ("disk_check_period", DISK_CHECK_PERIOD, "how often the disk guard checks the free space during a run [s]"),
         ])
         from .parameters import ParameterError
         if not p["bag_path"]:
             raise ParameterError("parameter 'bag_path' is required: the bag directory to create")
         if Path(p["bag_path"]).exists():
             raise ParameterError(f"parameter 'bag_path' = {p['bag_path']!r} exists already: not overwriting")
-        for name in ("flush_period", "drain_timeout"):
+        for name in ("flush_period", "drain_timeout", "disk_check_period"):
             if not (math.isfinite(p[name]) and p[name] > 0):
                 raise ParameterError(f"parameter '{name}' = {p[name]!r}: expected a finite value > 0 s")
+        if not (math.isfinite(p["min_free_disk_mb"]) and p["min_free_disk_mb"] >= 0):
+            raise ParameterError(f"parameter 'min_free_disk_mb' = {p['min_free_disk_mb']!r}: expected a finite value "
+                                 ">= 0 MB (0: no disk guard)")
         if p["max_bag_size"] < 0:
             raise ParameterError(f"parameter 'max_bag_size' = {p['max_bag_size']!r}: expected an integer >= 0 bytes "
                                  "(0: one file)")
@@ -108,6 +120,10 @@ class RecorderNode(Node):
         self._ready_timer = self.create_timer(0.05, self._announce_ready)
         # bound what a SIGKILL loses even when messages stop coming (write() flushes only on a message)
         self._flush_timer = self.create_timer(min(0.1, p["flush_period"] / 2), self.writer.flush_if_due)
+        #: the disk guard: checked from run_started on, every disk_check_period (None: not yet / no guard)
+        self._disk_timer = None
+        self.disk_low = False
+        self.free_disk_mb = float("nan")
         self.get_logger().info(f"recording {len(self._subs)} topics to {p['bag_path']}")
 
     def _announce_ready(self) -> None:
@@ -157,6 +173,8 @@ class RecorderNode(Node):
 
     def _on_event(self, data: bytes) -> None:
         event = deserialize_message(data, RunEvent)
+        if event.code == "run_started" and self.p["min_free_disk_mb"] > 0 and self._disk_timer is None:
+            self._disk_timer = self.create_timer(self.p["disk_check_period"], self._check_disk)
         if event.code == "run_finished" and self.p["exit_on_run_finished"]:
             if self.p["joins_late"]:   # the counts include what was published before it started
                 self._expected = {}
@@ -170,6 +188,24 @@ class RecorderNode(Node):
                 self._expected = {}
             self._drain_deadline = time.monotonic() + self.p["drain_timeout"]
             self._command_deadline = time.monotonic() + min(LAST_COMMAND_WAIT, self.p["drain_timeout"])
+
+    def _check_disk(self) -> None:
+        """The disk guard: below min_free_disk_mb free, an ERROR event disk_low (once) naming the
+        free space and the threshold; the plant stops the run on it (exit 7) and the recorder
+        closes the bag as after any run_finished."""
+        self.free_disk_mb = free_disk_mb(self.writer.path)
+        threshold = self.p["min_free_disk_mb"]
+        if self.disk_low or self.free_disk_mb >= threshold:
+            return
+        self.disk_low = True
+        detail = (f"free disk space {self.free_disk_mb:.1f} MB at {self.writer.path} is below min_free_disk_mb = "
+                  f"{threshold:g} MB (the bag holds {self.writer.size() / 1e6:.1f} MB): the run is stopped before "
+                  f"the disk fills (exit {int(ExitCode.DISK_LOW)})")
+        self.get_logger().error(detail)
+        msg = RunEvent(step=max(0, max(self._command_step.values())), level=RunEvent.ERROR, source=self.get_name(),
+                       code="disk_low", detail=detail)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(self._last_stamp, 1_000_000_000)
+        self.pub_events.publish(msg)
 
     def _check_drained(self) -> None:
         if self._expected is None or self.done.done():

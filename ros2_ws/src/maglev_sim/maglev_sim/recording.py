@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -59,6 +60,15 @@ def split_file_index(bag_dir: str | Path, file: str | Path) -> int | None:
     """``n`` for a file named ``<dir>_<n>.mcap`` in ``bag_dir``, else None."""
     m = re.fullmatch(re.escape(Path(bag_dir).name) + r"_(\d+)\.mcap", Path(file).name)
     return int(m.group(1)) if m else None
+def free_disk_mb(path: str | Path) -> float:
+    """Free space [MB, 10^6 bytes] for an unprivileged writer on the file system of ``path``
+    (its nearest existing ancestor)."""
+    path = Path(path).absolute()
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return shutil.disk_usage(path).free / 1e6
+
+
 def offered_qos(topic: str) -> Qos:
     """The QoS the project's publishers offer on ``topic`` (mirrors ros_common.qos_for)."""
     zero = QosTime(sec=0, nsec=0)

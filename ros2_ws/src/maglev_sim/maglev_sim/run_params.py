@@ -223,6 +223,10 @@ PLANT_PARAMS: tuple[Param, ...] = (
     Param("max_bag_duration", 0.0, "split the bag like ros2 bag record --max-bag-duration: a message this long or "
                                    "longer after its file's first (bag time, the simulation's) starts the next file "
                                    "(0: one file)", "s", minimum=0.0),
+    Param("min_free_disk_mb", 200.0, "disk guard: once the free space where the bag is written falls below this, "
+                                     "the recorder asks the plant to stop the run cleanly (event disk_low, exit 7; "
+                                     "checked about once a second; 0: no guard; 1 MB = 10^6 bytes)", "MB",
+          minimum=0.0),
     Param("clock_every", 10, "publish /clock on every this many steps (tools only: the lockstep handshake keys on "
                              "the step index in the messages)", "steps", minimum=1),
     Param("batch_steps", DEFAULT_BATCH_STEPS, "steps of ground truth and loop status per message "

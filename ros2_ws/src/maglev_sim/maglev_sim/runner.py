@@ -140,6 +140,20 @@ class LoopRunner:
             self.exit_code = int(self.loop.exit_code or 0)
             self.port.finished(self.exit_code, self.loop.summary())
 
+    def request_stop(self, exit_code: int, code: str, detail: str) -> bool:
+        """Another node asks to stop the run (the recorder: the disk is nearly full): an ERROR
+        event ``code`` with ``detail``, then the run finishes between two steps with
+        ``exit_code`` (run_finished, the summary), as a touchdown does. False if the run has
+        not started or has finished already."""
+        with self.lock:
+            if not self.started or self.loop.finished or self.loop.stop_code is not None:
+                return False
+            self.loop.event(ERROR, code, detail)
+            self.loop.stop_code = int(exit_code)
+            if not self._busy:   # inside pump() the pump's end finishes it
+                self.stop_if_asked()
+            return True
+
     # ------------------------------------------------------------------ answers coming in
     def on_command(self, channel: str, step: int, forces: Sequence[float], arrival: float | None = None) -> None:
         """A controller's command for ``step`` (``arrival``: its monotonic arrival time [s])."""

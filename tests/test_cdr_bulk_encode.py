@@ -18,7 +18,7 @@ from maglev_sim.cdr_bulk_encode import BulkEncoder
 from maglev_sim.cdr_encode import EncodeError, MessageEncoder, message_fields
 from maglev_sim.loop_messages import LoopMessages
 from maglev_sim.msg_types import maglev_typestore
-from maglev_sim.topics import READABLE_TOPIC_TYPES
+from maglev_sim.topics import ENCODED_TOPIC_TYPES
 from test_cdr_encode import rosbags_message
 
 STORE = maglev_typestore()
@@ -71,7 +71,7 @@ def row_values(cols: dict, i: int) -> dict:
     return {k: v if isinstance(v, str) else v[i] for k, v in cols.items()}
 
 
-@pytest.mark.parametrize("typename", sorted(set(READABLE_TOPIC_TYPES.values())))
+@pytest.mark.parametrize("typename", sorted(set(ENCODED_TOPIC_TYPES.values())))
 @pytest.mark.parametrize("width, ragged", [(1, False), (32, False), (0, False), (3, True)])
 def test_bulk_bytes_equal_rosbags_and_the_per_message_encoder(typename: str, width: int, ragged: bool) -> None:
     rng = np.random.default_rng(zlib.crc32(f"{typename}{width}{ragged}".encode()))

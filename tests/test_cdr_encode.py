@@ -14,7 +14,7 @@ import pytest
 from maglev_sim.cdr_encode import EncodeError, MessageEncoder, message_fields
 from maglev_sim.loop_messages import LoopMessages
 from maglev_sim.msg_types import maglev_typestore
-from maglev_sim.topics import READABLE_TOPIC_TYPES
+from maglev_sim.topics import ENCODED_TOPIC_TYPES
 
 STORE = maglev_typestore()
 NUMPY = {"d": np.float64, "B": np.uint8, "?": np.bool_, "Q": np.uint64, "i": np.int32, "I": np.uint32, "f": np.float32}
@@ -46,7 +46,7 @@ def rosbags_message(typename: str, values: dict):
     return build(typename, "")
 
 
-@pytest.mark.parametrize("typename", sorted(set(READABLE_TOPIC_TYPES.values())))
+@pytest.mark.parametrize("typename", sorted(set(ENCODED_TOPIC_TYPES.values())))
 @pytest.mark.parametrize("length", [3, 40])   # short sequences go into the struct as values, long as bytes
 def test_bytes_equal_rosbags_serialisation(typename: str, length: int) -> None:
     rng = np.random.default_rng(zlib.crc32(f"{typename}{length}".encode()))

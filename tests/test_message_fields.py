@@ -61,6 +61,8 @@ def test_status_and_level_codes_are_the_message_constants() -> None:
 
 
 def test_every_topic_type_is_a_registered_message() -> None:
-    for typename in topics.READABLE_TOPIC_TYPES.values():
+    for typename in topics.ENCODED_TOPIC_TYPES.values():
         assert message_fields(STORE, typename)
+    assert set(topics.READABLE_TOPIC_TYPES) - set(topics.ENCODED_TOPIC_TYPES) == {topics.DIAGNOSTICS}
+    assert topics.TOPIC_TYPES[topics.DIAGNOSTICS] in STORE.fielddefs   # rclpy serialises it; the bag's schema
     assert set(topics.COMMAND_TOPICS.values()) == {topics.PRIMARY_COMMAND, topics.SECONDARY_COMMAND}

@@ -272,7 +272,9 @@ def test_recorder_closes_a_split_bag_with_metadata_listing_every_file(ros_domain
     meta = meta_of(bag)
     assert len(meta["relative_file_paths"]) >= 3
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
-    assert counts[topics.SENSORS] == n_s == sum(f["message_count"] for f in meta["files"])
+    assert counts[topics.SENSORS] == n_s    # and its own /diagnostics and node_ready
+    assert sum(f["message_count"] for f in meta["files"]) == meta["message_count"] == sum(counts.values())
     with AnyReader([bag], default_typestore=maglev_typestore()) as r:
-        steps = [r.deserialize(raw, c.msgtype).step for c, _, raw in r.messages()]
+        sensors = [c for c in r.connections if c.topic == topics.SENSORS]
+        steps = [r.deserialize(raw, c.msgtype).step for c, _, raw in r.messages(connections=sensors)]
     assert steps == list(range(n_s))

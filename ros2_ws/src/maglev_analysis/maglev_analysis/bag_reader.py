@@ -31,11 +31,14 @@ from maglev_sim.topics import BATCHED, RUN_CONFIG_FORMAT, PER_STEP_TOPIC_TYPES  
 from maglev_sim.topics import READABLE_TOPIC_TYPES as TOPIC_TYPES  # noqa: E402  (both bag formats)
 
 from maglev_sim.topics import GUIDEWAY as GUIDEWAY_TOPIC, STATE as STATE_TOPIC  # noqa: E402
-from maglev_sim.topics import CLOCK as CLOCK_TOPIC, EVENTS as EVENTS_TOPIC  # noqa: E402
+from maglev_sim.topics import CLOCK as CLOCK_TOPIC, DIAGNOSTICS as DIAGNOSTICS_TOPIC, EVENTS as EVENTS_TOPIC  # noqa: E402
 from maglev_sim.topics import SENSORS as SENSORS_TOPIC  # noqa: E402
 
 #: topics whose messages carry free text, so their layout varies message to message
 VARIABLE_LAYOUT_TOPICS = frozenset({EVENTS_TOPIC, RUN_CONFIG_TOPIC})
+#: topics read_bag does not decode (the nodes' health for live tools: nested statuses, no
+#: numbers the analysis uses); raw_messages, the replay and unbatch_bag carry them as they are
+UNDECODED_TOPICS = frozenset({DIAGNOSTICS_TOPIC})
 #: topics whose arrays change length along a flexible guideway (the loaded spans, the beams
 #: that carry a load): messages with other lengths than the first are expected there
 GUIDEWAY_LAYOUT_TOPICS = frozenset({GUIDEWAY_TOPIC, STATE_TOPIC})
@@ -316,7 +319,7 @@ def read_bag(path: str | Path, topics: list[str] | None = None, bulk: bool = Tru
         for cid, ch in scan.channels.items():
             if wanted is not None and ch.topic not in wanted:
                 continue
-            if ch.topic not in TOPIC_TYPES:
+            if ch.topic not in TOPIC_TYPES or ch.topic in UNDECODED_TOPICS:
                 continue
             schema = scan.schemas.get(ch.schema_id)
             msgtype = schema.name if schema else TOPIC_TYPES[ch.topic]
@@ -358,7 +361,7 @@ def read_bag(path: str | Path, topics: list[str] | None = None, bulk: bool = Tru
             out[per_step] = rows
     for topic, expected in counts.items():
         got = n_batches.get(topic, 0) if topic in BATCHED else len(out[topic]) if topic in out else 0
-        if topic in TOPIC_TYPES and got < expected:
+        if topic in TOPIC_TYPES and topic not in UNDECODED_TOPICS and got < expected:
             warnings.append(f"{path}: {topic}: {got} message(s) read, metadata.yaml lists {expected}")
     run_config = _run_config(out.get(RUN_CONFIG_TOPIC), warnings, path)
     complete = all(s.complete for s in scans)

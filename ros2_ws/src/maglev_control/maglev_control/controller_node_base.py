@@ -22,7 +22,8 @@ from maglev_msgs.msg import ActuatorCommand, RunEvent, SuspensionSensors
 from maglev_sim import topics
 from maglev_sim.cdr_wire import WireFormatError, WireSensors, read_sensors
 from maglev_sim.loop_messages import LoopMessages
-from maglev_sim.ros_common import declare, qos_for, refuse_undeclared
+from maglev_sim.diagnostics import OK, WARN, Status
+from maglev_sim.ros_common import declare, qos_for, refuse_undeclared, start_diagnostics
 
 from .controllers import SensorSampleError
 
@@ -57,6 +58,17 @@ class ControllerNode(Node):
         self.answered = 0
         self.unusable = 0
         self._ready_timer = self.create_timer(0.05, self._announce_ready)
+        self._unusable_reported = 0
+        self._diagnostics = start_diagnostics(self, self._diagnostic_status)
+
+    def _diagnostic_status(self) -> Status:
+        """/diagnostics: the samples answered and the unusable ones (WARN for an interval with any)."""
+        new, self._unusable_reported = self.unusable - self._unusable_reported, self.unusable
+        values = {"samples_answered": str(self.answered), "samples_unusable_total": str(self.unusable),
+                  "samples_unusable_last_interval": str(new), "law": type(self.controller).__name__}
+        if new:
+            return Status("controller", WARN, f"{new} unusable sensor sample(s) in the last interval", values)
+        return Status("controller", OK, f"{self.answered} samples answered", values)
 
     def _declare_law_params(self) -> dict[str, Any]:
         """The plug-in's own parameters (its PARAMETERS) as ROS parameters ``law_params.NAME``."""

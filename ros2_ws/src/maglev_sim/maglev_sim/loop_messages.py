@@ -20,7 +20,7 @@ import numpy as np
 from .cdr_bulk_encode import BulkEncoder
 from .cdr_encode import MessageEncoder
 from .step_batch import rows_reader, stamp_parts
-from .topics import BATCHED, READABLE_TOPIC_TYPES, STATE, TOPIC_TYPES
+from .topics import BATCHED, ENCODED_TOPIC_TYPES, STATE, TOPIC_TYPES
 
 SENSORS_TYPE = "maglev_msgs/msg/SuspensionSensors"
 COMMAND_TYPE = "maglev_msgs/msg/ActuatorCommand"
@@ -54,7 +54,7 @@ class LoopMessages:
             from .msg_types import maglev_typestore
             typestore = maglev_typestore()
         self.typestore = typestore
-        self._encoders = {t: MessageEncoder(typestore, t) for t in sorted(set(READABLE_TOPIC_TYPES.values()))}
+        self._encoders = {t: MessageEncoder(typestore, t) for t in sorted(set(ENCODED_TOPIC_TYPES.values()))}
         self._bulk: dict[str, BulkEncoder] = {}
 
     def encode(self, typename: str, values: Mapping[str, Any]) -> bytes:

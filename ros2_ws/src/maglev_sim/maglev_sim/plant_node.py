@@ -35,7 +35,8 @@ from .pacing import Lockstep, make_pacing
 from .parameters import ParameterError
 from .plant_setup import build_loop, build_output, make_setup
 from .plant_setup import parameter_spec as physics_spec
-from .ros_common import declare, message_class, qos_for, run_node
+from .diagnostics import LoopHealth
+from .ros_common import declare, message_class, qos_for, run_node, start_diagnostics
 from .runner import LoopRunner
 
 #: the nodes whose RunEvents the runner acts on, and which of its names each is
@@ -100,6 +101,9 @@ class PlantNode(Node):
             raise ParameterError(f"parameter 'external_controllers' = {p['external_controllers']!r}: expected some of "
                                  f"{list(topics.COMMAND_TOPICS)}")
         self.sub_events = self.create_subscription(RunEvent, topics.EVENTS, self._on_event, qos_for(topics.EVENTS))
+        self._health = LoopHealth(self.loop, self.pacing, external=self._external)
+        self._diagnostics = start_diagnostics(self, lambda: self._health.status(self.runner.started),
+                                              publisher=self._pubs[topics.DIAGNOSTICS])
         self.done = Future()
         self.output.run_config(self.setup.run_config_document())
         self._startup_deadline = time.monotonic() + p["startup_timeout"]

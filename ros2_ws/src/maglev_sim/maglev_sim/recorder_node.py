@@ -38,8 +38,9 @@ from . import topics
 from .cdr_wire import WireFormatError, read_command
 from .loop_messages import LoopMessages
 from .msg_types import maglev_typestore
+from .diagnostics import ERROR, OK, Status, text
 from .recording import SafeBagWriter, free_disk_mb
-from .ros_common import declare, message_class, qos_for, run_node
+from .ros_common import declare, message_class, qos_for, run_node, start_diagnostics
 from .exit_codes import ExitCode
 
 STAMPED_TYPES = {t for t in topics.TOPIC_TYPES.values() if t.startswith(("maglev_msgs/", "rosgraph_msgs/"))}
@@ -124,6 +125,7 @@ class RecorderNode(Node):
         self._disk_timer = None
         self.disk_low = False
         self.free_disk_mb = float("nan")
+        self._diagnostics = start_diagnostics(self, self._diagnostic_status)
         self.get_logger().info(f"recording {len(self._subs)} topics to {p['bag_path']}")
 
     def _announce_ready(self) -> None:
@@ -188,6 +190,21 @@ class RecorderNode(Node):
                 self._expected = {}
             self._drain_deadline = time.monotonic() + self.p["drain_timeout"]
             self._command_deadline = time.monotonic() + min(LAST_COMMAND_WAIT, self.p["drain_timeout"])
+
+    def _diagnostic_status(self) -> Status:
+        """/diagnostics: the bag's size and files, the messages recorded, the free disk (ERROR below
+        min_free_disk_mb)."""
+        free, threshold = free_disk_mb(self.writer.path), self.p["min_free_disk_mb"]
+        if self.writer.closed:
+            return Status("recorder", OK, "bag closed", {"bag_files": str(len(self.writer.files)),
+                                                         "free_disk_mb": text(free)})
+        values = {"bag_mb": text(self.writer.size() / 1e6), "bag_files": str(len(self.writer.files)),
+                  "messages": str(sum(self.writer.counts.values())), "free_disk_mb": text(free),
+                  "min_free_disk_mb": text(threshold), "bag_path": str(self.writer.path)}
+        if threshold > 0 and free < threshold:
+            return Status("recorder", ERROR, f"free disk {free:.0f} MB below min_free_disk_mb {threshold:g} MB", values)
+        return Status("recorder", OK, f"recording, {self.writer.size() / 1e6:.1f} MB in "
+                                      f"{len(self.writer.files)} file(s)", values)
 
     def _check_disk(self) -> None:
         """The disk guard: below min_free_disk_mb free, an ERROR event disk_low (once) naming the

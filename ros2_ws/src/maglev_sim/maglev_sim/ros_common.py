@@ -208,3 +208,28 @@ def shutdown(nodes: list[Node], executor) -> None:
     if executor is not None:
         executor.shutdown()
     rclpy.try_shutdown()
+
+
+def start_diagnostics(node: Node, collect: Callable[[], "Status"], publisher: Any = None,
+                      period: float = topics.DIAGNOSTICS_PERIOD) -> Any:
+    """Publish ``collect()`` (a maglev_sim.diagnostics.Status) with the node's RSS on
+    /diagnostics every ``period`` [s] (a DiagnosticArray of one status named ``<node>: <what>``).
+    ``publisher``: the node's own /diagnostics publisher if it has one. Returns the timer."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    from .diagnostics import HARDWARE_ID, rss_mb, text
+
+    pub = publisher or node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos_for(topics.DIAGNOSTICS))
+    name = node.get_name()
+
+    def report() -> None:
+        st = collect()
+        msg = DiagnosticArray()
+        msg.header.stamp = node.get_clock().now().to_msg()
+        values = [KeyValue(key=k, value=v) for k, v in st.values.items()]
+        values.append(KeyValue(key="rss_mb", value=text(rss_mb())))
+        msg.status = [DiagnosticStatus(level=bytes([st.level]), name=f"{name}: {st.what}", message=st.message,
+                                       hardware_id=HARDWARE_ID, values=values)]
+        pub.publish(msg)
+    report()
+    return node.create_timer(period, report)

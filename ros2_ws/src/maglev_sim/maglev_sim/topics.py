@@ -20,6 +20,8 @@ LOOP_STATUS = "/maglev/loop_status"
 EVENTS = "/maglev/events"
 RUN_CONFIG = "/maglev/run_config"
 CLOCK = "/clock"
+DIAGNOSTICS = "/diagnostics"   # each node's health, diagnostic_msgs/DiagnosticArray (maglev_sim.diagnostics)
+DIAGNOSTICS_PERIOD = 1.0       # [s] between two reports of a node on DIAGNOSTICS
 GUIDEWAY = "/maglev/guideway"
 
 #: the command topic of each actuator channel (maglev_sim.loop.CHANNELS)
@@ -46,6 +48,7 @@ TOPIC_TYPES: dict[str, str] = {
     GUIDEWAY: "maglev_msgs/msg/GuidewayState",
     CLOCK: "rosgraph_msgs/msg/Clock",
     RUN_CONFIG: "std_msgs/msg/String",
+    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
 }
 
 #: batch topic -> the per-step topic whose rows it carries
@@ -54,6 +57,9 @@ BATCHED: dict[str, str] = {STATE_BATCH: STATE, LOOP_STATUS_BATCH: LOOP_STATUS}
 PER_STEP_TOPIC_TYPES: dict[str, str] = {STATE: "maglev_msgs/msg/PlantState", LOOP_STATUS: "maglev_msgs/msg/LoopStatus"}
 #: every topic a bag of this project may have
 READABLE_TOPIC_TYPES: dict[str, str] = {**TOPIC_TYPES, **PER_STEP_TOPIC_TYPES}
+#: the topics whose messages the project encodes itself (maglev_sim.cdr_encode): all but the
+#: nodes' /diagnostics, which rclpy serialises (nested statuses)
+ENCODED_TOPIC_TYPES: dict[str, str] = {t: v for t, v in READABLE_TOPIC_TYPES.items() if t != DIAGNOSTICS}
 
 #: what a bag holds of the ground truth and the loop status (run parameter ``bag_layout``):
 #: "per_step" one PlantState / LoopStatus per step (the recorder and the numeric path

@@ -22,6 +22,18 @@ Prints a line per run, below a progress bar of the soak's wall time (tqdm; when 
 a terminal, the bar's final state as a single line at the end), and writes soak.json (every
 run, the totals) and soak.png (RSS of the nodes over the soak, faults per run) into --out.
 Exit code 1 if anything was lost or left behind. Discovery stays on localhost; every run has its own ROS_DOMAIN_ID.
+
+    python3 scripts/dev.py exec python scripts/soak.py --realtime --minutes 60 [--priority 50]
+
+``--realtime``: ONE continuous real-time run at 1 kHz for --minutes (SCHED_FIFO --priority
+when the OS allows it, else normal scheduling, said), random faults spread over it, the bag
+split per minute (max_bag_duration 60 s). It samples each node's RSS every --sample-seconds
+and reads the plant's /diagnostics reports from the bag for the missed deadlines per
+minute; afterwards the same checks as a run of the soak above (every step in the split bag,
+accepted + fallback = steps, no process or shared-memory file left) and RSS growth per node
+(last sample minus the first after the first minute, target under 5 MB over an hour). Writes
+soak_realtime.json and soak_realtime.png (RSS per node and misses per minute against time)
+into --out.
 """
 from __future__ import annotations
 
@@ -125,12 +137,15 @@ class RssSampler(threading.Thread):
         self.marker, self.period = marker, period
         self.samples: list[tuple[float, int, int]] = []   # (t, pid, rss kB)
         self.shm_held: set[str] = set()                      # /dev/shm files the run's processes opened
+        self.names: dict[int, str | None] = {}               # pid -> node, seen while it ran (_node_of)
         self._halt = threading.Event()
 
     def run(self) -> None:
         t0 = time.monotonic()
         while not self._halt.is_set():
             for pid in _run_pids(self.marker):
+                if pid not in self.names:
+                    self.names[pid] = _node_of(pid)
                 rss = _rss_kb(pid)
                 if rss:
                     self.samples.append((time.monotonic() - t0, pid, rss))
@@ -240,12 +255,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "soak")
     ap.add_argument("--domain-base", type=int, default=180)
+    ap.add_argument("--realtime", action="store_true", help="one continuous real-time run of --minutes instead")
+    ap.add_argument("--priority", type=int, default=50,
+                    help="--realtime: SCHED_FIFO priority of the plant and controllers when the OS allows it "
+                         "(0: normal scheduling; default 50)")
+    ap.add_argument("--sample-seconds", type=float, default=10.0,
+                    help="--realtime: seconds between two RSS samples of the nodes (default 10)")
     args = ap.parse_args(argv)
     from maglev_bringup.interrupts import Interrupted, exit_code, signal_name, stop_on_signals
 
     with stop_on_signals():   # Ctrl-C / SIGTERM: run_graph stops every node, the soak writes what it has
         try:
-            return soak(args)
+            return soak_realtime(args) if args.realtime else soak(args)
         except Interrupted as err:
             print(f"[soak] stopped by {signal_name(err)}: every node of the run in progress stopped; "
                   f"the runs so far are in {args.out / 'soak.json'}", file=sys.stderr)
@@ -328,6 +349,139 @@ def _soak_runs(args, rng, runs_dir, deadline, progress, runs, RunConfig, GraphRu
         import shutil
         if not entry["problems"]:
             shutil.rmtree(run_dir, ignore_errors=True)   # keep only the runs that show a problem
+
+
+NODE_OF_MODULE = {"maglev_sim.plant_node": "plant", "maglev_control.primary_controller_node": "primary",
+                  "maglev_control.secondary_controller_node": "secondary", "maglev_sim.recorder_node": "recorder"}
+
+
+def _node_of(pid: int) -> str | None:
+    try:
+        cmd = (Path(f"/proc/{pid}/cmdline").read_bytes()).decode(errors="replace").split("\0")
+    except OSError:
+        return None
+    return next((node for module, node in NODE_OF_MODULE.items() if module in cmd), None)
+
+
+def misses_per_minute(bag_path: Path) -> list[tuple[float, int]]:
+    """(minute of the run, deadlines missed in it) from the plant's /diagnostics reports in
+    the bag (deadline_misses_total at each report; the report's bag time is simulated time)."""
+    from maglev_analysis.bag_reader import raw_messages
+    from maglev_sim.msg_types import maglev_typestore
+    from maglev_sim.topics import DIAGNOSTICS, NODE_NAMES
+
+    store = maglev_typestore()
+    msgs, _ = raw_messages(bag_path, topics=[DIAGNOSTICS])
+    totals: dict[int, int] = {}
+    for m in msgs:
+        for st in store.deserialize_cdr(m.data, m.msgtype).status:
+            if st.name.startswith(NODE_NAMES["plant"] + ":"):
+                values = {kv.key: kv.value for kv in st.values}
+                minute = int(m.log_time // 60_000_000_000)
+                totals[minute] = max(totals.get(minute, 0), int(values.get("deadline_misses_total", 0)))
+    out, before = [], 0
+    for minute in sorted(totals):
+        out.append((float(minute), totals[minute] - before))
+        before = totals[minute]
+    return out
+
+
+def soak_realtime_figure(rss: dict[str, list[tuple[float, int]]], misses: list[tuple[float, int]], png: Path) -> None:
+    """RSS of each node against wall time (top), missed deadlines per minute (bottom)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for node, samples in sorted(rss.items()):
+        a1.plot([t / 60 for t, _ in samples], [r / 1024 for _, r in samples], ".-", ms=3, label=node)
+    a1.set_ylabel("RSS [MiB]")
+    a1.legend(fontsize=8)
+    a2.bar([m + 0.5 for m, _ in misses], [n for _, n in misses], width=0.8)
+    a2.set_ylabel("missed deadlines / minute")
+    a2.set_xlabel("time [min]")
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+
+
+def soak_realtime(args: argparse.Namespace) -> int:
+    """One continuous real-time run (the module docstring's --realtime); soak_realtime.json/png."""
+    from maglev_bringup.graph_config import RunConfig
+    from maglev_bringup.graph_runner import GraphRunError, run_graph
+    from maglev_bringup.realtime_priority import fifo_prefix
+    from maglev_sim.parameters import ParameterError
+
+    rng = random.Random(args.seed)
+    args.out.mkdir(parents=True, exist_ok=True)
+    run_dir = args.out / f"realtime-{time.strftime('%Y%m%d-%H%M%S')}"
+    priority = args.priority
+    try:
+        fifo_prefix(priority)
+    except ParameterError as err:
+        print(f"[soak] SCHED_FIFO {priority} not allowed ({err}); normal scheduling", file=sys.stderr)
+        priority = 0
+    seconds = 60.0 * args.minutes
+    n_steps = int(round(seconds * 1000))
+    faults = random_faults(rng, n_steps)
+    cfg = RunConfig(scenario="roughness", duration=seconds, mode="realtime", start_time=0.05, fade_in=0.2,
+                    seed=rng.randrange(1000), faults=faults, touchdown="continue", allow_overrun=True,
+                    realtime_priority=priority, max_bag_duration=60.0)
+    marker = str(run_dir / "params.yaml")
+    shm_before = _shm_files()
+    sampler = RssSampler(marker, period=args.sample_seconds)
+    sampler.start()
+    print(f"[soak] one real-time run of {args.minutes:g} min at 1 kHz ({n_steps} steps), SCHED_FIFO "
+          f"{priority or 'off'}, {len(faults)} fault(s) ({', '.join(f['kind'] for f in faults)}) -> {run_dir}",
+          file=sys.stderr)
+    t0 = time.monotonic()
+    entry: dict = {"minutes": args.minutes, "steps_planned": n_steps, "priority": priority, "faults": faults,
+                   "run_dir": str(run_dir)}
+    failed: list[str] = []
+    try:
+        run_graph(cfg, run_dir, domain_id=args.domain_base, quiet=True)
+    except GraphRunError as err:   # e.g. the recorder lost messages (exit 5): the run directory is still there
+        failed = [f"the run failed: {str(err)[:400]}"]
+    finally:
+        sampler.stop()
+    entry["problems"] = failed
+    entry["steps"], entry["bag_files"], entry["misses_per_minute"] = 0, [], []
+    if (run_dir / "summary.json").exists() and (run_dir / "bag").is_dir():
+        import types
+
+        import yaml
+        summary = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))
+        result = types.SimpleNamespace(summary=summary, bag_path=run_dir / "bag")
+        entry["steps"] = summary["steps"]
+        entry["problems"] += check_run(result, cfg, marker, sampler.shm_held, shm_before)
+        entry["commands"] = summary["commands"]
+        entry["deadline_misses"] = summary.get("deadline_misses")
+        meta_path = run_dir / "bag" / "metadata.yaml"
+        if meta_path.exists():
+            meta = yaml.safe_load(meta_path.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+            entry["bag_files"] = [{"path": f["path"], "messages": f["message_count"]} for f in meta["files"]]
+        entry["misses_per_minute"] = misses_per_minute(run_dir / "bag")
+    entry["wall_s"] = time.monotonic() - t0
+    rss: dict[str, list[tuple[float, int]]] = {}
+    nodes = sampler.names
+    for t, pid, r in sampler.samples:
+        rss.setdefault(nodes.get(pid) or f"pid {pid}", []).append((round(t, 1), r))
+    entry["rss_kb"] = rss
+    entry["rss_growth_kb"] = {}
+    for node, samples in rss.items():   # after the first minute (start-up, imports, discovery)
+        later = [r for t, r in samples if t >= min(60.0, samples[-1][0] / 2)]
+        entry["rss_growth_kb"][node] = (later[-1] - later[0]) if len(later) >= 2 else None
+    entry["rss_start_end_kb"] = {node: (s[0][1], s[-1][1]) for node, s in rss.items()}
+    (args.out / "soak_realtime.json").write_text(json.dumps(entry, indent=1), encoding="utf-8")
+    try:
+        soak_realtime_figure(rss, entry["misses_per_minute"], args.out / "soak_realtime.png")
+    except Exception as err:  # noqa: BLE001 - the figure is an aid
+        print(f"[soak] figure not written: {err!r}", file=sys.stderr)
+    summary = {k: entry[k] for k in ("minutes", "steps_planned", "steps", "priority", "wall_s", "bag_files",
+                                     "misses_per_minute", "rss_start_end_kb", "rss_growth_kb", "problems")}
+    print(json.dumps(summary, indent=1))
+    print(f"[soak] {'OK' if not entry['problems'] else 'PROBLEMS: ' + '; '.join(entry['problems'])}; "
+          f"{args.out / 'soak_realtime.json'}, {args.out / 'soak_realtime.png'}", file=sys.stderr)
+    return 1 if entry["problems"] else 0
 
 
 if __name__ == "__main__":

@@ -195,6 +195,13 @@ class SafeBagWriter:
         st = self._storage
         return st.bio.tell() + st.chunk.bio.tell() + 16 * sum(len(v) for v in st.chunk.msgs.values())
 
+    def _may_be_full(self) -> bool:
+        """Whether the open file may have reached max_bytes (a bound without counting the
+        chunk's index entries: each is 16 bytes for a message record of 31 bytes or more)."""
+        st = self._storage
+        c = st.chunk.bio.tell()
+        return st.bio.tell() + c + c * 16 // 31 >= self._split.max_bytes
+
     def _rename_open_file(self, index: int) -> None:
         """rosbags names its file ``<dir>.mcap``: give the open file rosbag2's ``<dir>_<index>.mcap``
         at once (the file handle stays open), so a killed recorder leaves rosbag2's names."""
@@ -247,7 +254,26 @@ class SafeBagWriter:
         conn = self._conns.get(topic)
         if conn is None:
             raise RecordingError(f"topic {topic!r} was not registered; known: {sorted(self._conns)}")
-        self._write_range([conn], [int(timestamp_ns)], [data])
+        t = int(timestamp_ns)
+        sp, f = self._split, self.files[-1]
+        if (sp.max_bytes or sp.max_duration_ns) and f.messages and (
+                (sp.max_duration_ns and t - f.start_ns >= sp.max_duration_ns)
+                or (sp.max_bytes and self._may_be_full() and self._open_size() >= sp.max_bytes)):   # _room, one message
+            self._next_file()
+            f = self.files[-1]
+        self._storage.write(conn, t, data)   # what Writer.write does around it, for one message
+        w = self._writer
+        w.counts[conn.id] += 1
+        if t < w.min_timestamp:
+            w.min_timestamp = t
+        if t > w.max_timestamp:
+            w.max_timestamp = t
+        f.per_channel[conn.id] += 1
+        f.messages += 1
+        if t < f.start_ns:
+            f.start_ns = t
+        if t > f.end_ns:
+            f.end_ns = t
         self.counts[topic] += 1
         if time.monotonic() - self._last_flush >= self.flush_period:
             self.flush()

@@ -206,8 +206,12 @@ def check_run(result, cfg, marker: str, shm_held: set[str], shm_before: set[str]
     steps = s.get("steps", 0)
     for name in ("primary", "secondary"):
         c = s["commands"][name]
-        if c["accepted"] + c["fallback_steps"] != steps:
-            problems.append(f"{name}: accepted {c['accepted']} + fallback {c['fallback_steps']} != {steps} steps")
+        # lockstep waits for each command (or falls back); real time also holds the last command
+        # for a step whose command came late (counted late, not fallback)
+        held = c["late"] if cfg.mode == "realtime" else 0
+        if c["accepted"] + held + c["fallback_steps"] != steps:
+            problems.append(f"{name}: accepted {c['accepted']} + {'late ' + str(held) + ' + ' if held else ''}"
+                            f"fallback {c['fallback_steps']} != {steps} steps")
     bag = read_bag(result.bag_path)
     for topic in (STATE, LOOP_STATUS):
         got = len(bag.topic(topic)) if bag.topic(topic) is not None else 0
@@ -398,7 +402,7 @@ def soak_realtime_figure(rss: dict[str, list[tuple[float, int]]], misses: list[t
     a1.legend(fontsize=8)
     a2.bar([m + 0.5 for m, _ in misses], [n for _, n in misses], width=0.8)
     a2.set_ylabel("missed deadlines / minute")
-    a2.set_xlabel("time [min]")
+    a2.set_xlabel("time [min] (RSS: wall time since the soak started; misses: the run's time)")
     fig.tight_layout()
     fig.savefig(png, dpi=100)
     plt.close(fig)

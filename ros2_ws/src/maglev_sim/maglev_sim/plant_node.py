@@ -28,7 +28,7 @@ from maglev_msgs.msg import ActuatorCommand, RunEvent
 
 from . import topics
 from .cdr_wire import WireFormatError, read_command
-from .exit_codes import ExitCode
+from .exit_codes import STOP_REQUEST_CODES, STOP_REQUESTED_EVENT, ExitCode
 from .graph_readiness import GraphCounts, Requirements, why_not_connected
 from .loop import ERROR, WARN, Event, SensorSample, StepRecord, write_summary
 from .loop_messages import LoopMessages
@@ -36,7 +36,8 @@ from .pacing import Lockstep, make_pacing
 from .parameters import ParameterError
 from .plant_setup import build_loop, build_output, make_setup
 from .plant_setup import parameter_spec as physics_spec
-from .ros_common import declare, message_class, qos_for, run_node
+from .diagnostics import LoopHealth
+from .ros_common import declare, message_class, qos_for, run_node, start_diagnostics
 from .runner import LoopRunner
 
 #: the nodes whose RunEvents the runner acts on, and which of its names each is
@@ -103,6 +104,9 @@ class PlantNode(Node):
             raise ParameterError(f"parameter 'external_controllers' = {p['external_controllers']!r}: expected some of "
                                  f"{list(topics.COMMAND_TOPICS)}")
         self.sub_events = self.create_subscription(RunEvent, topics.EVENTS, self._on_event, qos_for(topics.EVENTS))
+        self._health = LoopHealth(self.loop, self.pacing, external=self._external)
+        self._diagnostics = start_diagnostics(self, lambda: self._health.status(self.runner.started),
+                                              publisher=self._pubs[topics.DIAGNOSTICS])
         self.done = Future()
         self.output.run_config(self.setup.run_config_document())
         self._startup_deadline = time.monotonic() + p["startup_timeout"]
@@ -202,6 +206,10 @@ class PlantNode(Node):
                 self.runner.on_node_ready(role)
         elif msg.code in NO_ANSWER_CODES and role in topics.COMMAND_TOPICS:
             self.runner.on_sample_rejected(role, int(msg.step), msg.code)
+        elif msg.code in STOP_REQUEST_CODES and role == "recorder":
+            if self.runner.request_stop(STOP_REQUEST_CODES[msg.code], STOP_REQUESTED_EVENT,
+                                        f"{msg.source} asked to stop the run ({msg.code}: {msg.detail})"):
+                self.get_logger().error(f"stopping the run: {msg.source} reported {msg.code}: {msg.detail}")
 
     # ------------------------------------------------------------------ start-up
     def _graph_counts(self) -> GraphCounts:

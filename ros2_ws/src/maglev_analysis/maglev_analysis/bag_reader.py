@@ -24,17 +24,21 @@ from .cdr_bulk import DecodedMessages, decode_messages
 from .errors import BagError
 from .mcap_scan import McapScan, scan_mcap
 
+from maglev_sim.recording import split_file_index  # noqa: E402  (rosbag2's names of a split bag's files)
 from maglev_sim.step_batch import pad_ragged, rows_reader  # noqa: E402
 from maglev_sim.topics import RUN_CONFIG as RUN_CONFIG_TOPIC  # noqa: E402  (topic names: one place)
 from maglev_sim.topics import BATCHED, RUN_CONFIG_FORMAT, PER_STEP_TOPIC_TYPES  # noqa: E402,F401
 from maglev_sim.topics import READABLE_TOPIC_TYPES as TOPIC_TYPES  # noqa: E402  (both bag formats)
 
 from maglev_sim.topics import GUIDEWAY as GUIDEWAY_TOPIC, STATE as STATE_TOPIC  # noqa: E402
-from maglev_sim.topics import CLOCK as CLOCK_TOPIC, EVENTS as EVENTS_TOPIC  # noqa: E402
+from maglev_sim.topics import CLOCK as CLOCK_TOPIC, DIAGNOSTICS as DIAGNOSTICS_TOPIC, EVENTS as EVENTS_TOPIC  # noqa: E402
 from maglev_sim.topics import SENSORS as SENSORS_TOPIC  # noqa: E402
 
 #: topics whose messages carry free text, so their layout varies message to message
 VARIABLE_LAYOUT_TOPICS = frozenset({EVENTS_TOPIC, RUN_CONFIG_TOPIC})
+#: topics read_bag does not decode (the nodes' health for live tools: nested statuses, no
+#: numbers the analysis uses); raw_messages, the replay and unbatch_bag carry them as they are
+UNDECODED_TOPICS = frozenset({DIAGNOSTICS_TOPIC})
 #: topics whose arrays change length along a flexible guideway (the loaded spans, the beams
 #: that carry a load): messages with other lengths than the first are expected there
 GUIDEWAY_LAYOUT_TOPICS = frozenset({GUIDEWAY_TOPIC, STATE_TOPIC})
@@ -136,7 +140,10 @@ def _listed_files(path: Path) -> tuple[list[Path], dict[str, int], list[str], bo
     metadata.yaml listed the files. A rosbag2 directory is the files its metadata.yaml lists
     (as rosbag2 reads it: an .mcap file beside them that it does not list is not part of the
     bag, and is named in a warning); without metadata.yaml (a recorder that did not finish)
-    it is every .mcap file in the directory."""
+    it is every .mcap file in the directory, a split bag's ``<dir>_0.mcap``, ``<dir>_1.mcap``,
+    ... in the order of their numbers (``_10`` after ``_9``). The flag is also true for such
+    files when they are exactly ``<dir>_0`` .. ``<dir>_<N-1>``: one recording split in files
+    (maglev_sim.recording), whose messages may share log times across a split."""
     warnings: list[str] = []
     counts: dict[str, int] = {}
     if path.is_file():
@@ -176,12 +183,20 @@ def _listed_files(path: Path) -> tuple[list[Path], dict[str, int], list[str], bo
     else:
         warnings.append(f"{path}: no metadata.yaml (the recorder did not finish); reading the "
                         f".mcap files found in the directory")
+    split = False
     if not files:
-        files = sorted(path.glob("*.mcap"))
+        files = sorted(path.glob("*.mcap"), key=lambda f: _split_key(path, f))
+        split = len(files) > 1 and [split_file_index(path, f) for f in files] == list(range(len(files)))
     if not files:
         raise BagError(f"{path}: no .mcap file in the directory (expected a run directory with bag/, a "
                        f"rosbag2 directory with metadata.yaml and <name>_0.mcap, or an .mcap file)")
-    return files, counts, warnings, bool(files) and meta_path.exists() and bool(listed)
+    return files, counts, warnings, split or (bool(files) and meta_path.exists() and bool(listed))
+
+
+def _split_key(bag: Path, file: Path) -> tuple[int, str]:
+    """Sort key of a bag's files without metadata.yaml: a split file by its number, others after, by name."""
+    index = split_file_index(bag, file)
+    return (index if index is not None else 2**62, file.name)
 
 
 def _check_duplicates(path: Path, scans: list[McapScan], listed: bool) -> None:
@@ -198,7 +213,7 @@ def _check_duplicates(path: Path, scans: list[McapScan], listed: bool) -> None:
             if not same and (listed or not other):
                 continue
             names = f"{scans[a].path.name} and {scans[b].path.name}"
-            where = ("metadata.yaml lists both" if listed else
+            where = ("metadata.yaml lists both (or they are numbered as one split recording)" if listed else
                      "there is no metadata.yaml to say which files are the bag")
             if same:
                 n = sum(same.values())
@@ -234,7 +249,10 @@ def _shared_messages(a: McapScan, b: McapScan) -> tuple[dict[str, int], dict[str
     for topic in ta.keys() & tb.keys():
         for ca in ta[topic]:
             for cb in tb[topic]:
-                common = np.intersect1d(a.log_times[ca], b.log_times[cb])
+                la, lb = a.log_times[ca], b.log_times[cb]
+                if la.min() > lb.max() or lb.min() > la.max():   # a split bag's files: one after the other
+                    continue
+                common = np.intersect1d(la, lb)
                 if not len(common):
                     continue
                 payloads: dict[int, set[bytes]] = {}
@@ -301,7 +319,7 @@ def read_bag(path: str | Path, topics: list[str] | None = None, bulk: bool = Tru
         for cid, ch in scan.channels.items():
             if wanted is not None and ch.topic not in wanted:
                 continue
-            if ch.topic not in TOPIC_TYPES:
+            if ch.topic not in TOPIC_TYPES or ch.topic in UNDECODED_TOPICS:
                 continue
             schema = scan.schemas.get(ch.schema_id)
             msgtype = schema.name if schema else TOPIC_TYPES[ch.topic]
@@ -343,7 +361,7 @@ def read_bag(path: str | Path, topics: list[str] | None = None, bulk: bool = Tru
             out[per_step] = rows
     for topic, expected in counts.items():
         got = n_batches.get(topic, 0) if topic in BATCHED else len(out[topic]) if topic in out else 0
-        if topic in TOPIC_TYPES and got < expected:
+        if topic in TOPIC_TYPES and topic not in UNDECODED_TOPICS and got < expected:
             warnings.append(f"{path}: {topic}: {got} message(s) read, metadata.yaml lists {expected}")
     run_config = _run_config(out.get(RUN_CONFIG_TOPIC), warnings, path)
     complete = all(s.complete for s in scans)

@@ -14,6 +14,11 @@ until it has that many messages of each data topic (or ``drain_timeout``), and f
 commands answering the last step (they come from the controllers, which the plant does not
 count: at most ``LAST_COMMAND_WAIT``; a controller in fallback at the end sends none), closes
 the bag and exits: the orchestrator knows the bag is complete when this process has ended.
+
+The disk guard: from run_started on, every ``disk_check_period`` the free space where the
+bag is written (``shutil.disk_usage``) is held against ``min_free_disk_mb``; below it the
+recorder publishes an ERROR event ``disk_low`` naming both, and the plant stops the run
+(exit 7, maglev_sim.exit_codes.REQUESTED_STOPS); the bag is then closed as after any run.
 """
 from __future__ import annotations
 
@@ -33,11 +38,13 @@ from . import topics
 from .cdr_wire import WireFormatError, read_command
 from .loop_messages import LoopMessages
 from .msg_types import maglev_typestore
-from .recording import SafeBagWriter
-from .ros_common import declare, message_class, qos_for, run_node
+from .diagnostics import ERROR, OK, Status, text
+from .recording import SafeBagWriter, free_disk_mb
+from .ros_common import declare, message_class, qos_for, run_node, start_diagnostics
 from .exit_codes import ExitCode
 
 STAMPED_TYPES = {t for t in topics.TOPIC_TYPES.values() if t.startswith(("maglev_msgs/", "rosgraph_msgs/"))}
+DISK_CHECK_PERIOD = 1.0   # [s] between two checks of the free disk space during a run (shutil.disk_usage: ~10 µs)
 LAST_COMMAND_WAIT = 1.0   # [s] after run_finished, for the commands of the last step (another writer than the plant's)
 
 
@@ -60,15 +67,31 @@ class RecorderNode(Node):
             ("executor", "events", "events | single"),
             ("bag_layout", topics.DEFAULT_BAG_LAYOUT, "per_step: the state / loop-status batches written as one "
                                                       "message per step; batched: as they arrive"),
+            ("max_bag_size", 0, "split: a file ends once it holds this many bytes [B] (0: one file; run parameter "
+                                "max_bag_size)"),
+            ("max_bag_duration", 0.0, "split: a message this long after its file's first starts the next file [s] "
+                                      "(0: one file; run parameter max_bag_duration)"),
+            ("min_free_disk_mb", 200.0, "disk guard: below this much free space [MB] ask the plant to stop the run "
+                                        "(event disk_low; 0: no guard; run parameter min_free_disk_mb)"),
+            ("disk_check_period", DISK_CHECK_PERIOD, "how often the disk guard checks the free space during a run [s]"),
         ])
         from .parameters import ParameterError
         if not p["bag_path"]:
             raise ParameterError("parameter 'bag_path' is required: the bag directory to create")
         if Path(p["bag_path"]).exists():
             raise ParameterError(f"parameter 'bag_path' = {p['bag_path']!r} exists already: not overwriting")
-        for name in ("flush_period", "drain_timeout"):
+        for name in ("flush_period", "drain_timeout", "disk_check_period"):
             if not (math.isfinite(p[name]) and p[name] > 0):
                 raise ParameterError(f"parameter '{name}' = {p[name]!r}: expected a finite value > 0 s")
+        if not (math.isfinite(p["min_free_disk_mb"]) and p["min_free_disk_mb"] >= 0):
+            raise ParameterError(f"parameter 'min_free_disk_mb' = {p['min_free_disk_mb']!r}: expected a finite value "
+                                 ">= 0 MB (0: no disk guard)")
+        if p["max_bag_size"] < 0:
+            raise ParameterError(f"parameter 'max_bag_size' = {p['max_bag_size']!r}: expected an integer >= 0 bytes "
+                                 "(0: one file)")
+        if not (math.isfinite(p["max_bag_duration"]) and p["max_bag_duration"] >= 0):
+            raise ParameterError(f"parameter 'max_bag_duration' = {p['max_bag_duration']!r}: expected a finite value "
+                                 ">= 0 s (0: one file)")
         if p["bag_layout"] not in topics.BAG_LAYOUTS:
             raise ParameterError(f"parameter 'bag_layout' = {p['bag_layout']!r}: expected one of "
                                  f"{list(topics.BAG_LAYOUTS)}")
@@ -76,7 +99,8 @@ class RecorderNode(Node):
         self.p = p
         store = maglev_typestore()
         self.writer = SafeBagWriter(p["bag_path"], topics.recorded_topic_types(p["bag_layout"]), store,
-                                    p["flush_period"])
+                                    p["flush_period"], max_bytes=p["max_bag_size"],
+                                    max_duration=p["max_bag_duration"])
         self._messages = LoopMessages(store) if p["bag_layout"] == "per_step" else None
         #: messages received per topic (what the drain after run_finished counts)
         self.received = {topic: 0 for topic in topics.TOPIC_TYPES}
@@ -97,6 +121,11 @@ class RecorderNode(Node):
         self._ready_timer = self.create_timer(0.05, self._announce_ready)
         # bound what a SIGKILL loses even when messages stop coming (write() flushes only on a message)
         self._flush_timer = self.create_timer(min(0.1, p["flush_period"] / 2), self.writer.flush_if_due)
+        #: the disk guard: checked from run_started on, every disk_check_period (None: not yet / no guard)
+        self._disk_timer = None
+        self.disk_low = False
+        self.free_disk_mb = float("nan")
+        self._diagnostics = start_diagnostics(self, self._diagnostic_status)
         self.get_logger().info(f"recording {len(self._subs)} topics to {p['bag_path']}")
 
     def _announce_ready(self) -> None:
@@ -146,6 +175,8 @@ class RecorderNode(Node):
 
     def _on_event(self, data: bytes) -> None:
         event = deserialize_message(data, RunEvent)
+        if event.code == "run_started" and self.p["min_free_disk_mb"] > 0 and self._disk_timer is None:
+            self._disk_timer = self.create_timer(self.p["disk_check_period"], self._check_disk)
         if event.code == "run_finished" and self.p["exit_on_run_finished"]:
             if self.p["joins_late"]:   # the counts include what was published before it started
                 self._expected = {}
@@ -159,6 +190,39 @@ class RecorderNode(Node):
                 self._expected = {}
             self._drain_deadline = time.monotonic() + self.p["drain_timeout"]
             self._command_deadline = time.monotonic() + min(LAST_COMMAND_WAIT, self.p["drain_timeout"])
+
+    def _diagnostic_status(self) -> Status:
+        """/diagnostics: the bag's size and files, the messages recorded, the free disk (ERROR below
+        min_free_disk_mb)."""
+        free, threshold = free_disk_mb(self.writer.path), self.p["min_free_disk_mb"]
+        if self.writer.closed:
+            return Status("recorder", OK, "bag closed", {"bag_files": str(len(self.writer.files)),
+                                                         "free_disk_mb": text(free)})
+        values = {"bag_mb": text(self.writer.size() / 1e6), "bag_files": str(len(self.writer.files)),
+                  "messages": str(sum(self.writer.counts.values())), "free_disk_mb": text(free),
+                  "min_free_disk_mb": text(threshold), "bag_path": str(self.writer.path)}
+        if threshold > 0 and free < threshold:
+            return Status("recorder", ERROR, f"free disk {free:.0f} MB below min_free_disk_mb {threshold:g} MB", values)
+        return Status("recorder", OK, f"recording, {self.writer.size() / 1e6:.1f} MB in "
+                                      f"{len(self.writer.files)} file(s)", values)
+
+    def _check_disk(self) -> None:
+        """The disk guard: below min_free_disk_mb free, an ERROR event disk_low (once) naming the
+        free space and the threshold; the plant stops the run on it (exit 7) and the recorder
+        closes the bag as after any run_finished."""
+        self.free_disk_mb = free_disk_mb(self.writer.path)
+        threshold = self.p["min_free_disk_mb"]
+        if self.disk_low or self.free_disk_mb >= threshold:
+            return
+        self.disk_low = True
+        detail = (f"free disk space {self.free_disk_mb:.1f} MB at {self.writer.path} is below min_free_disk_mb = "
+                  f"{threshold:g} MB (the bag holds {self.writer.size() / 1e6:.1f} MB): the run is stopped before "
+                  f"the disk fills (exit {int(ExitCode.DISK_LOW)})")
+        self.get_logger().error(detail)
+        msg = RunEvent(step=max(0, max(self._command_step.values())), level=RunEvent.ERROR, source=self.get_name(),
+                       code="disk_low", detail=detail)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(self._last_stamp, 1_000_000_000)
+        self.pub_events.publish(msg)
 
     def _check_drained(self) -> None:
         if self._expected is None or self.done.done():

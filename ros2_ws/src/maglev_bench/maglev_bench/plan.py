@@ -60,7 +60,7 @@ def _flexible_rows(steps: int, workdir: Path) -> list[tuple[str, Measurement]]:
     """The numeric loop on the flexible guideway (2-DOF on single spans, 4 x 8 on two-span
     beams, both coupled) and the first through the graph."""
     flex = dict(design="tr06_passive", scenario="crossing", guideway="single_span", coupling="coupled",
-                record=False)
+                record=False, touchdown="continue")   # the passive TR06 touches a single span down: a speed row rides on
     cfg_2 = RunConfig(**flex, spans=max(2, int(steps * PERIOD * 100.0 / 25.0)))
     cfg_48 = RunConfig(**{**flex, "guideway": "two_span"}, cars=4, magnets_per_car=8, vehicle="table1",
                        spans=4, duration=min(steps * PERIOD, 2.0))

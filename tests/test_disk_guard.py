@@ -50,3 +50,24 @@ def test_a_threshold_above_the_free_space_stops_the_run_cleanly(ros_domain: int,
     assert len(low) == 1 and f"{threshold:g} MB" in low[0] and "free disk space" in low[0], low
     finished = [json.loads(d) for c, d in zip(codes, details) if c == "run_finished"]
     assert len(finished) == 1 and finished[0]["exit_code"] == 7 and finished[0]["steps"] == summary["steps"]
+
+
+def test_the_numeric_path_stops_as_the_graph_does(tmp_path: Path) -> None:
+    """simulate.py writes its own bag: the same guard, the same event, exit 7, a complete bag."""
+    threshold = free_disk_mb(tmp_path) + 1e6
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "simulate.py"), "--scenario", "roughness",
+                           "--duration", "600", "--min-free-disk-mb", repr(threshold), "--no-report",
+                           "--out", str(tmp_path / "runs")], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == ExitCode.DISK_LOW, proc.stderr[-3000:]
+    (run_dir,) = (tmp_path / "runs").glob("*/roughness")
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["exit_code"] == 7 and 0 < summary["steps"] < summary["steps_planned"] == 600_000
+    b = read_bag(run_dir / "bag")
+    assert b.complete and (run_dir / "bag" / "metadata.yaml").exists()
+    assert b.topics[topics.STATE]["step"].tolist() == list(range(1, summary["steps"] + 1))
+    events = b.topics[topics.EVENTS]
+    codes, details = [str(c) for c in events["code"]], [str(d) for d in events["detail"]]
+    low = [d for c, d in zip(codes, details) if c == "disk_low"]
+    assert len(low) == 1 and f"{threshold:g} MB" in low[0], low
+    finished = [json.loads(d) for c, d in zip(codes, details) if c == "run_finished"]
+    assert len(finished) == 1 and finished[0]["exit_code"] == 7

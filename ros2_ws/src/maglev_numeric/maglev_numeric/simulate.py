@@ -34,7 +34,7 @@ from maglev_sim.loop_messages import LoopMessages
 from maglev_sim.pacing import Lockstep
 from maglev_sim.plant_setup import build_loop, make_setup, parameter_spec
 from maglev_sim.run_params import flatten
-from maglev_sim.recording import RecordingError, SafeBagWriter
+from maglev_sim.recording import DISK_CHECK_PERIOD, RecordingError, SafeBagWriter, free_disk_mb
 from maglev_sim.runner import LoopRunner
 
 from .bag_output import bulk_output
@@ -100,6 +100,28 @@ def fewer_collections(threshold: int = GC_THRESHOLD) -> Iterator[None]:
         gc.set_threshold(*before)
 
 
+class DiskGuard:
+    """The numeric path's disk guard (the recorder's in a graph): at most once per
+    ``DISK_CHECK_PERIOD`` of wall time, the free space where the bag is written against
+    ``min_free_disk_mb`` [MB]; below it the run stops between two steps with a ``disk_low``
+    event naming both and exit code 7 (DISK_LOW), the bag complete and readable."""
+
+    def __init__(self, bag: Path, min_free_mb: float) -> None:
+        self.bag, self.min_free_mb = bag, min_free_mb
+        self._next = 0.0
+
+    def check(self, runner: LoopRunner) -> None:
+        if self.min_free_mb <= 0 or time.monotonic() < self._next:
+            return
+        self._next = time.monotonic() + DISK_CHECK_PERIOD
+        free = free_disk_mb(self.bag)
+        if free < self.min_free_mb:
+            runner.request_stop(ExitCode.DISK_LOW, "disk_low",
+                                f"free disk space {free:.1f} MB at {self.bag} is below min_free_disk_mb = "
+                                f"{self.min_free_mb:g} MB: the run is stopped before the disk fills "
+                                f"(exit {int(ExitCode.DISK_LOW)})")
+
+
 def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], None] | None,
               parameters: dict[str, dict[str, Any]] | None) -> SimulationResult:
     from maglev_bringup.run_checks import refuse_external
@@ -126,9 +148,15 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
 
     def make_controller(name: str):
         return makers[name](params[NODE_NAMES[name]]["ros__parameters"])
+    guard = DiskGuard(bag, float(cfg.min_free_disk_mb)) if bag is not None else None
+
+    def between_steps() -> None:
+        raise_if_signalled()   # Ctrl-C stops the run between two steps
+        if guard is not None:
+            guard.check(runner)
     port = InProcessPort(make_controller, state, sensors, output,
                          {name: NODE_NAMES[name] for name in ("primary", "secondary")},
-                         between_steps=raise_if_signalled)   # Ctrl-C stops the run between two steps
+                         between_steps=between_steps)
     runner = LoopRunner(loop, port, Lockstep(setup.values["command_timeout"], synchronous=True),
                         progress=progress, progress_every=max(1, n // 100))
     port.attach(runner)

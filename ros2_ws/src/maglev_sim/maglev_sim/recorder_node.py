@@ -39,12 +39,11 @@ from .cdr_wire import WireFormatError, read_command
 from .loop_messages import LoopMessages
 from .msg_types import maglev_typestore
 from .diagnostics import ERROR, OK, Status, text
-from .recording import SafeBagWriter, free_disk_mb
+from .recording import DISK_CHECK_PERIOD, SafeBagWriter, free_disk_mb
 from .ros_common import declare, message_class, qos_for, run_node, start_diagnostics
 from .exit_codes import ExitCode
 
 STAMPED_TYPES = {t for t in topics.TOPIC_TYPES.values() if t.startswith(("maglev_msgs/", "rosgraph_msgs/"))}
-DISK_CHECK_PERIOD = 1.0   # [s] between two checks of the free disk space during a run (shutil.disk_usage: ~10 µs)
 LAST_COMMAND_WAIT = 1.0   # [s] after run_finished, for the commands of the last step (another writer than the plant's)
 
 

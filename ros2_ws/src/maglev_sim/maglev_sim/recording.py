@@ -60,6 +60,11 @@ def split_file_index(bag_dir: str | Path, file: str | Path) -> int | None:
     """``n`` for a file named ``<dir>_<n>.mcap`` in ``bag_dir``, else None."""
     m = re.fullmatch(re.escape(Path(bag_dir).name) + r"_(\d+)\.mcap", Path(file).name)
     return int(m.group(1)) if m else None
+#: [s] between two checks of the free disk space during a run (shutil.disk_usage: ~10 us), by the
+#: recorder's and the numeric path's disk guard
+DISK_CHECK_PERIOD = 1.0
+
+
 def free_disk_mb(path: str | Path) -> float:
     """Free space [MB, 10^6 bytes] for an unprivileged writer on the file system of ``path``
     (its nearest existing ancestor)."""

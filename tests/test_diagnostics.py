@@ -159,3 +159,18 @@ def test_every_node_reports_on_diagnostics_live_and_in_the_bag(ros_domain: int, 
     store = maglev_typestore()
     names = {st.name.split(":")[0] for m in msgs for st in store.deserialize_cdr(m.data, m.msgtype).status}
     assert names >= set(NODES)
+
+
+def test_the_foxglove_bridge_reports_its_health_too(ros_domain: int, tmp_path: Path) -> None:
+    """The live bridge is a node like the others: its clients, what it forwarded and lost, its RSS."""
+    from node_harness import NodeProcess
+
+    bridge = topics.NODE_NAMES["foxglove"]
+    with NodeProcess("maglev_analysis.foxglove_bridge_node", {"port": 0}, tmp_path) as node, RosSession() as s:
+        listener = s.add(_Listener())
+        assert s.spin_until(lambda: len(listener.statuses.get(bridge, [])) >= 2, timeout=120.0, slice_s=0.05), \
+            (node.poll(), node.stderr()[-2000:], sorted(listener.statuses))
+        level, message, values = listener.statuses[bridge][-1]
+        assert level == OK and "client(s) seen" in message, message
+        assert values["clients_seen"] == "0" and values["lost_total"] == "0" and values["url"].startswith("ws://")
+        assert 10.0 < float(values["rss_mb"]) < 5000.0

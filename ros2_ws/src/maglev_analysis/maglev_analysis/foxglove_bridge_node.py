@@ -31,7 +31,8 @@ from maglev_msgs.msg import RunEvent
 from maglev_sim import topics
 from maglev_sim.parameters import ParameterError
 from maglev_sim.recorder_node import STAMPED_TYPES, stamp_ns
-from maglev_sim.ros_common import declare, message_class, qos_for, run_node
+from maglev_sim.diagnostics import OK, WARN, Status, text
+from maglev_sim.ros_common import declare, message_class, qos_for, run_node, start_diagnostics
 
 from .foxglove_bridge import (DEFAULT_BACKLOG, DEFAULT_HOST, DEFAULT_PORT, STEPPED_TOPICS, BridgeError,
                               FoxgloveServer, StepRows, message_step, project_schemas)
@@ -79,6 +80,8 @@ class FoxgloveBridgeNode(Node):
                                                bridge_qos(topic), raw=True)
                       for topic, typename in topics.TOPIC_TYPES.items()]
         self._timer = self.create_timer(1.0, self._report)
+        self._lost_diagnosed = self._slow_diagnosed = 0
+        self._diagnostics = start_diagnostics(self, self._diagnostic_status)
         self.get_logger().info(f"foxglove bridge listening on {self.server.url} ({len(self._subs)} topics); "
                                f"in Foxglove: Open connection -> Foxglove WebSocket -> {self.server.url}")
 
@@ -148,6 +151,23 @@ class FoxgloveBridgeNode(Node):
             if lost > self._reported_lost:
                 self.get_logger().warning(text)
             self._reported_lost = lost
+
+    def _diagnostic_status(self) -> Status:
+        """/diagnostics: clients, messages received and forwarded, what did not reach the
+        bridge (WARN for an interval with losses or a slow client's drops)."""
+        st = self.server.stats()
+        lost = sum(self.lost().values())
+        new, self._lost_diagnosed = lost - self._lost_diagnosed, lost
+        slow, self._slow_diagnosed = st.slow_client_reports - self._slow_diagnosed, st.slow_client_reports
+        values = {"clients_seen": text(st.clients_seen), "subscriptions": text(st.subscriptions),
+                  "received_total": text(sum(st.received.values())), "forwarded_total": text(sum(st.forwarded.values())),
+                  "lost_total": text(lost), "lost_last_interval": text(new),
+                  "slow_client_dropped": text(st.slow_client_dropped), "url": self.server.url}
+        if new > 0 or slow > 0:
+            return Status("bridge", WARN, f"{new} message(s) did not reach the bridge and {slow} slow-client drop "
+                                          "report(s) in the last interval", values)
+        return Status("bridge", OK, f"{st.clients_seen} client(s) seen, {sum(st.forwarded.values())} message(s) "
+                                    "forwarded", values)
 
     def summary(self) -> dict:
         st = self.server.stats()

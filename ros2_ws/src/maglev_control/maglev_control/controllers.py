@@ -136,7 +136,7 @@ class ScalarPrimaryController(PrimaryController):
             (gap,), (acc,), (guide,) = air_gap, acc_p, guideway
         except (TypeError, ValueError):
             gap = acc = guide = math.nan   # not one value each: the checks below name the channel
-        if not (isfinite(gap) and isfinite(acc) and isfinite(guide)):   # NaN/Inf (or the above): say which
+        if not isfinite(gap + acc + guide):   # NaN/Inf (or the above, or a sum past the float range): say which
             gap = scalar_channel("air_gap", air_gap)
             scalar_channel("magnet_acceleration", acc_p)
             guide = scalar_channel("guideway_deflection", guideway)
@@ -290,6 +290,7 @@ class ScalarSecondaryController(SecondaryController):
         self._v = 0.0
         self._leak, self._dt = self.body_velocity.leak, self.body_velocity.dt
         self._c = config.law.skyhook_damping
+        self._semi = config.semi_active
         self._yp_prev: float | None = None
 
     def fresh(self) -> bool:
@@ -299,7 +300,6 @@ class ScalarSecondaryController(SecondaryController):
         return self.answer(_Channels(air_gap, None, guideway_deflection, body_acceleration))
 
     def answer(self, sample: Any) -> list[float]:
-        c = self.config
         body_acceleration = sample.body_acceleration
         try:
             (acc,) = body_acceleration
@@ -309,7 +309,8 @@ class ScalarSecondaryController(SecondaryController):
             acc = scalar_channel("body_acceleration", body_acceleration)
         v = self._v = self._leak * self._v + self._dt * acc
         force = -self._c * v
-        if c.semi_active:
+        if self._semi:
+            c = self.config
             gap = scalar_channel("air_gap", sample.air_gap)
             guide = scalar_channel("guideway_deflection", sample.guideway_deflection)
             y_p = gap - c.nominal_air_gap + guide

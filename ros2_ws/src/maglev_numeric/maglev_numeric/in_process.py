@@ -24,6 +24,8 @@ from maglev_sim.runner import RESTART_START, LoopRunner
 
 from .run_arrays import SensorArrays, StateArrays
 
+_NAN = math.nan   # the arrival time of an answer in process (no wall clock)
+
 
 class InProcessPort:
     """Controllers in this process; arrays in memory; optionally a bag.
@@ -74,7 +76,7 @@ class InProcessPort:
             except SensorSampleError as err:   # the node's event: sensor_sample_rejected, or law_failed (a plug-in)
                 self._rejected(name, step, err)
                 continue
-            offer(name, step, force, math.nan)
+            offer(name, step, force, _NAN)
             if out is not None:
                 out.command(step, sample.time, force, self.command_frames[name], topics.COMMAND_TOPICS[name])
 

@@ -106,8 +106,9 @@ class StateArrays(_Rows):
 
     def add(self, rec: StepRecord) -> None:
         """Step ``rec.step`` done (its record: the state after it)."""
-        self._pending.append(rec)
-        if len(self._pending) >= CHUNK:
+        pending = self._pending
+        pending.append(rec)
+        if len(pending) >= CHUNK:
             self.flush()
 
     def _store(self, i: int, n: int, columns: list[tuple]) -> None:
@@ -151,8 +152,9 @@ class SensorArrays(_Rows):
         super().__init__(arrays)
 
     def add(self, s: SensorSample) -> None:
-        self._pending.append(s)
-        if len(self._pending) >= CHUNK:
+        pending = self._pending
+        pending.append(s)
+        if len(pending) >= CHUNK:
             self.flush()
 
     def _store(self, i: int, n: int, columns: list[tuple]) -> None:

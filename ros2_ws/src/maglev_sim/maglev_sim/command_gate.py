@@ -72,6 +72,11 @@ class CommandChannel:
 
     def offer(self, step: int, forces, expected_step: int, arrival: float) -> str | None:
         """A command arrived at ``arrival`` [s, monotonic]. Returns a rejection reason or None."""
+        if step == expected_step and type(forces) is list and len(forces) == 1 and self.n == 1:
+            v = forces[0]   # a law on floats (maglev_control.controllers.Scalar*): the common answer
+            if type(v) is float and isfinite(v) and step not in self._pending:
+                self._pending[step] = (forces, arrival)
+                return None
         if step < expected_step:
             self.counters.stale += 1
             return None
@@ -79,12 +84,7 @@ class CommandChannel:
             self.counters.rejected += 1
             self._rejected_now = True
             return f"{self.name} command answers step {step}, but step {expected_step} is current"
-        if type(forces) is list and len(forces) == 1 and type(forces[0]) is float:
-            f = forces            # a law on floats (maglev_control.controllers.Scalar*): used as it is
-            if self.n == 1 and isfinite(f[0]) and step not in self._pending:   # the common answer
-                self._pending[step] = (f, arrival)
-                return None
-        elif type(forces) is list and all(type(v) is float for v in forces):
+        if type(forces) is list and all(type(v) is float for v in forces):   # floats: used as they are
             f = forces
         else:
             try:

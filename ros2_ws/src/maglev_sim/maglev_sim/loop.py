@@ -35,6 +35,8 @@ from .plant import Plant, PlantTruth, SensorSample
 from .sensors import SensorModel
 
 _new = tuple.__new__
+_BOTH_OK = (STATUS_OK, STATUS_OK)   # a step's statuses when both commands were applied (one shared tuple)
+_NO_TRIPS = (math.nan, math.nan)    # its round trips without a wall clock
 
 # RunEvent levels (= maglev_msgs/RunEvent constants)
 INFO, WARN, ERROR = 0, 1, 2
@@ -151,6 +153,7 @@ class ControlLoop:
         self._gap_limit = settings.min_air_gap
         self._diverged_at = DIVERGED_GAPS * plant.nominal_air_gap   # [m] |y_p| or |y_s| beyond: diverged
         self._touchdown_steps = 0
+        self._n_steps = settings.n_steps
         self.no_sample_steps = 0
         self._sent = False
         #: set when the loop must stop (touchdown): the runner sends the last step's record,
@@ -166,7 +169,7 @@ class ControlLoop:
     @property
     def done(self) -> bool:
         """All planned steps completed (or the run was stopped, or asked to stop)."""
-        return self.finished or self.stop_code is not None or self.plant.step_index >= self.settings.n_steps
+        return self.finished or self.stop_code is not None or self.plant.step_index >= self._n_steps
 
     def event(self, level: int, code: str, detail: str) -> Event:
         """Record an event at the current step (and hand it to ``on_event``)."""
@@ -330,14 +333,17 @@ class ControlLoop:
             return None
         if plant.max_displacement() > self._diverged_at and self._diverged():   # cheap: displacements only
             return None
-        wall = math.nan
         if self._timed:
             wall = self.clock() - self._t_read
             if wall == wall:
                 self._step_wall.add(wall)
+            trips = (trip_p, trip_s)
+        else:   # (no wall clock: NaN round trips, unless a take set one; shared tuples, fewer objects)
+            wall = math.nan
+            trips = _NO_TRIPS if trip_p != trip_p and trip_s != trip_s else (trip_p, trip_s)
         # tuple.__new__: the named tuple without its Python-level constructor (the hot path)
-        return _new(StepRecord, (k, (st_p, st_s), (trip_p, trip_s), wall, missed, plant.truth(), f_p, f_s,
-                                 plant.guideway_snapshot() if self._flexible else None))
+        return _new(StepRecord, (k, _BOTH_OK if not (st_p or st_s) else (st_p, st_s), trips, wall, missed,
+                                 plant.truth(), f_p, f_s, plant.guideway_snapshot() if self._flexible else None))
 
     def _taken(self, channel: CommandChannel, k: int, status: int, arrival: float, text: str | None,
                timed_out: bool, timeout_text: str) -> float:

@@ -99,7 +99,9 @@ class ScalarPlant(Plant):
         if len(f_p_command) != 1 or len(f_s_command) != 1:
             super()._check_command("primary", f_p_command)
             super()._check_command("secondary", f_s_command)
-        fp, fs = float(f_p_command[0]), float(f_s_command[0])
+        fp, fs = f_p_command[0], f_s_command[0]
+        if type(fp) is not float or type(fs) is not float:   # (a law on floats gives floats)
+            fp, fs = float(fp), float(fs)
         if not isfinite(fp + fs) and not (isfinite(fp) and isfinite(fs)):   # (the sum: one test when finite)
             raise FloatingPointError(
                 f"non-finite force command while advancing to step {self.step_index + 1} "

@@ -36,7 +36,10 @@ def _fill(target: np.ndarray, values: Sequence[Any]) -> None:
     """Rows of per-step vectors (lists of floats, or arrays) into ``target`` (n, width)."""
     first = values[0]
     if type(first) is list:     # a law or plant on floats: one flat conversion
-        target[...] = np.fromiter(chain.from_iterable(values), float, target.size).reshape(target.shape)
+        if len(first) == 1 and target.shape[1:] == (1,):   # one value per step (the 2-DOF): 2x faster
+            target[:, 0] = [v[0] for v in values]
+        else:
+            target[...] = np.fromiter(chain.from_iterable(values), float, target.size).reshape(target.shape)
     elif isinstance(first, np.ndarray) and first.ndim:
         target[...] = np.stack(values).reshape(target.shape)
     else:

@@ -277,8 +277,8 @@ class ControlLoop:
     def ready(self) -> bool:
         """Both gates have a command for the current step, or must not be waited for."""
         k = self.plant.step_index
-        ch = self.channels
-        return ch["primary"].ready(k) and ch["secondary"].ready(k)
+        p, s = self._pair
+        return p.ready(k) and s.ready(k)
 
     def hear(self, channel: str, step: int, code: str = "sensor_sample_rejected") -> None:
         """The controller reported that no command comes for the sample of ``step`` (``code``: why,
@@ -311,14 +311,14 @@ class ControlLoop:
         plant = self.plant
         k = plant.step_index
         ch_p, ch_s = self._pair
-        sent = self._sent
+        sent, timed = self._sent, self._timed
         f_p, st_p, arrival, text = ch_p.take(k, hold_last, sent, timed_out)
-        if text or st_p or self._timed:   # (an accepted command in process: no event, no round trip)
+        if text or st_p or timed:   # (an accepted command in process: no event, no round trip)
             trip_p = self._taken(ch_p, k, st_p, arrival, text, timed_out, timeout_text)
         else:
             trip_p = math.nan
         f_s, st_s, arrival, text = ch_s.take(k, hold_last, sent, timed_out)
-        if text or st_s or self._timed:
+        if text or st_s or timed:
             trip_s = self._taken(ch_s, k, st_s, arrival, text, timed_out, timeout_text)
         else:
             trip_s = math.nan
@@ -333,7 +333,7 @@ class ControlLoop:
             return None
         if plant.max_displacement() > self._diverged_at and self._diverged():   # cheap: displacements only
             return None
-        if self._timed:
+        if timed:
             wall = self.clock() - self._t_read
             if wall == wall:
                 self._step_wall.add(wall)

@@ -109,8 +109,9 @@ class ScalarPlant(Plant):
         o = self._o
         self._vp_prev, self._vs_prev = o[4], o[5]
         x = affine4(self._phi4, self._gf4, self._xs, self._xu[self._r], fp, fs)
-        self.f_p = self.f_p_cmd = [fp]
-        self.f_s = self.f_s_cmd = [fs]
+        # a law's one-element list of floats is kept as it is (no copy: nothing changes it in place)
+        self.f_p = self.f_p_cmd = f_p_command if type(f_p_command) is list and f_p_command[0] is fp else [fp]
+        self.f_s = self.f_s_cmd = f_s_command if type(f_s_command) is list and f_s_command[0] is fs else [fs]
         if not isfinite(x[0] + x[1] + x[2] + x[3]) and not all(map(isfinite, x)):
             raise FloatingPointError(
                 f"plant state is not finite at step {self.step_index + 1} (t = {self.time + self.period:.6f} s): "

@@ -646,8 +646,8 @@ def test_full_disk_at_start_exit_2(tmp_path: Path, capsys) -> None:
 def test_full_disk_mid_run_stops_and_keeps_the_bag_readable(tmp_path: Path, capsys) -> None:
     from maglev_analysis import read_bag
 
-    with tmpfs(tmp_path / "small", "1536k") as small:
-        code, err = run_script("simulate", _simulate_argv(small, duration=4.0), capsys)
+    with tmpfs(tmp_path / "small", "1536k") as small:   # the disk guard off: a disk that fills anyway
+        code, err = run_script("simulate", [*_simulate_argv(small, duration=4.0), "--min-free-disk-mb", "0"], capsys)
         assert code == 1, err
         assert "run failed: cannot write" in err and "No space left on device" in err, err
         (run_dir,) = small.glob("*/step")

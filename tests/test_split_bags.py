@@ -266,7 +266,9 @@ def test_recorder_closes_a_split_bag_with_metadata_listing_every_file(ros_domain
         probe = start_probe(s)
         for k in range(n_s):
             probe.pubs[topics.SENSORS].publish(sensor_msg(k))
-        wait_acked(probe, topics.SENSORS)
+        # written, not only acknowledged: a loaded recorder may still hold acknowledged samples in
+        # its reader's history when the signal comes (seen in a CI run: one file, the rest unread)
+        wait_readable(s, bag, {topics.SENSORS: n_s})
         rec.send_signal(signal.SIGINT)
         assert rec.wait(timeout=20) == 130, rec.stderr()
     meta = meta_of(bag)

@@ -86,10 +86,11 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         unit = f" [{m['unit']}]" if m["unit"] else ""
         default = f.default if not isinstance(f.default, dataclasses._MISSING_TYPE) else None
         shown = f" (default {default})" if default is not None else ""
+        text = str(m["help"]).replace("%", "%%")    # argparse %-formats help strings: "10 %" must stay text
         if m["kind"] is bool:
-            p.add_argument(flag, action="store_true", default=None, help=f"{m['help']}{shown}")
+            p.add_argument(flag, action="store_true", default=None, help=f"{text}{shown}")
             continue
-        kwargs: dict[str, Any] = {"type": _typed(m["kind"], unit), "help": f"{m['help']}{unit}{shown}"}
+        kwargs: dict[str, Any] = {"type": _typed(m["kind"], unit), "help": f"{text}{unit}{shown}"}
         if m["choices"] is not None:
             kwargs["choices"] = m["choices"]
         p.add_argument(flag, **kwargs)

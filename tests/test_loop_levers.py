@@ -114,3 +114,10 @@ def test_a_graph_asking_for_sched_fifo_without_permission_is_refused_before_it_s
     with pytest.raises(GraphRunError, match="may not use SCHED_FIFO"):
         run_graph(RunConfig(scenario="step", duration=0.1, realtime_priority=50), tmp_path / "run", quiet=True)
     assert not (tmp_path / "run" / "logs").exists()
+
+
+def test_the_recorder_runs_one_priority_below_the_loop() -> None:
+    from maglev_bringup.realtime_priority import recorder_priority
+    assert [recorder_priority(p) for p in (0, 1, 2, 50, 99)] == [0, 1, 1, 49, 98]
+    with pytest.raises(ParameterError, match="realtime_priority"):
+        recorder_priority(100)

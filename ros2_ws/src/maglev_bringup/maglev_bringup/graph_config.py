@@ -36,9 +36,9 @@ from maglev_sim.topics import COMMAND_TOPICS, CONTROLLER_PROTOCOL, NODE_NAMES, R
 from .yaml_input import read_yaml_mapping
 
 ORCHESTRATION_PARAMS: tuple[Param, ...] = (
-    Param("realtime_priority", 0, "SCHED_FIFO priority (1-99) of the plant and controller processes, via chrt; 0: "
-                                  "normal scheduling. Needs root or an RLIMIT_RTPRIO that allows it "
-                                  "(docs/benchmarks.md)", minimum=0),
+    Param("realtime_priority", 0, "SCHED_FIFO priority (1-99) of the plant and controller processes, via chrt "
+                                  "(the recorder one below); 0: normal scheduling. Needs root or an RLIMIT_RTPRIO "
+                                  "that allows it (docs/benchmarks.md)", minimum=0),
     Param("allow_unstable", False, "run even if the closed loop at the control rate is unstable (otherwise "
                                    "refused up front with its unstable poles named)"),
     Param("allow_overrun", False, "real time: run even if the plant's cycle (timed over a warm-up before the run) "

@@ -26,7 +26,7 @@ from maglev_sim.topics import COMMAND_TOPICS, CONTROLLER_PROTOCOL, SENSORS
 
 from .rotating_log import RotatingLog
 from .graph_config import RunConfig, node_parameters, write_parameter_file, write_run_config
-from .realtime_priority import fifo_prefix
+from .realtime_priority import fifo_prefix, recorder_priority
 
 
 NODE_MODULES = {
@@ -243,12 +243,20 @@ class _GraphRun:
             if (name == "recorder" and not cfg.record) or (name == "foxglove" and not cfg.foxglove) \
                     or name in cfg.external:
                 continue
-            # the bridge is a viewer: below the loop's processes when they compete for the CPU
-            prefix = self.fifo if name in LOOP_PROCESSES else (["nice", "-n", str(BRIDGE_NICE)] if name == "foxglove"
-                                                               else [])
+            prefix = self._prefix(name)
             self.procs[name] = _Process(name, [*prefix, sys.executable, "-m", NODE_MODULES[name], *self.ros_args],
                                         self.env, logs / f"{name}.log", self.echo)
         self.main = self.procs["plant"]
+
+    def _prefix(self, name: str) -> list[str]:
+        """How a node's process is started: the loop's under SCHED_FIFO (if asked), the recorder one
+        priority below them (it must keep up with a 1 kHz loop, never preempt it), the bridge niced
+        (a viewer: below the loop when they compete for the CPU)."""
+        if name in LOOP_PROCESSES:
+            return self.fifo
+        if name == "recorder":
+            return fifo_prefix(recorder_priority(self.cfg.realtime_priority))
+        return ["nice", "-n", str(BRIDGE_NICE)] if name == "foxglove" else []
 
     def watch(self, timeout: float) -> None:
         """Until the plant (or the one process) exits: act on restart requests, react to nodes that die."""

@@ -5,7 +5,10 @@ The graph runner starts the plant and the controller processes (or the single gr
 process) under ``chrt --fifo N`` (util-linux), so every thread of the process, the DDS
 threads included, runs at that priority from its first instruction. Whether the OS allows
 it is checked once, up front, by running ``chrt --fifo N true``: root, CAP_SYS_NICE or an
-RLIMIT_RTPRIO >= N (``ulimit -r``) is needed.
+RLIMIT_RTPRIO >= N (``ulimit -r``) is needed. The recorder (its own process) runs one
+priority below the loop (``recorder_priority``): a 1 kHz run writes about 5,000 messages a
+second, and a recorder at normal priority on a loaded machine lags past the data topics'
+1,000-deep history and loses samples; below the loop it can never delay a step.
 """
 from __future__ import annotations
 
@@ -24,6 +27,11 @@ def check_priority(priority: int) -> int:
         raise ParameterError(f"realtime_priority = {priority!r}: expected 0 (normal scheduling) or a SCHED_FIFO "
                              f"priority 1..{MAX_PRIORITY}")
     return priority
+
+
+def recorder_priority(loop_priority: int) -> int:
+    """SCHED_FIFO priority of the recorder's process: one below the loop's (1 if that is 1), 0 without."""
+    return max(1, loop_priority - 1) if check_priority(loop_priority) else 0
 
 
 def fifo_prefix(priority: int) -> list[str]:

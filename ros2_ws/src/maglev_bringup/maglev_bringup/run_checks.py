@@ -10,8 +10,10 @@
 - a run that cannot fit in memory (``estimate_memory``: the roughness profile, the numeric
   path's arrays, the plant's per-step statistics), naming the estimate and what is free;
 - a real-time run whose plant step does not fit the period: the step is timed over a short
-  warm-up (``time_plant_step``) and refused when its p99 exceeds half the period, unless
-  ``allow_overrun`` (``--allow-overrun``).
+  warm-up (``time_plant_step``, the thread's CPU time: what the step itself costs, not the
+  time slices another process takes on a loaded machine, which the run counts as missed
+  deadlines) and refused when its p99 exceeds half the period, unless ``allow_overrun``
+  (``--allow-overrun``).
 """
 from __future__ import annotations
 
@@ -94,8 +96,11 @@ def check_memory(cfg: Any, runner: str, available: float | None = None) -> None:
 
 
 def time_plant_step(cfg: Any) -> np.ndarray:
-    """Wall time [s] of the plant's cycle (read, both commands, write) of ``cfg`` over
-    TIMED_STEPS steps after WARMUP_STEPS, in this process (no DDS)."""
+    """CPU time [s] of this thread for the plant's cycle (read, both commands, write) of
+    ``cfg`` over TIMED_STEPS steps after WARMUP_STEPS, in this process (no DDS). CPU time,
+    not wall time: on a loaded machine a wall clock here measures the other processes (a
+    12 ms time slice in one step of 300 sets the p99), while a SCHED_FIFO loop would not be
+    preempted at all."""
     from maglev_sim.plant_setup import build_loop, make_setup, parameter_spec
     from maglev_sim.run_params import flatten
 
@@ -112,12 +117,12 @@ def time_plant_step(cfg: Any) -> np.ndarray:
     times = []
     loop.start()
     for k in range(n):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         if loop.read() is not None:
             loop.offer("primary", k, zero, math.nan)
             loop.offer("secondary", k, zero, math.nan)
         loop.write()
-        times.append(time.perf_counter() - t0)
+        times.append(time.thread_time() - t0)
         if loop.finished or loop.stop_code is not None:
             break
     return np.asarray(times[WARMUP_STEPS:]) if len(times) > WARMUP_STEPS else np.asarray(times)
@@ -135,7 +140,7 @@ def check_realtime_fits(cfg: Any) -> None:
     if p99 > OVERRUN_SHARE * period:
         raise ParameterError(
             f"mode = 'realtime' at control_rate = {cfg.control_rate:g} Hz: the plant's cycle took p99 "
-            f"{p99 * 1e6:.0f} us (p50 {np.percentile(times, 50) * 1e6:.0f} us over {times.size} steps here), more "
+            f"{p99 * 1e6:.0f} us of CPU (p50 {np.percentile(times, 50) * 1e6:.0f} us over {times.size} steps here), more "
             f"than half the period of {period * 1e6:.0f} us: expected a lower control_rate, or allow_overrun: true "
             "(--allow-overrun) to run it and count the missed deadlines")
 

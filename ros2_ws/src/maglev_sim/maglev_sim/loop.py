@@ -134,6 +134,7 @@ class ControlLoop:
         #: distributions in bounded memory (maglev_sim.stats): no statistic is kept per step
         self._round_trips = {"primary": LogHistogram(), "secondary": LogHistogram()}
         self._step_wall = LogHistogram()
+        self._plant_step = LogHistogram()   # [s] plant.advance alone, per step (with a wall clock)
         self.min_gap = math.inf
         self.gap_violations = 0
         self.deadline_misses = 0
@@ -326,7 +327,12 @@ class ControlLoop:
         if self.has_faults:
             a_p, a_s = self.faults.actuators(k, f_p, f_s, (plant.f_p, plant.f_s))
         try:
-            plant.advance(a_p, a_s)
+            if timed:   # the plant's step inside the node (its p50 / p99: what bounds the loop's rate)
+                t_adv = self.clock()
+                plant.advance(a_p, a_s)
+                self._plant_step.add(self.clock() - t_adv)
+            else:
+                plant.advance(a_p, a_s)
         except FloatingPointError as err:
             self.event(ERROR, "plant_diverged", str(err))
             self.finish(EXIT_DIVERGED)
@@ -414,6 +420,7 @@ class ControlLoop:
                         "magnets_per_car": self.plant.consist.magnets_per_car},
             "round_trip_s": {n: h.summary() for n, h in self._round_trips.items()},
             "step_wall_time_s": self._step_wall.summary(),
+            "plant_step_s": self._plant_step.summary(),
             "deadline_misses": self.deadline_misses,
             "deadline_miss_fraction": self.deadline_misses / steps if steps else 0.0,
             "late_cycle_starts": self.late_starts,

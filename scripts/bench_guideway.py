@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import sys
@@ -111,16 +112,72 @@ def floor_rate(steps: int, domain: int) -> float:
         return float(run_floor(steps, domain, Path(tmp), single=True)["steps_per_second"])
 
 
-def realtime_run(seconds: float, domain: int) -> dict:
-    """The 4 x 8 coupled crossing through the graph in real time at 1 kHz (recorder on)."""
+RT_CONSISTS = {"2x4": dict(cars=2, magnets_per_car=4), "4x8": dict(cars=4, magnets_per_car=8),
+               "1x4": dict(cars=1, magnets_per_car=4), "2x8": dict(cars=2, magnets_per_car=8),
+               "3x8": dict(cars=3, magnets_per_car=8)}
+
+
+def realtime_run(consist: str, seconds: float, domain: int, priority: int) -> dict:
+    """A two-span coupled crossing of the Table 1 vehicle (``consist`` cars x magnets) through
+    the graph in real time at 1 kHz, 5 processes + recorder, SCHED_FIFO ``priority`` (0: none)."""
     from maglev_bringup.graph_runner import run_graph
 
-    cfg = RunConfig(**{**CASES["4x8_coupled"], "record": True}, mode="realtime", control_rate=1000.0,
-                    duration=seconds)
+    case = {**CASES["4x8_coupled"], **RT_CONSISTS[consist], "record": True}
+    # the guideway long enough for the run: the train's front travels speed x seconds
+    spans = max(case["spans"], int(math.ceil(case["speed"] * seconds / 50.0)) + 2)
+    cfg = RunConfig(**{**case, "spans": spans}, mode="realtime", control_rate=1000.0, duration=seconds,
+                    realtime_priority=priority)
+    from maglev_bringup.graph_runner import GraphRunError
+
+    us = lambda d: {k: (d or {}).get(k) and 1e6 * d[k] for k in ("p50", "p99", "max")}  # noqa: E731
+    load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="bench_guideway_") as tmp:
-        s = run_graph(cfg, Path(tmp) / "rt", single_process=False, domain_id=domain, quiet=True).summary
-    return {"steps": s.get("steps"), "deadline_miss_fraction": s.get("deadline_miss_fraction"),
-            "step_wall_time_s": s.get("step_wall_time_s"), "exit_code": s.get("exit_code")}
+        try:
+            s = run_graph(cfg, Path(tmp) / "rt", single_process=False, domain_id=domain, quiet=True).summary
+        except GraphRunError as err:   # a failed run is a row that says so, not the end of the benchmark
+            log = Path(tmp) / "rt" / "logs" / "recorder.log"
+            tail = log.read_text(errors="replace").splitlines()[-3:] if log.exists() else []
+            return {"consist": consist, "priority": priority, "error": str(err), "recorder_log_tail": tail,
+                    "deadline_miss_fraction": None, "fallback_steps": None, "late_commands": None,
+                    "plant_step_us": us(None), "step_wall_time_us": us(None), "load_avg_before": load}
+    cmds = s.get("commands", {})
+    return {"consist": consist, "priority": priority, "steps": s.get("steps"),
+            "deadline_miss_fraction": s.get("deadline_miss_fraction"),
+            "late_commands": sum(c.get("late", 0) for c in cmds.values()),
+            "fallback_steps": sum(c.get("fallback_steps", 0) for c in cmds.values()),
+            "plant_step_us": us(s.get("plant_step_s")), "step_wall_time_us": us(s.get("step_wall_time_s")),
+            "exit_code": s.get("exit_code"), "load_avg_before": load}
+
+
+def realtime_rows(consists: list[str], seconds: float, repeat: int, domain: int) -> list[dict]:
+    """Every consist with SCHED_FIFO 50 (when this user may) and without, ``repeat`` times,
+    interleaved; printed as they come."""
+    from maglev_bringup.realtime_priority import fifo_prefix
+    from maglev_sim.parameters import ParameterError
+
+    try:
+        fifo_prefix(50)
+        priorities = [50, 0]
+    except ParameterError as err:
+        print(f"[bench_guideway] SCHED_FIFO not allowed ({err}): the real-time rows run without it",
+              file=sys.stderr)
+        priorities = [0]
+    rows = []
+    for rep in range(repeat):
+        for consist in consists:
+            for prio in priorities:
+                r = realtime_run(consist, seconds, domain, prio)
+                rows.append(r)
+                if "error" in r:
+                    print(f"[bench_guideway] real time {rep + 1}/{repeat} {consist} FIFO {prio}: FAILED: {r['error']} "
+                          f"{r['recorder_log_tail']}", file=sys.stderr, flush=True)
+                    continue
+                print(f"[bench_guideway] real time {rep + 1}/{repeat} {consist} FIFO {prio}: missed "
+                      f"{100 * (r['deadline_miss_fraction'] or 0):.2f} %, fallback steps {r['fallback_steps']}, "
+                      f"late {r['late_commands']}, plant step p50 {r['plant_step_us']['p50'] or 0:.0f} / p99 "
+                      f"{r['plant_step_us']['p99'] or 0:.0f} us (load {r['load_avg_before']:.1f})",
+                      file=sys.stderr, flush=True)
+    return rows
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -130,12 +187,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", default=",".join(CASES))
     ap.add_argument("--no-floor", action="store_true", help="leave out the one-process rclpy floor")
     ap.add_argument("--floor-steps", type=int, default=2000)
-    ap.add_argument("--realtime", action="store_true")
+    ap.add_argument("--realtime", action="store_true", help="also the real-time 1 kHz graph rows (--rt-consists)")
+    ap.add_argument("--rt-only", action="store_true", help="only the real-time rows (implies --realtime)")
     ap.add_argument("--rt-seconds", type=float, default=5.0)
+    ap.add_argument("--rt-repeat", type=int, default=3)
+    ap.add_argument("--rt-consists", default="2x4,4x8", help=f"comma list of {', '.join(RT_CONSISTS)}")
     ap.add_argument("--domain-id", type=int, default=int(os.environ.get("MAGLEV_BENCH_DOMAIN", "160")))
     ap.add_argument("--out", default=str(_checkout.ROOT / "out" / "bench" / "guideway.json"))
     args = ap.parse_args(argv)
-    names = [n for n in args.only.split(",") if n]
+    names = [] if args.rt_only else [n for n in args.only.split(",") if n]
+    args.realtime = args.realtime or args.rt_only
+    consists = [c for c in args.rt_consists.split(",") if c]
+    if set(consists) - set(RT_CONSISTS):
+        ap.error(f"--rt-consists: unknown {sorted(set(consists) - set(RT_CONSISTS))}; expected some of "
+                 f"{list(RT_CONSISTS)}")
     unknown = sorted(set(names) - set(CASES))
     if unknown:
         ap.error(f"--only: unknown case(s) {unknown}; expected some of {list(CASES)}")
@@ -159,12 +224,12 @@ def main(argv: list[str] | None = None) -> int:
     keys = ("steps_per_second", "cpu_steps_per_second", "p50_us", "p99_us", "max_us", "cpu_p50_us", "cpu_p99_us",
             "cpu_mean_us")
     medians = {n: {k: statistics.median(r[k] for r in rs) for k in keys} | {"plant": rs[0]["plant"]}
-               for n, rs in runs.items()}
+               for n, rs in runs.items() if rs}
     result = {"cases": {n: CASES[n] for n in names}, "runs": runs, "medians": medians,
               "floor_sp_steps_per_second": floors, "floor_sp_median": statistics.median(floors) if floors else None,
               "load_avg_end": os.getloadavg(), "python": sys.version.split()[0], "cpus": os.cpu_count()}
     if args.realtime:
-        result["realtime_4x8_coupled_1khz"] = realtime_run(args.rt_seconds, args.domain_id)
+        result["realtime_1khz"] = realtime_rows(consists, args.rt_seconds, args.rt_repeat, args.domain_id)
     print(f"\n{'case':16} {'plant':20} {'steps/s CPU':>12} {'steps/s wall':>13} {'plant p50 us':>13} "
           f"{'p99 us':>8} {'CPU p50':>8} {'CPU p99':>8} {'CPU mean':>8}")
     for n, m in medians.items():
@@ -175,9 +240,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"one-process floor (rclpy): {result['floor_sp_median']:,.0f} steps/s (median of {len(floors)}); "
               f"load average at the end {os.getloadavg()[0]:.2f}")
     if args.realtime:
-        rt = result["realtime_4x8_coupled_1khz"]
-        print(f"real time, 4x8 coupled, 1 kHz: {rt['steps']} steps, missed deadlines "
-              f"{100 * (rt['deadline_miss_fraction'] or 0):.2f} %")
+        print(f"\nreal time 1 kHz, two-span coupled crossings, 5 processes + recorder ({args.rt_repeat} runs each)")
+        print(f"{'consist':8} {'FIFO':>5} {'missed %':>28} {'fallback steps':>16} {'plant p50/p99 us':>22} "
+              f"{'< 1 % and no fallback':>22}")
+        for consist in consists:
+            for prio in sorted({r["priority"] for r in result["realtime_1khz"]}, reverse=True):
+                rs = [r for r in result["realtime_1khz"] if r["consist"] == consist and r["priority"] == prio]
+                ok = sum(1 for r in rs if "error" not in r and r["deadline_miss_fraction"] < 0.01
+                         and not r["fallback_steps"])
+                missed = ", ".join("failed" if "error" in r else f"{100 * r['deadline_miss_fraction']:.2f}" for r in rs)
+                print(f"{consist:8} {prio:5} {missed:>28} "
+                      f"{', '.join(str(r['fallback_steps']) for r in rs):>16} "
+                      f"{statistics.median(r['plant_step_us']['p50'] or 0 for r in rs):>10.0f} / "
+                      f"{statistics.median(r['plant_step_us']['p99'] or 0 for r in rs):<9.0f} {ok:>10} of {len(rs)}")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2, default=float), encoding="utf-8")

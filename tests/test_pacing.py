@@ -42,7 +42,7 @@ def test_a_late_start_reanchors_and_counts_the_skipped_deadlines() -> None:
     d.start()                      # t = 0, next deadline 1 ms
     t.now = 3.5e-3                 # the cycle's work took 3.5 ms
     assert d.wait_next() is True   # 2.5 periods past the 1 ms deadline: re-anchored
-    assert (d.late_starts, d.misses) == (1, 2)
+    assert (d.late_starts, d.misses, d.skipped) == (1, 2, 2)
     assert d.wait_next() is False and t.now == pytest.approx(4e-3)   # the next deadline is on the new grid
 
 

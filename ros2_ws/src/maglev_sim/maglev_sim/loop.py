@@ -139,6 +139,7 @@ class ControlLoop:
         self.gap_violations = 0
         self.deadline_misses = 0
         self.late_starts = 0
+        self.deadlines_skipped = 0   # real time: deadlines that passed with no cycle (a late start skips them)
         self._wall_start: float | None = None
         self._wall_end: float | None = None
         self.published: dict[str, int] = {}
@@ -422,7 +423,10 @@ class ControlLoop:
             "step_wall_time_s": self._step_wall.summary(),
             "plant_step_s": self._plant_step.summary(),
             "deadline_misses": self.deadline_misses,
-            "deadline_miss_fraction": self.deadline_misses / steps if steps else 0.0,
+            # of the deadlines that passed (one per step, plus those a late start skipped)
+            "deadline_miss_fraction": (self.deadline_misses / (steps + self.deadlines_skipped)
+                                       if steps + self.deadlines_skipped else 0.0),
+            "deadlines_skipped": self.deadlines_skipped,
             "late_cycle_starts": self.late_starts,
             "commands": {n: c.counters.as_dict() for n, c in self.channels.items()},
             "controller_reports": {n: dict(r) for n, r in self.reports.items()},

@@ -95,6 +95,7 @@ class DeadlineClock:
     spin_margin: float = 50e-6   # sleep until this close to the deadline, then spin [s]
     misses: int = 0
     late_starts: int = 0
+    skipped: int = 0             # deadlines that passed with no cycle at all (a late start skips them)
     _next: float = field(default=0.0, init=False)
 
     def start(self) -> None:
@@ -114,6 +115,7 @@ class DeadlineClock:
             skipped = int(-remaining // self.period)
             self.late_starts += 1
             self.misses += skipped
+            self.skipped += skipped
             self._next += skipped * self.period
             return True
         return False

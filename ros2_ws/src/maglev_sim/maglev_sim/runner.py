@@ -136,6 +136,7 @@ class LoopRunner:
             if isinstance(self.pacing, Realtime):
                 d = self.pacing.deadlines
                 self.loop.deadline_misses, self.loop.late_starts = d.misses, d.late_starts
+                self.loop.deadlines_skipped = d.skipped
             self.loop.finish(exit_code)
             self.exit_code = int(self.loop.exit_code or 0)
             self.port.finished(self.exit_code, self.loop.summary())

@@ -273,7 +273,8 @@ def main(argv: list[str] | None = None) -> int:
             return soak_realtime(args) if args.realtime else soak(args)
         except Interrupted as err:
             print(f"[soak] stopped by {signal_name(err)}: every node of the run in progress stopped; "
-                  f"the runs so far are in {args.out / 'soak.json'}", file=sys.stderr)
+                  f"the runs so far are in {args.out / ('soak_realtime.json' if args.realtime else 'soak.json')}",
+                  file=sys.stderr)
             return exit_code(err)
 
 
@@ -441,13 +442,19 @@ def soak_realtime(args: argparse.Namespace) -> int:
     entry: dict = {"minutes": args.minutes, "steps_planned": n_steps, "priority": priority, "faults": faults,
                    "run_dir": str(run_dir)}
     failed: list[str] = []
+    interrupted: BaseException | None = None
     try:
         run_graph(cfg, run_dir, domain_id=args.domain_base, quiet=True)
     except GraphRunError as err:   # e.g. the recorder lost messages (exit 5): the run directory is still there
         failed = [f"the run failed: {str(err)[:400]}"]
+    except KeyboardInterrupt as err:   # Ctrl-C / SIGTERM: run_graph stopped every node; write what there is
+        interrupted = err
     finally:
         sampler.stop()
     entry["problems"] = failed
+    if interrupted is not None:
+        from maglev_bringup.interrupts import signal_name
+        entry["interrupted"] = signal_name(interrupted)
     entry["steps"], entry["bag_files"], entry["misses_per_minute"] = 0, [], []
     if (run_dir / "summary.json").exists() and (run_dir / "bag").is_dir():
         import types
@@ -456,7 +463,8 @@ def soak_realtime(args: argparse.Namespace) -> int:
         summary = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))
         result = types.SimpleNamespace(summary=summary, bag_path=run_dir / "bag")
         entry["steps"] = summary["steps"]
-        entry["problems"] += check_run(result, cfg, marker, sampler.shm_held, shm_before)
+        if interrupted is None:   # (an interrupted run is short of its planned steps by design)
+            entry["problems"] += check_run(result, cfg, marker, sampler.shm_held, shm_before)
         entry["commands"] = summary["commands"]
         entry["deadline_misses"] = summary.get("deadline_misses")
         meta_path = run_dir / "bag" / "metadata.yaml"
@@ -483,6 +491,8 @@ def soak_realtime(args: argparse.Namespace) -> int:
     summary = {k: entry[k] for k in ("minutes", "steps_planned", "steps", "priority", "wall_s", "bag_files",
                                      "misses_per_minute", "rss_start_end_kb", "rss_growth_kb", "problems")}
     print(json.dumps(summary, indent=1))
+    if interrupted is not None:
+        raise interrupted
     print(f"[soak] {'OK' if not entry['problems'] else 'PROBLEMS: ' + '; '.join(entry['problems'])}; "
           f"{args.out / 'soak_realtime.json'}, {args.out / 'soak_realtime.png'}", file=sys.stderr)
     return 1 if entry["problems"] else 0

@@ -140,3 +140,28 @@ def test_soak_stops_the_run_in_progress_and_writes_what_it_has(via_dev: bool, si
     totals = json.loads((out / "soak.json").read_text())["totals"]
     assert totals["interrupted"] == signal.Signals(sig).name
     assert (run_dir / "bag" / "metadata.yaml").exists()
+
+
+def test_a_real_time_soak_stopped_writes_its_json_with_what_it_has(tmp_path: Path) -> None:
+    """soak.py --realtime interrupted: every node stopped, soak_realtime.json written (it was
+    not: the interrupt went past the write), marked interrupted, with the steps run and RSS."""
+    out = tmp_path / "soak"
+    child = Child([PY, str(ROOT / "scripts" / "soak.py"), "--realtime", "--minutes", "1", "--priority", "0",
+                   "--sample-seconds", "1", "--out", str(out), "--domain-base", str(150 + os.getpid() % 30)])
+    end = time.monotonic() + 180
+    while not list(out.glob("realtime-*/logs/plant.log")):
+        assert time.monotonic() < end and child.proc.poll() is None, child.err[-2000:]
+        time.sleep(0.1)
+    run_dir = next(out.glob("realtime-*"))
+    while "progress" not in (run_dir / "logs" / "plant.log").read_text(errors="replace"):
+        assert time.monotonic() < end and child.proc.poll() is None, child.err[-2000:]
+        time.sleep(0.1)
+    code = child.signal(signal.SIGINT)
+    assert code == 130, child.err[-3000:]
+    assert "Traceback" not in child.err, child.err[-3000:]
+    assert not _left_running(str(run_dir)), "a process of the soak's run is still running"
+    entry = json.loads((out / "soak_realtime.json").read_text())
+    assert entry["interrupted"] == "SIGINT"
+    assert 0 < entry["steps"] < entry["steps_planned"] == 60_000
+    assert set(entry["rss_kb"]) >= {"plant", "recorder"}, entry["rss_kb"].keys()
+    assert (run_dir / "bag" / "metadata.yaml").exists()

@@ -51,11 +51,14 @@ def test_runs_that_cannot_fit_in_memory_are_refused_before_anything_is_written(
 
 def test_the_estimate_grows_with_the_steps_and_a_long_bounded_run_is_not_refused() -> None:
     hour = RunConfig(scenario="step", duration=3600.0)
-    graph = estimate_memory(hour, "graph").total
-    assert graph == pytest.approx(3.6e6 * 96, rel=1e-9)      # 3 per-step statistics of 32 bytes, 3.6 million steps
-    check_memory(hour, "graph", available=8e9)               # an hour at 1 kHz fits a machine with 8 GB free
-    with pytest.raises(ParameterError, match="would hold about"):
-        check_memory(hour, "graph", available=100e6)
+    assert estimate_memory(hour, "graph").total == 0.0       # the graph keeps nothing per step (histograms)
+    check_memory(hour, "graph", available=100e6)
+    rough = RunConfig(scenario="roughness", duration=3600.0)   # the profile: t, y, dy per 0.1 ms and FFT work
+    delays = rough.consist().magnet_offsets.max() / rough.vehicle_speed()
+    assert estimate_memory(rough, "graph").total == pytest.approx(72.0 * (3600.0 + 1e-3 + delays) / 1e-4)
+    check_memory(rough, "graph", available=8e9)              # an hour at 1 kHz fits a machine with 8 GB free
+    with pytest.raises(ParameterError, match="the roughness profile"):
+        check_memory(rough, "graph", available=1e9)
     numeric = estimate_memory(RunConfig(scenario="step", duration=10.0), "simulate").total
     assert numeric == pytest.approx(8.0 * (11 + 3 + 4) * 10_000)   # the state and sensor arrays of 10,000 steps
 

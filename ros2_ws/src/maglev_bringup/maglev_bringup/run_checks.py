@@ -8,7 +8,8 @@
 - SCHED_FIFO that this user may not use; a Foxglove address the bridge cannot listen on;
 - a limit-curve file that is missing or unreadable;
 - a run that cannot fit in memory (``estimate_memory``: the roughness profile, the numeric
-  path's arrays, the plant's per-step statistics), naming the estimate and what is free;
+  path's arrays; the graph's statistics are bounded histograms, nothing per step), naming the
+  estimate and what is free;
 - a real-time run whose plant step does not fit the period: the step is timed over a short
   warm-up (``time_plant_step``, the thread's CPU time: what the step itself costs, not the
   time slices another process takes on a loaded machine, which the run counts as missed
@@ -78,8 +79,7 @@ def estimate_memory(cfg: Any, runner: str) -> MemoryEstimate:
     if runner == "simulate":          # maglev_numeric.run_arrays: the state and sensor arrays per step
         width = 11 * m + 3 * n_cars + 4 + (m + cfg.spans + 1 if cfg.guideway != "rigid" else 0)
         parts["the numeric path's arrays"] = 8.0 * width * steps
-    else:                             # the plant's round trips and cycle times (maglev_sim.loop)
-        parts["the plant's per-step statistics"] = 3 * 32.0 * steps
+    # (the graph keeps no per-step data: its statistics are bounded histograms, maglev_sim.stats)
     return MemoryEstimate(parts)
 
 

@@ -249,10 +249,11 @@ def main(argv: list[str] | None = None) -> int:
                 ok = sum(1 for r in rs if "error" not in r and r["deadline_miss_fraction"] < 0.01
                          and not r["fallback_steps"])
                 missed = ", ".join("failed" if "error" in r else f"{100 * r['deadline_miss_fraction']:.2f}" for r in rs)
+                ran = [r for r in rs if "error" not in r] or [{"plant_step_us": {"p50": math.nan, "p99": math.nan}}]
                 print(f"{consist:8} {prio:5} {missed:>28} "
-                      f"{', '.join(str(r['fallback_steps']) for r in rs):>16} "
-                      f"{statistics.median(r['plant_step_us']['p50'] or 0 for r in rs):>10.0f} / "
-                      f"{statistics.median(r['plant_step_us']['p99'] or 0 for r in rs):<9.0f} {ok:>10} of {len(rs)}")
+                      f"{', '.join('-' if 'error' in r else str(r['fallback_steps']) for r in rs):>16} "
+                      f"{statistics.median(r['plant_step_us']['p50'] for r in ran):>10.0f} / "
+                      f"{statistics.median(r['plant_step_us']['p99'] for r in ran):<9.0f} {ok:>10} of {len(rs)}")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2, default=float), encoding="utf-8")

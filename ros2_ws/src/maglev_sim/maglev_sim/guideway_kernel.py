@@ -324,6 +324,29 @@ def _irregularity(s, left, right, m, sub_per_row, r_mid, r0, r1, r_k, dr):
 
 
 @njit(cache=True, nogil=True)
+def _vehicle_substep(x, s, sub_per_row, last_row, r_mid, fp, fs, u, bu, ad, bd, tmp):
+    """The vehicle on the rigid guideway over substep s, exact (x = Ad x + Bd u, in place), with
+    u = [r, f_p, f_s] of the substep's input row; Bd u is recomputed only when the row's input
+    changes (bu holds it). Returns the row, the next call's ``last_row``."""
+    n = fp.shape[0]
+    row = s // sub_per_row
+    if row != last_row:
+        same = last_row >= 0
+        for j in range(n):
+            if u[j] != r_mid[row, j]:
+                same = False
+            u[j] = r_mid[row, j]
+            u[n + j] = fp[j]
+            u[2 * n + j] = fs[j]
+        if not same:    # the same irregularity as the last row: the same input term
+            _matvec_t(bd, u, bu)
+    _matvec_t(ad, x, tmp)
+    for i in range(x.shape[0]):
+        x[i] = tmp[i] + bu[i]
+    return row
+
+
+@njit(cache=True, nogil=True)
 def coupled_substeps(x, q, qd, front, offsets, s0, s1, m, sub_per_row, r_mid, r0, r1, fp, fs, fp_prev, joined,
                      deferred, weights, par, modal, tab, ad, bd):
     """Substeps s0 .. s1-1 (of m in the period) of the vehicle on the beams, forces held.
@@ -371,21 +394,7 @@ def coupled_substeps(x, q, qd, front, offsets, s0, s1, m, sub_per_row, r_mid, r0
         if s == s1:
             break
         # the vehicle on the rigid guideway and the free beams over substep s (exact)
-        row = s // sub_per_row
-        if row != last_row:
-            same = last_row >= 0
-            for j in range(n):
-                if u[j] != r_mid[row, j]:
-                    same = False
-                u[j] = r_mid[row, j]
-                u[n + j] = fp[j]
-                u[2 * n + j] = fs[j]
-            if not same:    # the same irregularity as the last row: the same input term
-                _matvec_t(bd, u, bu)
-            last_row = row
-        _matvec_t(ad, x, tmp)
-        for i in range(ns):
-            x[i] = tmp[i] + bu[i]
+        last_row = _vehicle_substep(x, s, sub_per_row, last_row, r_mid, fp, fs, u, bu, ad, bd, tmp)
         _mark_moving(q, qd, active)
         _free_beams(q, qd, modal, active)
 
@@ -494,21 +503,7 @@ def uncoupled_substeps(x, q, qd, front, offsets, s0, s1, sub_per_row, r_mid, fp,
                 q[b, i] = modal[M_A11, i] * q0 + modal[M_A12, i] * v0 + modal[M_G0Q, i] * c0 + modal[M_G1Q, i] * c1
                 qd[b, i] = modal[M_A21, i] * q0 + modal[M_A22, i] * v0 + modal[M_G0V, i] * c0 + modal[M_G1V, i] * c1
         _deflections(q, beam_of, phi, wb)
-        row = s // sub_per_row
-        if row != last_row:
-            same = last_row >= 0
-            for j in range(n):
-                if u[j] != r_mid[row, j]:
-                    same = False
-                u[j] = r_mid[row, j]
-                u[n + j] = fp[j]
-                u[2 * n + j] = fs[j]
-            if not same:    # the same irregularity as the last row: the same input term
-                _matvec_t(bd, u, bu)
-            last_row = row
-        _matvec_t(ad, x, tmp)
-        for i in range(ns):
-            x[i] = tmp[i] + bu[i]
+        last_row = _vehicle_substep(x, s, sub_per_row, last_row, r_mid, fp, fs, u, bu, ad, bd, tmp)
         for j in range(n):
             wj = wa[j]
             dj = wb[j] - wa[j]

@@ -21,6 +21,7 @@ import numpy as np
 
 from .plant import BLOCK_STEPS, Plant, PlantTruth, SensorSample
 from .parameters import ParameterError
+from .plant_scalar import set_state
 
 _new = tuple.__new__
 
@@ -59,10 +60,7 @@ class FlexibleScalarPlant(Plant):
 
     @x.setter
     def x(self, value: np.ndarray) -> None:
-        self._xk = np.array(value, dtype=float).ravel()
-        self._cache_step = -1
-        if hasattr(self, "_o"):
-            self._refresh()
+        set_state(self, "_xk", np.array(value, dtype=float).ravel())
 
     def _refresh(self) -> None:
         """The current step's block row and (y_i, dy_i, y_p, y_s, v_p, v_s, w) from the state."""

@@ -5,7 +5,8 @@ a numpy call on it costs more in overhead than in arithmetic. :class:`ScalarPlan
 same plant (the same matrices, the same guideway-input blocks, the same update
 ``affine4``) stepping its four states as floats and handing out its channels as
 one-element lists. Every value is the element-wise operation the array code performs, in
-the same order, so the results are bit-identical to ``Plant`` (tests/test_plant_scalar.py).
+the same order, so the results are bit-identical to ``Plant`` (tests/test_parity.py and the numeric path's
+bit-identity tests hold the two against each other).
 
 ``maglev_sim.plant_setup.build_loop`` chooses it when it applies (``applies``): one car
 with one magnet on a rigid guideway, ideal actuators, ideal sensors, the mean
@@ -24,6 +25,16 @@ from .plant import BLOCK_STEPS, Plant, PlantTruth, SensorSample, affine4
 from .parameters import ParameterError
 
 _new = tuple.__new__
+
+
+def set_state(plant: Plant, attribute: str, value: Any) -> None:
+    """Store a float plant's state (``attribute``: how it keeps it) and drop what was derived
+    from the old one: the cached outputs, and the current step's channels once the plant is
+    built (``_o`` exists). ScalarPlant and FlexibleScalarPlant's ``x`` setters."""
+    setattr(plant, attribute, value)
+    plant._cache_step = -1
+    if hasattr(plant, "_o"):
+        plant._refresh()
 
 
 def applies(n_magnets: int, n_cars: int, flexible: bool, ideal_actuators: bool, ideal_sensors: bool,
@@ -58,10 +69,7 @@ class ScalarPlant(Plant):
 
     @x.setter
     def x(self, value: np.ndarray) -> None:
-        self._xs = [float(v) for v in np.asarray(value, dtype=float).ravel()]
-        self._cache_step = -1
-        if hasattr(self, "_o"):
-            self._refresh()
+        set_state(self, "_xs", [float(v) for v in np.asarray(value, dtype=float).ravel()])
 
     def _refresh(self) -> None:
         """The current step's row of the input block and (y_i, dy_i, y_p, y_s, v_p, v_s) from the state."""

@@ -4,7 +4,7 @@ declarations of ``maglev_bringup.graph_config.RunConfig``.
 Every RunConfig field with ``cli='auto'`` becomes ``--field-name`` (type, choices, unit and
 help from its declaration); a few fields have a custom flag (``--primary-actuator MODEL``,
 ``--secondary-actuator MODEL``, ``--sensor-noise SCALE``, ``--external primary,secondary``
-(repeatable), ``--primary-law-param NAME=VALUE`` / ``--secondary-law-param NAME=VALUE``
+(repeatable), ``--steady exact | lead-in SECONDS``, ``--primary-law-param NAME=VALUE`` / ``--secondary-law-param NAME=VALUE``
 (repeatable)); ``--scenario`` takes a comma-separated list (one run per scenario). A YAML ``--config`` holds the same keys as
 the fields; flags given on the command line override it.
 """
@@ -102,6 +102,10 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--external", action="append", metavar="primary|secondary",
                    help="do not start that project controller: wait for any node speaking "
                         "docs/controller-protocol.md (comma list or repeated; external_timeout)")
+    p.add_argument("--steady", nargs="+", metavar="MODE",
+                   help="exact | lead-in SECONDS: a crossing of a line of identical spans: start the last span but "
+                        "one (two_span: beam) from the loop's exact repetitive state (simulate.py only), or set --spans so that it starts "
+                        "SECONDS after the entry (docs/guideway.md)")
     for channel in ("primary", "secondary"):
         p.add_argument(f"--{channel}-law-param", action="append", metavar="NAME=VALUE", type=_law_param,
                        help=f"a parameter of the {channel} plug-in law (--{channel}-law; repeated)")
@@ -150,6 +154,8 @@ def configs_from_args(args: argparse.Namespace) -> list[RunConfig]:
         s = args.sensor_noise
         base["sensors"] = {**base.get("sensors", {}), "air_gap_noise": 1e-6 * s, "guideway_deflection_noise": 1e-6 * s,
                            "magnet_acceleration_noise": 1e-2 * s, "body_acceleration_noise": 1e-2 * s}
+    if getattr(args, "steady", None):
+        base["steady"] = " ".join(args.steady)
     if getattr(args, "external", None):
         base["external"] = [name.strip() for value in args.external for name in value.split(",") if name.strip()]
     for channel in ("primary", "secondary"):

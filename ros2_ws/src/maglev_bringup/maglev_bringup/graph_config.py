@@ -33,6 +33,7 @@ from maglev_sim.parameters import ParameterError, did_you_mean, short_repr
 from maglev_sim.run_params import PLANT_PARAMS, Param, PlantRun, plant_node_parameters
 from maglev_sim.topics import COMMAND_TOPICS, CONTROLLER_PROTOCOL, NODE_NAMES, RUN_CONFIG_FORMAT
 
+from .steady_option import STEADY_HELP, resolve_steady
 from .yaml_input import read_yaml_mapping
 
 ORCHESTRATION_PARAMS: tuple[Param, ...] = (
@@ -52,6 +53,7 @@ ORCHESTRATION_PARAMS: tuple[Param, ...] = (
     Param("external", [], "controllers the project does not start (primary, secondary; --external primary,secondary "
                           "or repeated): the graph waits for any node speaking docs/controller-protocol.md instead",
           kind=list, cli="--external"),
+    Param("steady", "", STEADY_HELP, cli="--steady"),
     Param("external_timeout", 60.0, "how long the plant waits for the external controller(s) to appear (then exit 3, "
                                     "naming the topic)", "s", minimum=0.0, exclusive=True),
 )
@@ -67,7 +69,11 @@ class _RunConfigBase(PlantRun, LawRun):
 
     def __post_init__(self) -> None:
         self.check_laws()
+        auto_duration = self.duration is None
         self.check_plant()
+        resolve_steady(self)   # a lead-in sets spans, exact puts the measured span's entry on a sample
+        if auto_duration and self.scenario == "crossing":
+            self.duration = self.crossing_duration()
         if isinstance(self.external, str):   # 'primary,secondary' (a YAML string or one flag value)
             self.external = [name.strip() for name in self.external.split(",") if name.strip()]
         for p in ORCHESTRATION_PARAMS:

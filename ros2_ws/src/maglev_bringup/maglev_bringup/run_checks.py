@@ -162,7 +162,12 @@ def check_runs(configs: list[Any], runner: str, single_process: bool = False,
 
 def check_graph_run(cfg: Any, single_process: bool) -> None:
     """What a graph run cannot do: restart a process inside one process, a recorder it has not, or an
-    external controller (a process it did not start)."""
+    external controller (a process it did not start), or start a span from a given loop state."""
+    if cfg.steady.strip() == "exact":
+        raise ParameterError("steady = 'exact' in the graph: the nodes (plant, lag-lead and skyhook controllers in "
+                             "their own processes) cannot be set to a loop state in the middle of a run, so the "
+                             "measured span cannot start from the repetitive state: expected scripts/simulate.py "
+                             "(the numeric path: the same plant and laws in process), or steady 'lead-in SECONDS'")
     for f in cfg.faults:
         if f.get("kind") == "controller_restart" and f.get("controller") in cfg.external:
             raise ParameterError(f"a controller_restart fault of the {f.get('controller')} controller with external = "

@@ -145,6 +145,21 @@ class ScalarPrimaryController(PrimaryController):
         self._y_prev, self._u_prev = y, u
         return [-u]
 
+    # the law's state between samples, for the repetitive state of a crossing (maglev_numeric.steady)
+    LOOP_STATE = ("lag_lead_input_previous", "lag_lead_output_previous")   # [m, N]
+    linear = True
+
+    def loop_state(self) -> list[float]:
+        """The lag-lead filter's memory (its last input y [m] and output u [N])."""
+        return [self._y_prev, self._u_prev]
+
+    def set_loop_state(self, values) -> None:
+        self._y_prev, self._u_prev = (float(x) for x in values)
+
+    def loop_scales(self) -> list[float]:
+        """A size of each state [m, N]: 1 mm and the filter's answer to it (finite differences)."""
+        return [1e-3, abs(self._b0) * 1e-3 or 1.0]
+
 
 @dataclass(frozen=True)
 class SecondaryControllerConfig:
@@ -319,3 +334,29 @@ class ScalarSecondaryController(SecondaryController):
             if not force * (v - v_p) < 0.0:
                 force = 0.0
         return [force]
+
+    # the law's state between samples, for the repetitive state of a crossing (maglev_numeric.steady)
+    @property
+    def LOOP_STATE(self) -> tuple[str, ...]:   # [m/s] (, [m])
+        return ("body_velocity", "magnet_position_previous") if self._semi else ("body_velocity",)
+
+    @property
+    def linear(self) -> bool:
+        """False for the semi-active (clipped) skyhook."""
+        return not self._semi
+
+    def loop_state(self) -> list[float]:
+        """The integrated body velocity [m/s] and, semi-active, the last magnet-position estimate
+        [m] (0 before the first sample)."""
+        if not self._semi:
+            return [self._v]
+        return [self._v, 0.0 if self._yp_prev is None else self._yp_prev]
+
+    def set_loop_state(self, values) -> None:
+        values = [float(x) for x in values]
+        self._v = values[0]
+        if self._semi:
+            self._yp_prev = values[1]
+
+    def loop_scales(self) -> list[float]:
+        return [1e-2, 1e-3] if self._semi else [1e-2]

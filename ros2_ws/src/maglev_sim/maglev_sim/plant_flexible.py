@@ -134,6 +134,49 @@ class FlexibleScalarPlant(Plant):
             o = self._out[r]
             self._o = (self._yi[r] + w0, self._dyi[r] + rate0, x[0] + o[0], x[1] + o[1], x[2] + o[2], x[3] + o[3], w0)
 
+    # the loop's state at a sample, for the repetitive state of a crossing (maglev_numeric.steady)
+    LOOP_STATE = ("y_p", "y_s", "v_p", "v_s", "v_p_previous", "v_s_previous")   # [m, m, m/s, m/s, m/s, m/s]
+    linear = True
+
+    def loop_scales(self) -> list[float]:
+        """A size of each state (1 mm, 1 cm/s): the finite differences' steps, the residual's units."""
+        return [1e-3, 1e-3, 1e-2, 1e-2, 1e-2, 1e-2]
+
+    def loop_state(self) -> list[float]:
+        """The vehicle's state and the velocities one sample earlier (the mean accelerometer's
+        memory), in LOOP_STATE order; the beams are not in it (their own arrays)."""
+        return self._xk.tolist() + [self._vp_prev, self._vs_prev]
+
+    def set_loop_state(self, values: Any) -> None:
+        """Set what ``loop_state`` gives (the beams untouched); the outputs follow."""
+        v = [float(x) for x in values]
+        if len(v) != len(self.LOOP_STATE):
+            raise ParameterError(f"FlexibleScalarPlant state: {len(v)} values, expected {len(self.LOOP_STATE)} "
+                                 f"({', '.join(self.LOOP_STATE)})")
+        self._vp_prev, self._vs_prev = v[4], v[5]
+        self.x = v[:4]
+
+    def advance_partial(self, f_p_command: Any, f_s_command: Any, duration: float) -> None:
+        """Advance vehicle and beams over ``duration`` [s] (0 < duration < period) from the
+        current step with held forces, exactly as a period is stepped (the same kernel, the
+        same substeps per step): the last, partial period of a span time that is not a whole
+        number of periods. The plant is left between samples (its step index unchanged): only
+        ``loop_state`` and the beams are meaningful afterwards."""
+        if not 0.0 < duration < self.period:
+            raise ParameterError(f"advance_partial: duration = {duration!r} s, expected 0 < duration < "
+                                 f"{self.period:g} s (the control period)")
+        k, S = self.step_index, self.substeps
+        t0 = k * self.period
+        o = self._o
+        self._fpa[0], self._fsa[0] = float(f_p_command[0]), float(f_s_command[0])
+        r_mid = self.guideway.sample((t0 + (np.arange(S) + 0.5) * duration / S)[:, None])[0].reshape(S, -1)
+        r0, r1 = self.guideway.sample(t0)[0], self.guideway.sample(t0 + duration)[0]
+        sc = self.beam._schemes.get((duration, S)) or self.beam._scheme(duration, S)
+        self.beam._step_held(sc, self._xk, t0, t0 + duration, np.ascontiguousarray(r_mid),
+                             np.ascontiguousarray(r0), np.ascontiguousarray(r1), self._fpa, self._fsa, self._wbuf,
+                             self._ratebuf)
+        self._vp_prev, self._vs_prev = o[4], o[5]
+
     # Plant's array path reads these: keep them true for channel('a_p') and friends
     def _now(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         self._f_last = np.array([float(self.f_p[0]), float(self.f_s[0])])

@@ -160,6 +160,7 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
     runner = LoopRunner(loop, port, Lockstep(setup.values["command_timeout"], synchronous=True),
                         progress=progress, progress_every=max(1, n // 100))
     port.attach(runner)
+    steady = _steady_start(cfg, setup, plant, port)
     wall0 = time.monotonic()
 
     def result() -> SimulationResult:
@@ -167,6 +168,8 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
         summary["wall_time"] = time.monotonic() - wall0
         summary["steps_per_second"] = summary["steps"] / summary["wall_time"] if summary["wall_time"] > 0 else None
         summary["runner"] = "simulate"
+        if steady is not None:
+            summary["steady"] = steady.report
         arrays = state.trimmed()
         if pitch:   # each car body's acceleration at its centre and ends (maglev_sim.body_points)
             for name, acc in body_point_accelerations(arrays["secondary_velocity"], arrays["pitch_rate"],
@@ -187,6 +190,28 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
             finally:
                 writer.close()
     return result()
+
+
+def _steady_start(cfg: RunConfig, setup: Any, plant: Any, port: InProcessPort) -> Any:
+    """``steady`` (maglev_bringup.steady_option): the measured span's start (maglev_numeric.steady),
+    applied when the entry step's sample goes to the controllers (the loop's air-gap watch has
+    seen the lead-in's state of that one sample), or None."""
+    from maglev_bringup.steady_option import parse_steady
+
+    mode = parse_steady(cfg.steady)
+    if not mode.mode or plant.beam is None:
+        return None
+    from .steady import SteadyStart
+
+    start = SteadyStart(mode, plant, port.controllers, setup.sensors.accelerometer)
+    k, send, sense, accelerometer = start.entry_step, port.send_sample, plant.sense, setup.sensors.accelerometer
+
+    def send_sample(sample: Any) -> None:   # the entry's sample: taken again from the state set there
+        if sample.step == k and start.apply():
+            sample = sense(accelerometer)     # (ideal sensors: what the loop's read() returns)
+        send(sample)
+    port.send_sample = send_sample
+    return start
 
 
 def simulate_run(cfg: RunConfig, run_dir: Path, progress: Callable[[int, int], None] | None = None

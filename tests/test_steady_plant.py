@@ -74,6 +74,18 @@ def test_exact_state_is_where_a_long_lead_in_goes(case: str) -> None:
     assert abs(_peak(short, 2) - peak) > 1e-5 * peak, case
 
 
+def test_two_span_beams_repeat_beam_by_beam() -> None:
+    """two_span: the unit is the beam (2 L, 200 periods); the last beam but one is measured."""
+    _, exact = _run(guideway="two_span", spans=4, steady="exact", design="tr06_passive", vehicle="section25")
+    s = exact.summary["steady"]
+    assert s["unit"] == "beam" and s["measured_unit"] == 0 and s["span_steps"] == 200
+    assert s["method"] == "linear solve" and s["residual"] < 1e-11
+    peak = max(_peak(exact, 0), _peak(exact, 1))
+    spans = 2 * (math.ceil(math.log(1e-10) / math.log(s["contraction"])) + 2)
+    _, long = _run(guideway="two_span", spans=spans, design="tr06_passive", vehicle="section25")
+    assert abs(max(_peak(long, spans - 4), _peak(long, spans - 3)) - peak) <= 1e-6 * peak
+
+
 def test_exact_state_matches_the_independent_model_with_a_partial_period() -> None:
     from maglev_studies import guideway as gs
     from maglev_studies.guideway.steady import STATE_NAMES, exact_state
@@ -91,12 +103,13 @@ def test_exact_state_matches_the_independent_model_with_a_partial_period() -> No
     theirs = model["state"]
     for name in STATE_NAMES:   # y_s, y_p [m], v_s, v_p [m/s]; the model's signs and origin are the plant's
         scale = 1e-3 if name.startswith("y") else 1e-2
-        assert abs(ours[f"plant.{name}"] - theirs[name]) <= 2e-3 * scale, (name, ours[f"plant.{name}"], theirs[name])
+        assert abs(ours[f"plant.{name}"] - theirs[name]) <= 1e-3 * scale, (name, ours[f"plant.{name}"], theirs[name])
     on_span = -plant.state["midspan_deflection_all"][:, 0]
     t = plant.state["time"]
     entry = s["entry_time_s"]
     during = (t >= entry) & (t <= entry + beam.span_length / speed)
-    assert abs(on_span[during].max() - model["max_sag_on_span_m"]) <= 3e-4 * model["max_sag_on_span_m"]
+    # measured: 2.3e-5 (1 kHz; 1.4e-4 at 250 Hz, order 2); the plant's peak is sampled once a period
+    assert abs(on_span[during].max() - model["max_sag_on_span_m"]) <= 1e-4 * model["max_sag_on_span_m"]
 
 
 def test_lead_in_sets_the_spans_and_reports_the_residual() -> None:
@@ -136,3 +149,29 @@ def test_run_graph_refuses_exact_naming_simulate(tmp_path: Path) -> None:
     assert proc.returncode == 2, proc.stderr
     assert "simulate.py" in proc.stderr and "steady" in proc.stderr
     assert not any(tmp_path.iterdir())
+
+
+def test_the_flag_takes_both_forms() -> None:
+    """--steady exact | lead-in SECONDS (two words) reach the run config; the lead-in sets spans so
+    that the measured span starts at least SECONDS after the entry and one span less would not."""
+    import argparse
+
+    from maglev_bringup.cli import add_run_arguments, configs_from_args
+
+    p = argparse.ArgumentParser()
+    add_run_arguments(p)
+    common = ["--scenario", "crossing", "--guideway", "single_span", "--speed", "100"]
+    (lead,) = configs_from_args(p.parse_args(common + ["--steady", "lead-in", "2.5"]))
+    assert lead.steady == "lead-in 2.5"
+    entry = lambda spans: lead.start_time + (spans - 2) * 25.0 / 100.0   # noqa: E731 (the last span but one)
+    assert entry(lead.spans) >= lead.start_time + 2.5 > entry(lead.spans - 1)
+    assert lead.duration == pytest.approx(lead.start_time + lead.spans * 0.25 + 0.5)   # follows the spans
+    (exact,) = configs_from_args(p.parse_args(common + ["--steady", "exact", "--control-rate", "300",
+                                                        "--spans", "3"]))
+    # entry of span 1 at 0.1 + 0.25 s = 105 periods of 1/300 s: on a sample, start_time kept;
+    # at 70 m/s it is 0.1 + 25/70 s = 137.14 periods: moved to the next sample
+    assert exact.steady == "exact" and exact.start_time == 0.1
+    (moved,) = configs_from_args(p.parse_args(common[:-1] + ["70", "--steady", "exact", "--control-rate", "300",
+                                                             "--spans", "3"]))
+    k = (moved.start_time + 25.0 / 70.0) * 300.0
+    assert abs(k - round(k)) < 1e-9 and 0.1 < moved.start_time < 0.1 + 1 / 300

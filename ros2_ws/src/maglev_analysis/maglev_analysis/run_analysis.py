@@ -512,6 +512,8 @@ def run_status(bag: Bag) -> dict[str, Any]:
     if summary is not None:
         out["summary_exit_code"] = summary.get("exit_code")
         out["steps_planned"] = summary.get("steps_planned")
+        if summary.get("steady"):   # simulate.py --steady (maglev_numeric.steady)
+            out["steady"] = {k: v for k, v in summary["steady"].items() if k != "map_matrix"}
         if out["exit_code"] is None and summary.get("exit_code") is not None:
             out["exit_code"] = int(summary["exit_code"])
     cfg = bag.run_config or {}

@@ -36,3 +36,17 @@ def mm(v: Any) -> str:
 def shown_spans(n_spans: int, limit: int, edge: int) -> list[int]:
     """Every span up to ``limit`` of them, else the first and the last ``edge``."""
     return list(range(n_spans)) if n_spans <= limit else list(range(edge)) + list(range(n_spans - edge, n_spans))
+
+
+def steady_md(st: dict[str, Any]) -> str:
+    """The repetitive state of a crossing (summary.json ``steady``): which span, how, its residual."""
+    unit = f"{st.get('unit', 'span')} {st.get('measured_unit')} (entry t = {float(st.get('entry_time_s', 0.0)):.6g} s)"
+    res = st.get("residual")
+    res_text = "no residual (no one-span map for this loop)" if res is None else f"residual {res:.3g}"
+    if st.get("mode") == "exact":
+        how = (f"exact, {st.get('method')}: {res_text}, {st.get('iterations')} iteration(s), "
+               f"{st.get('map_runs')} one-span runs, {st.get('span_steps')} periods per span"
+               + (f" + a partial period of {float(st['partial_period_s']):.6g} s" if st.get("partial_period_s") else ""))
+    else:
+        how = f"lead-in of {st.get('lead_in_s')} s: {res_text} of the one-span map at its entry"
+    return f"- steady state: measured on {unit}; {how}"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .report_format import fmt, mm, value_range
+from .report_format import fmt, mm, steady_md, value_range
 from .run_analysis import RunAnalysis
 
 
@@ -25,6 +25,8 @@ def summary_lines(result: RunAnalysis) -> list[str]:
     if gw:
         lines.extend(_guideway_summary(gw))
     rs = n.get("run_status") or {}
+    if rs.get("steady"):
+        lines.append("  " + steady_md(rs["steady"])[2:])
     if rs.get("stopped_by_loop"):
         lines.append(f"  the loop stopped the run at step {rs['steps']} (t = {rs['time_s']:.6g} s): "
                      f"{rs.get('stop_event') or rs.get('exit_name')}, exit code {rs['exit_code']}")

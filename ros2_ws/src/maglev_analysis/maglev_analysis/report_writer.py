@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from .report_figures import draw_figures, draw_guideway_figures
-from .report_format import fmt, mm, shown_spans, value_range
+from .report_format import fmt, mm, shown_spans, steady_md, value_range
 from .run_analysis import COHERENCE_MIN, RunAnalysis
 from .step_analysis import StepAnalysis
 
@@ -103,20 +103,6 @@ def report_title(result: RunAnalysis) -> str:
     if lay is not None and not lay.single:
         what.append(f"{lay.n_cars} x {lay.magnets_per_car}")
     return f"Run analysis: {run_label(result.bag.path)} — {', '.join(what)}"
-
-
-def steady_md(st: dict[str, Any]) -> str:
-    """The repetitive state of a crossing (summary.json ``steady``): which span, how, its residual."""
-    unit = f"{st.get('unit', 'span')} {st.get('measured_unit')} (entry t = {float(st.get('entry_time_s', 0.0)):.6g} s)"
-    res = st.get("residual")
-    res_text = "no residual (no one-span map for this loop)" if res is None else f"residual {res:.3g}"
-    if st.get("mode") == "exact":
-        how = (f"exact, {st.get('method')}: {res_text}, {st.get('iterations')} iteration(s), "
-               f"{st.get('map_runs')} one-span runs, {st.get('span_steps')} periods per span"
-               + (f" + a partial period of {float(st['partial_period_s']):.6g} s" if st.get("partial_period_s") else ""))
-    else:
-        how = f"lead-in of {st.get('lead_in_s')} s: {res_text} of the one-span map at its entry"
-    return f"- steady state: measured on {unit}; {how}"
 
 
 def run_status_md(rs: dict[str, Any]) -> str:

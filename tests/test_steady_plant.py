@@ -120,7 +120,7 @@ def test_lead_in_sets_the_spans_and_reports_the_residual() -> None:
     assert s["method"] == "lead-in" and s["measured_unit"] == cfg.spans - 2
     assert s["entry_time_s"] == pytest.approx(entry, abs=1e-12)
     # three spans of lead-in (contraction about 0.52 per span): far from round-off, well below 1
-    assert 1e-3 < s["residual"] < 0.5
+    assert 1e-3 < s["residual"] < 0.5 and 0.0 < s["vehicle_residual"] < 0.5
 
 
 @pytest.mark.parametrize("settings, words", [

@@ -46,7 +46,10 @@ def steady_md(st: dict[str, Any]) -> str:
     if st.get("mode") == "exact":
         how = (f"exact, {st.get('method')}: {res_text}, {st.get('iterations')} iteration(s), "
                f"{st.get('map_runs')} one-span runs, {st.get('span_steps')} periods per span"
-               + (f" + a partial period of {float(st['partial_period_s']):.6g} s" if st.get("partial_period_s") else ""))
+               + (f" + a partial period of {float(st['partial_period_s']):.6g} s" if st.get("partial_period_s")
+                  else ""))
     else:
         how = f"lead-in of {st.get('lead_in_s')} s: {res_text} of the one-span map at its entry"
+        if res is not None and st.get("vehicle_residual") is not None:
+            how += f" (vehicle states alone {st['vehicle_residual']:.3g})"
     return f"- steady state: measured on {unit}; {how}"

@@ -6,14 +6,14 @@ line of identical spans (no rclpy).
   or two-span beam starts SECONDS after the front magnet's entry (``lead_in_spans``; it
   sets ``spans``).
 * ``"exact"``: the measured span / beam starts from the fixed point of the one-span map of
-  the whole loop (maglev_numeric.steady; the numeric path only). Its entry must fall on a
-  sample: ``place_entry`` moves ``start_time`` later by less than one
-  control period when it does not (the vehicle waits on the rigid approach that much
-  longer; the run records the start time it used).
+  the whole loop (maglev_numeric.steady; the numeric path only).
 
 The measured span / beam is the last but one (``measured_unit``): its exit is an interior
-support, like every span's of the repeating line. The parsing and these rules are here; what the numeric path does with them is
-maglev_numeric.steady; docs/guideway.md, "The repetitive state in the plant".
+support, like every span's of the repeating line. With either mode its entry falls on a
+sample: ``place_entry`` moves ``start_time`` later by less than one control period when it
+would not (the vehicle waits on the rigid approach that much longer; the run records the
+start time it used). The parsing and these rules are here; what the numeric path does
+with them is maglev_numeric.steady; docs/guideway.md, "The repetitive state in the plant".
 """
 from __future__ import annotations
 
@@ -91,15 +91,15 @@ def place_entry(start_time: float, entry: float, period: float) -> float:
 
 
 def resolve_steady(cfg: Any) -> None:
-    """Check ``cfg.steady`` against the run and apply it: a lead-in sets ``spans``, exact moves
-    ``start_time`` onto the sampling grid; a defaulted crossing duration follows. Raises
+    """Check ``cfg.steady`` against the run and apply it: a lead-in sets ``spans``; the measured
+    entry is put on the sampling grid (``start_time``); a defaulted crossing duration follows. Raises
     ParameterError (a steady state of something that is not a crossing of flexible spans)."""
     steady = parse_steady(cfg.steady)
     if not steady.mode:
         return
     if cfg.scenario != "crossing" or cfg.guideway == "rigid":
-        raise ParameterError(f"steady = {short_repr(cfg.steady)} with scenario = {short_repr(cfg.scenario)} on guideway "
-                             f"= {short_repr(cfg.guideway)}: the repetitive state is that of a crossing of a line of "
+        raise ParameterError(f"steady = {short_repr(cfg.steady)} with scenario = {short_repr(cfg.scenario)} on "
+                             f"guideway = {short_repr(cfg.guideway)}: the repetitive state is that of a crossing of a line of "
                              "identical spans: expected scenario crossing with guideway single_span or two_span")
     speed, length = cfg.vehicle_speed(), cfg.beam().span_length
     if steady.mode == "exact" and measured_unit(cfg.spans, cfg.guideway) < 0:
@@ -109,6 +109,5 @@ def resolve_steady(cfg: Any) -> None:
                              f"interior support, as in the repeating line): expected spans >= {need}")
     if steady.mode == "lead-in":
         cfg.spans = lead_in_spans(cfg.guideway, speed, length, steady.seconds)
-    else:
-        entry = measured_entry(cfg.start_time, cfg.spans, cfg.guideway, length, speed)
-        cfg.start_time = place_entry(cfg.start_time, entry, cfg.control_period)
+    entry = measured_entry(cfg.start_time, cfg.spans, cfg.guideway, length, speed)
+    cfg.start_time = place_entry(cfg.start_time, entry, cfg.control_period)

@@ -20,7 +20,11 @@ answers, advance) over one span time L / v (two_span: 2 L / v).
   ``SHOOTING_TOLERANCE`` (method ``shooting``; at most ``MAX_SHOOTING`` runs).
 
 Residual: |F(z*) - z*| / |z*| with each state in units of its own scale (1 mm, 1 cm/s, the
-filter's answer to 1 mm; the objects' ``loop_scales``).
+filter's answer to 1 mm; the objects' ``loop_scales``); ``vehicle_residual`` (lead-in) and
+``lead_in_vehicle_distance`` (exact) of y_p, y_s, v_p, v_s alone: with a partial period a
+uniformly sampled lead-in's memory states (the velocities one sample earlier, the laws'
+last inputs) are those of a sample T before the entry, not delta before it as in the
+phase-locked loop, so only the vehicle part measures how far it is from repeating.
 
 Sampling phase. The map is taken with a sample at the span entry. When L / v is n whole
 periods plus a fraction delta, the span's last, partial period is stepped exactly over
@@ -130,10 +134,10 @@ class SpanMap:
         self.runs += 1
         return self.state_of(parts)
 
-    def residual(self, z: np.ndarray, fz: np.ndarray) -> float:
-        """|F(z) - z| / |z| in the states' scales."""
-        zs = np.asarray(z) / self.scales
-        return float(np.linalg.norm(np.asarray(fz) / self.scales - zs) / (np.linalg.norm(zs) or 1.0))
+    def residual(self, z: np.ndarray, fz: np.ndarray, states: slice = slice(None)) -> float:
+        """|F(z) - z| / |z| in the states' scales (``states``: of those only)."""
+        zs = (np.asarray(z) / self.scales)[states]
+        return float(np.linalg.norm((np.asarray(fz) / self.scales)[states] - zs) / (np.linalg.norm(zs) or 1.0))
 
     def linear_solve(self, z0: np.ndarray) -> dict[str, Any]:
         """The fixed point of the affine map by one solve (A by finite differences about z0)."""
@@ -204,9 +208,9 @@ class SteadyStart:
             if steady.mode == "exact":
                 raise
             self.supported = False
-        if steady.mode == "exact" and abs(k - self.entry_step) > 1e-6:
-            raise ParameterError(f"steady = 'exact': the measured span's entry t = {self.entry_time:.9g} s is not on "
-                                 f"a sample (step {k:.6f}): expected start_time placed by the run config")
+        if abs(k - self.entry_step) > 1e-6:
+            raise ParameterError(f"steady = {steady.mode!r}: the measured span's entry t = {self.entry_time:.9g} s "
+                                 f"is not on a sample (step {k:.6f}): expected start_time placed by the run config")
         self.report: dict[str, Any] = {"mode": steady.mode, "measured_unit": self.unit,
                                        "unit": "beam" if beam.config.kind == "two_span" else "span",
                                        "entry_time_s": self.entry_time, "entry_step": self.entry_step}
@@ -232,8 +236,11 @@ class SteadyStart:
         r = self.report
         r.update(state_names=span_map.names, span_steps=span_map.steps, partial_period_s=span_map.partial,
                  lead_in_state=z0.tolist())
+        vehicle = slice(0, 4)   # y_p, y_s, v_p, v_s
         if self.steady.mode == "lead-in":
-            r.update(method="lead-in", residual=span_map.residual(z0, span_map(z0)), map_runs=span_map.runs)
+            f0 = span_map(z0)
+            r.update(method="lead-in", residual=span_map.residual(z0, f0),
+                     vehicle_residual=span_map.residual(z0, f0, vehicle), map_runs=span_map.runs)
             return False
         out = span_map.linear_solve(z0) if span_map.linear else span_map.shoot(z0)
         z = out["state"]
@@ -245,5 +252,7 @@ class SteadyStart:
                  spectral_radius=out["spectral_radius"], contraction=out["contraction"],
                  conserved_quantities=out["conserved"], state=z.tolist(), scales=span_map.scales.tolist(),
                  map_matrix=None if out["map"] is None else out["map"].tolist(),
-                 lead_in_distance=float(np.linalg.norm(z0s - zs) / (np.linalg.norm(zs) or 1.0)))
+                 lead_in_distance=float(np.linalg.norm(z0s - zs) / (np.linalg.norm(zs) or 1.0)),
+                 lead_in_vehicle_distance=float(np.linalg.norm((z0s - zs)[vehicle]) / (np.linalg.norm(zs[vehicle])
+                                                                                       or 1.0)))
         return True

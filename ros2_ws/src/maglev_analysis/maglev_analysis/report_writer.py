@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from .report_figures import draw_figures, draw_guideway_figures
-from .report_format import fmt, mm, shown_spans, value_range
+from .report_format import fmt, mm, shown_spans, steady_md, value_range
 from .run_analysis import COHERENCE_MIN, RunAnalysis
 from .step_analysis import StepAnalysis
 
@@ -68,6 +68,9 @@ def _header_md(result: RunAnalysis) -> list[str]:
                      f"{value_range(list(lay.offsets), 'm')}, speed {fmt(lay.speed, 'm/s')}"))
     if gw is not None:
         md.append(f"- guideway: {gw.kind} ({gw.coupling}), {gw.n_spans} span(s) of {gw.span_length:g} m")
+    steady = (result.numbers.get("run_status") or {}).get("steady")
+    if steady:
+        md.append(steady_md(steady))
     md += ["- every number below is in `analysis.json`; `plotjuggler_layout.xml` plots the first and last "
            "magnet and car of this consist" + ("" if gw is None else
                                               ", and the first and last span and magnet on the guideway"), ""]

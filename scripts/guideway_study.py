@@ -28,6 +28,15 @@ and named (--retry-failed runs it again). Writes into --out:
 
 --quick runs a small grid (a smoke test of every figure).
 
+After the grid, every Fig. 5 curve (layout x coupling: max Y_g over v/v_c) and every Fig. 7
+curve (max midspan sag over speed, per magnet count) has its maximum refined: bounded Brent
+(maglev_sweeps.refine.refine_curve) inside the coarse best's bracket, to 0.002 in v/v_c
+(Fig. 5) and 0.5 m/s (Fig. 7), at most 20 added points a curve (--quick: 2), the added
+points study points like the grid's (same Dask workers, recorded, reused on a rerun). The
+JSON's "refinement" section and summary.md give per curve the refined position and value,
+the bracket, the points added and whether the tolerance was met; the Fig. 5 / 7 PNGs mark
+the refined maxima. --no-refine: the grid only.
+
 By case: --figures 5,7 runs only those figures' points (Fig. 5: the 2-DOF maxima over
 v/v_c, single and two-span, coupled and uncoupled; Fig. 7: one car's max sag over speed)
 and writes the same JSON sections (no statements judged, no PNGs), with --alphas (v/v_c of
@@ -61,6 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--quick", action="store_true", help="few points per sweep (a smoke test, ~1 min)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNGs (JSON and summary only)")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    parser.add_argument("--no-refine", action="store_true",
+                        help="the grid only: do not refine the Fig. 5 / Fig. 7 curves' maxima after it")
     cases = parser.add_argument_group("by case (with --figures)")
     cases.add_argument("--figures", help="comma list of the figures to run by case: 5, 7")
     cases.add_argument("--alphas", help="Fig. 5's v/v_c, comma list (default: the grid's)")
@@ -147,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
         with stop_on_signals():   # SIGINT / SIGTERM: the sweeps keep what is recorded (130 / 143)
             _, paths = run_study(args.out, quick=args.quick, figures=not args.no_figures, progress=not args.quiet,
                                  workers=args.workers, scheduler=args.scheduler, retry_failed=args.retry_failed,
-                                 cases=cases)
+                                 cases=cases, refine=not args.no_refine)
     except (ParameterError, ValueError, RuntimeError, SweepError) as exc:
         print(f"guideway_study.py: error: {exc}", file=sys.stderr)
         return 2

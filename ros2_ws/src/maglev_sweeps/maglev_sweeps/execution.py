@@ -81,6 +81,10 @@ STRUCTURE_KEYS = ("duration", "control_rate", "cars", "magnets_per_car", "guidew
 
 #: the signals a sweep stops on
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: run_sweep's ``extend``: (run one point, the records by key, parallel, stopped) -> the points asked for
+Extend = Callable[[Callable[[Point], dict[str, Any]], dict[str, dict[str, Any]], bool, Callable[[], bool]],
+                  Sequence[Point]]
+
 #: [s] how often the client looks at the stop flag while it waits for points
 POLL_INTERVAL = 0.05
 
@@ -177,7 +181,7 @@ def run_sweep(points: Sequence[Point], out: str | Path, *, workers: int | None =
               progress: bool = True, stream: TextIO | None = None, axes: Sequence[Axis] = (),
               base: dict[str, Any] | None = None, figures: str | Sequence[str] = "headline",
               on_record: Callable[[Point, dict[str, Any]], None] | None = None,
-              refine: Refine | None = None) -> SweepOutcome:
+              refine: Refine | None = None, extend: Extend | None = None) -> SweepOutcome:
     """Run the points not yet in OUT/points.jsonl, then write the table, figures and summary.
 
     Args:
@@ -189,6 +193,13 @@ def run_sweep(points: Sequence[Point], out: str | Path, *, workers: int | None =
         figures: 'headline', 'all', 'none' or metric names.
         refine: after the grid, refine each curve's extremum along one axis (maglev_sweeps.refine);
             the added points join the table, each curve's result OUT/refine.json and summary.md.
+        extend: after the grid (and ``refine``), ``extend(run, records, parallel, stopped)`` may
+            ask for more points as results come back (the study's refinement:
+            maglev_studies.guideway.refine): ``run(point)`` runs one point on the sweep's Dask
+            client (or in this process) and records it like the grid's; ``records`` the
+            sweep's records by key (a point found there need not run); ``parallel``: run may be
+            called from several threads at once; ``stopped()``: a signal asked the sweep to
+            stop. Returns the points it asked for (they join the table).
     Raises:
         SweepInterrupted (a KeyboardInterrupt): SIGINT / SIGTERM (or Ctrl-C) stopped the
             sweep, after recording what finished and writing the outputs; ``signum`` and
@@ -200,7 +211,7 @@ def run_sweep(points: Sequence[Point], out: str | Path, *, workers: int | None =
         outcome = _run_sweep(points, Path(out), stop, workers=workers, scheduler=scheduler, keep_bags=keep_bags,
                              retry_failed=retry_failed, limit_curve=limit_curve, progress=progress,
                              stream=stream or sys.stderr, axes=axes, base=base, figures=figures, on_record=on_record,
-                             refine=refine)
+                             refine=refine, extend=extend)
     if outcome.interrupted or stop.requested:
         raise SweepInterrupted(outcome.signum or stop.signum or signal.SIGINT, outcome)
     return outcome
@@ -209,8 +220,8 @@ def run_sweep(points: Sequence[Point], out: str | Path, *, workers: int | None =
 def _run_sweep(points: Sequence[Point], out: Path, stop: StopSignals, *, workers: int | None, scheduler: str | None,
                keep_bags: bool, retry_failed: bool, limit_curve: dict[str, Any] | None, progress: bool,
                stream: TextIO, axes: Sequence[Axis], base: dict[str, Any] | None, figures: str | Sequence[str],
-               on_record: Callable[[Point, dict[str, Any]], None] | None, refine: Refine | None = None
-               ) -> SweepOutcome:
+               on_record: Callable[[Point, dict[str, Any]], None] | None, refine: Refine | None = None,
+               extend: Extend | None = None) -> SweepOutcome:
     """run_sweep's body, with the stop flag ``stop`` (set by the first signal) looked at
     between points; the cluster (if one is started) is shut down after the outputs are written."""
     out.mkdir(parents=True, exist_ok=True)
@@ -254,8 +265,9 @@ def _run_sweep(points: Sequence[Point], out: Path, stop: StopSignals, *, workers
                   file=stream, flush=True)
         with contextlib.ExitStack() as cluster_scope:     # closed after the outputs are written
             try:
-                if todo and workers == 0 and scheduler is None:
-                    bar.start()
+                if workers == 0 and scheduler is None:
+                    if todo:
+                        bar.start()
                     for task in tasks(todo, 1):
                         if stop.requested:
                             break
@@ -263,35 +275,40 @@ def _run_sweep(points: Sequence[Point], out: Path, stop: StopSignals, *, workers
                             recs = _run_task(task, options)
                         for p, rec in zip(task, recs):
                             finished(p, rec)
-                    if refine is not None and not stop.requested:
-                        def run_here(p: Point) -> dict[str, Any]:
-                            with stop.interruptible():
-                                rec = _run_task([p], options)[0]
-                            finished(p, rec, counted=False)
-                            _refine_line(p, rec, refine, stream, progress)
-                            return rec
-                        added, refined = run_refinement(list(points), records, refine, base or {}, run_here, False,
-                                                        lambda: stop.requested)
-                elif (todo or refine is not None) and not stop.requested:
+
+                    def run_more(p: Point) -> dict[str, Any]:
+                        with stop.interruptible():
+                            rec = _run_task([p], options)[0]
+                        finished(p, rec, counted=False)
+                        return rec
+                    parallel = False
+                elif (todo or refine is not None or extend is not None) and not stop.requested:
                     client, cluster, backend = cluster_scope.enter_context(_dask_client(workers, scheduler))
                     if not stop.requested:
                         threads = _probe_workers(client, cluster, backend, t0, stream, progress)
                         bar.start()
                         _submit_window(client, tasks(todo, threads), options, finished, 2 * threads, stop)
-                    if refine is not None and not stop.requested:
-                        def run_dask(p: Point) -> dict[str, Any]:
-                            f = client.submit(run_point, p.config, p.key, _point_options(options, p), pure=False,
-                                              key=f"maglev-refine-{p.key}-{os.urandom(3).hex()}")
-                            try:
-                                rec = f.result()
-                            except Exception as err:  # noqa: BLE001 - e.g. KilledWorker
-                                rec = {"key": p.key, "status": "failed", "error": f"{type(err).__name__}: {err}",
-                                       "metrics": {}, "wall_time_s": None, "worker": None}
-                            finished(p, rec, counted=False)
-                            _refine_line(p, rec, refine, stream, progress)
-                            return rec
-                        added, refined = run_refinement(list(points), records, refine, base or {}, run_dask, True,
-                                                        lambda: stop.requested)
+
+                    def run_more(p: Point) -> dict[str, Any]:
+                        f = client.submit(run_point, p.config, p.key, _point_options(options, p), pure=False,
+                                          key=f"maglev-refine-{p.key}-{os.urandom(3).hex()}")
+                        try:
+                            rec = f.result()
+                        except Exception as err:  # noqa: BLE001 - e.g. KilledWorker
+                            rec = {"key": p.key, "status": "failed", "error": f"{type(err).__name__}: {err}",
+                                   "metrics": {}, "wall_time_s": None, "worker": None}
+                        finished(p, rec, counted=False)
+                        return rec
+                    parallel = True
+                if refine is not None and not stop.requested:
+                    def run_refined(p: Point) -> dict[str, Any]:
+                        rec = run_more(p)
+                        _refine_line(p, rec, refine, stream, progress)
+                        return rec
+                    added, refined = run_refinement(list(points), records, refine, base or {}, run_refined, parallel,
+                                                    lambda: stop.requested)
+                if extend is not None and not stop.requested:
+                    added = added + list(extend(run_more, records, parallel, lambda: stop.requested))
             except KeyboardInterrupt:     # a point in this process stopped, or a Ctrl-C without our handler
                 interrupted = True
             finally:

@@ -15,7 +15,8 @@ Modules, by job: ``references`` (the study's formulas: beam, vehicle, y_m, influ
 lines), ``configs`` (the grids and the run configs), ``runs`` (what the study keeps of a
 run), ``metrics`` (a run's numbers), ``worker`` (a point on a sweep worker), ``checks``
 (the independent checks, the ODE solver among them), ``plan`` (the plan and its execution
-through the sweep), ``analysis`` (every number of a study run), ``judging`` (the
+through the sweep), ``refine`` (Figs. 5 and 7's maxima refined after the grid, through the
+sweep's refine_curve and the same workers), ``analysis`` (every number of a study run), ``judging`` (the
 statements' verdicts), ``figures``, ``output`` (JSON and summary.md), ``study`` (run_study).
 
 Units and signs: SI; up positive (a sag is negative). The study's ratios are reported with

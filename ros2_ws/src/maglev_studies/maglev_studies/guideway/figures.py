@@ -91,6 +91,12 @@ def _fig_5(plt, result: dict[str, Any], grid: StudyGrid, save: Save) -> None:
                  label="single span, coupled, first span (from rest)")
     axes[0].plot(al, [r["xi0.5"] for r in lib["single_span"]["max_yg"]], "kx", ms=5,
                  label="moving-force library (uncoupled check)")
+    for name, r in ((result.get("refinement") or {}).get("fig5", {}).get("curves") or {}).items():
+        if r.get("value") is not None:
+            layout, coupling = name.split("/")
+            axes[0].plot([r["position"]], [r["value"]], "P" if layout == "single_span" else "X", ms=10, mfc="none",
+                         color=colors[coupling], label=f"refined max, {layout.replace('_', ' ')} {coupling}: "
+                                                       f"{r['value']:.3f} at {r['position']:.4f}")
     axes[0].plot([0.6], [1.7], "k*", ms=12, label="study: 1.7 at 0.6 (uncoupled)")
     axes[0].plot([0.4], [1.5], "r*", ms=12, label="study: 1.5 at 0.4 (coupled)")
     axes[0].set_ylabel("max Y_g (steady state)")
@@ -133,6 +139,10 @@ def _fig_7(plt, result: dict[str, Any], grid: StudyGrid, save: Save) -> None:
         ax.plot(mag["speeds"], [1e3 * r["max_sag_m"] for r in mag["sweep"][str(n)]], "-o", ms=3, color=f"C{i}",
                 label=f"N = {n}")
         ax.plot([0.0], [1e3 * mag["quasi_static"][str(n)]], "D", color=f"C{i}", ms=6)
+        r = ((result.get("refinement") or {}).get("fig7", {}).get("curves") or {}).get(str(n)) or {}
+        if r.get("value") is not None:
+            ax.plot([r["position"]], [1e3 * r["value"]], "P", ms=10, mfc="none", color=f"C{i}",
+                    label=f"refined max, N = {n}: {1e3 * r['value']:.2f} mm at {r['position']:.1f} m/s")
     ax.plot([], [], "kD", label="quasi-static (influence lines)")
     ax.set_xlabel("speed [m/s]")
     ax.set_ylabel("max midspan sag [mm]")

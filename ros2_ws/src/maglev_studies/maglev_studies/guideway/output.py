@@ -99,8 +99,35 @@ def write_cases_summary(path: Path, result: dict[str, Any], meta: dict[str, Any]
         for i, v in enumerate(mag["speeds"]):
             lines.append(f"| {v:g} | " + " | ".join(_fmt(1e3 * mag["sweep"][n][i]["max_sag_m"], 2)
                                                     for n in mag["sweep"]) + " |")
+    lines += refine_lines(result)
     lines += ["", "All numbers: `guideway_study.json`."]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def refine_lines(result: dict[str, Any]) -> list[str]:
+    """summary.md's table of the refined Fig. 5 / Fig. 7 maxima (nothing without refinement)."""
+    ref = result.get("refinement") or {}
+    if not ref.get("enabled"):
+        return []
+    lines = ["", "## Figs. 5 and 7 refined", "",
+             f"Each curve's maximum refined after the grid ({ref['method']}), at most "
+             f"{ref['max_points_per_curve']} added points a curve; Fig. 5 to {ref['fig5']['tolerance']:g} in v/v_c, "
+             f"Fig. 7 to {ref['fig7']['tolerance']:g} m/s; {ref['points_added']} points added in "
+             f"{ref['time_s']:.0f} s.", "",
+             "| figure | curve | max | at | coarse best | bracket | points added | tolerance met |",
+             "|---|---|---|---|---|---|---|---|"]
+    for fig, unit, scale, d in (("fig5", "v/v_c", 1.0, 4), ("fig7", "m/s", 1e3, 2)):
+        for name, r in ref[fig]["curves"].items():
+            label = name if fig == "fig5" else f"N = {name} (sag [mm])"
+            if r.get("value") is None:
+                lines.append(f"| {fig[3:]} | {label} | {r.get('status')} | | | | {r.get('points_added', 0)} | no |")
+                continue
+            lo, hi = r["bracket"]
+            lines.append(f"| {fig[3:]} | {label} | {scale * r['value']:.{d}f} | {unit} {r['position']:.4f} | "
+                         f"{scale * r['coarse_best']:.{d}f} | [{lo:g}, {hi:g}]"
+                         + (" (grid edge)" if r.get("bracket_at_grid_edge") else "")
+                         + f" | {r['points_added']} | {'yes' if r['tolerance_met'] else 'no: ' + r['status']} |")
+    return lines
 
 
 def write_summary(path: Path, result: dict[str, Any], grid: StudyGrid, meta: dict[str, Any],
@@ -111,6 +138,7 @@ def write_summary(path: Path, result: dict[str, Any], grid: StudyGrid, meta: dic
     lines += _magnet_lines(result)
     lines += _car_lines(result, grid)
     lines += _psd_lines(result, grid)
+    lines += refine_lines(result)
     lines += ["", "## Figures", ""] + [f"* `{p.name}`" for p in figures]
     lines += ["", "All numbers: `guideway_study.json`."]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
@@ -123,7 +151,8 @@ def _intro_lines(result: dict[str, Any], grid: StudyGrid, meta: dict[str, Any]) 
         "# The study's Section 2.5, Figs. 3-17, recomputed with the plant",
         "",
         f"Mode: **{grid.name}**; {meta['points']} numeric-path runs, {meta['steps']} steps; wall time "
-        f"**{meta['wall_time']:.0f} s** ({meta['run_time']:.0f} s for the runs, {meta['analysis_time']:.0f} s "
+        f"**{meta['wall_time']:.0f} s** ({meta['run_time']:.0f} s for the runs, of which {meta['refine_time']:.0f} s "
+        f"the refinement's {meta['refine_points']} added points, {meta['analysis_time']:.0f} s "
         f"checks/analysis, {meta['figure_time']:.0f} s figures), CPU time of this process {meta['cpu_time']:.0f} s, "
         f"on {meta['machine']} (load average at the start {meta['load_start']}, at the end {meta['load_end']}). "
         f"The points ran through the parameter sweep (`maglev_sweeps`, {meta['backend']}): {meta['ran']} run "

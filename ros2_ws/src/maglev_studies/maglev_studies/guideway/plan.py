@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,6 +44,14 @@ class Study:
     _by_config: dict[str, str] = field(default_factory=dict)
     alias: dict[str, str] = field(default_factory=dict)
     outcome: Any = None                                                # the SweepOutcome
+    #: Figs. 5 and 7 refined (maglev_studies.guideway.refine): each curve's result, the
+    #: records of the points it added (planned key -> record, as read back) and their time
+    refined: list[dict[str, Any]] = field(default_factory=list)
+    refine_records: dict[str, dict[str, Any]] = field(default_factory=dict)
+    refine_time: float = 0.0
+    #: the curves to refine (maglev_studies.guideway.refine.StudyCurve; None: the grid's
+    #: Fig. 5 and Fig. 7 curves, ``study_curves``)
+    curves: list | None = None
 
     def add(self, key: str, cfg: RunConfig | tuple, label: str, **spec: Any) -> str:
         """Plan a run (a config, or (config, steady window)) and what its point computes
@@ -91,9 +100,28 @@ class Study:
         workers or in process, resumable: points recorded there before are reused), then
         collect the records (raises RuntimeError naming the failed points)."""
         points = self.sweep_points()
+        stream = stream or sys.stdout
+        extend = None
+        if self.grid.refine_points > 0:
+            from .refine import refine_curves, study_curves
+
+            y_m, a_ref = study_references()
+            curves = self.curves if self.curves is not None else study_curves(
+                self.grid, {"kind": "2dof", "y_m": y_m, "a_ref": a_ref},
+                {"kind": "table1", "static": table1_static_sag()}, sweep_key)
+            sweep_keys = {p.key: sp.key for p, sp in zip(self.points, points)}
+            sweep_keys.update({k: sweep_keys[v] for k, v in self.alias.items()})
+
+            def extend(run, records, parallel, stopped):
+                t0 = time.monotonic()
+                say = (lambda line: print(line, file=stream, flush=True)) if progress else None
+                added, self.refined, recs = refine_curves(curves, sweep_keys, records, run, parallel, stopped, say)
+                self.refine_records = {k: _as_read_back(r) for k, r in recs.items() if r.get("status") == "ok"}
+                self.refine_time = time.monotonic() - t0
+                return added
         outcome = run_sweep(points, out, workers=workers, scheduler=scheduler, retry_failed=retry_failed,
-                            progress=bool(progress), stream=stream or sys.stdout, figures="none", limit_curve=None,
-                            axes=(), base=None)
+                            progress=bool(progress), stream=stream, figures="none", limit_curve=None,
+                            axes=(), base=None, extend=extend)
         self.outcome = outcome
         failed = []
         for planned, point in zip(self.points, points):

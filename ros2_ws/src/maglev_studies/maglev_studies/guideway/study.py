@@ -14,6 +14,7 @@ from .configs import FULL, QUICK, StudyGrid
 from .figures import write_figures
 from .output import write_cases_summary, write_json, write_summary
 from .plan import plan_study
+from .refine import refinement_section
 
 JSON_NAME = "guideway_study.json"
 SUMMARY_NAME = "summary.md"
@@ -29,13 +30,16 @@ def _load() -> str:
 
 def run_study(out_dir: str | Path, quick: bool = False, figures: bool = True, progress: bool = True,
               grid: StudyGrid | None = None, workers: int | None = None, scheduler: str | None = None,
-              retry_failed: bool = False, cases: dict[str, Any] | None = None) -> tuple[dict[str, Any], list[Path]]:
+              retry_failed: bool = False, cases: dict[str, Any] | None = None, refine: bool = True
+              ) -> tuple[dict[str, Any], list[Path]]:
     """Plan the study, run its points through ``maglev_sweeps.run_sweep`` into
     ``out_dir/sweep`` (a LocalCluster of ``workers`` (default one per core; 0: in this
     process) or the Dask ``scheduler``; points recorded there by an earlier run are
     reused), analyse and write the study into ``out_dir``; returns (result, written paths).
     ``cases``: StudyGrid fields that pick cases (figures, alphas, sweep_rate, modes, steady,
-    settle_time): with ``figures`` only those figures' runs, the same JSON sections, no PNGs."""
+    settle_time): with ``figures`` only those figures' runs, the same JSON sections, no PNGs.
+    ``refine``: after the grid, refine each Fig. 5 / Fig. 7 curve's maximum
+    (maglev_studies.guideway.refine; ``False``: the grid only)."""
     t_start = time.monotonic()
     cpu_start = time.process_time()
     out_dir = Path(out_dir)
@@ -43,6 +47,8 @@ def run_study(out_dir: str | Path, quick: bool = False, figures: bool = True, pr
     grid = grid or (QUICK if quick else FULL)
     if cases:
         grid = dataclasses.replace(grid, **cases)
+    if not refine:
+        grid = dataclasses.replace(grid, refine_points=0)
     load_start = _load()
     st = plan_study(grid)
     st.execute(out_dir / SWEEP_SUBDIR, workers=workers, scheduler=scheduler, retry_failed=retry_failed,
@@ -53,6 +59,7 @@ def run_study(out_dir: str | Path, quick: bool = False, figures: bool = True, pr
               f"{st.outcome.skipped} reused); checks and analysis ...", flush=True)
     t0 = time.monotonic()
     result = analyse_cases(st) if grid.partial else analyse(st, progress=bool(progress))
+    result["refinement"] = refinement_section(st)
     t_analysis = time.monotonic() - t0
     t0 = time.monotonic()
     paths = write_figures(out_dir, result, grid) if figures and not grid.partial else []
@@ -65,6 +72,8 @@ def run_study(out_dir: str | Path, quick: bool = False, figures: bool = True, pr
             "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
             "backend": st.outcome.backend, "ran": st.outcome.ran, "reused": st.outcome.skipped,
             "sweep_dir": str(st.outcome.out),
+            "refine_points": len(st.refine_records), "refine_time": st.refine_time,
+            "grid_run_time": t_runs - st.refine_time,
             "points_run_time": float(sum(r.get("wall_time_s") or 0.0 for r in recs)),
             "per_point": [{"key": p.key, "sweep_key": r["key"], "wall_time": r.get("wall_time_s"),
                            "steps": r["extra"]["steps"]} for p, r in zip(st.points, recs)]}

@@ -1,0 +1,106 @@
+"""The study's refinement (maglev_studies.guideway.refine) through the study's own machinery.
+
+The known answer is the one tests/test_sweep_refine.py uses: a constant force crossing a
+simply supported span, one mode, undamped, peaks at 1.7429 P L^3/48EI at v/v_c 0.617
+(Fryba; the closed form maximised on a fine grid there, independently of any module). Here
+it is the study's own 2-DOF point (``two_dof_config``: the section25 vehicle, uncoupled so
+the beam carries its weight as a moving force, one mode, zeta_n = 0, one span, 4 kHz) and
+the curve's value is the worker's steady max Y_g, turned into P L^3/48EI with P = (m_p +
+m_s) g from the beam's EI and L (not from the study's y_m convention). A coarse grid of four
+v/v_c (0.5 ... 0.8) misses the peak by more than 5e-4; refined, it must be found to 1e-4 in the value and
+1e-3 in v/v_c (searched to 5e-4), in at most 20 added points; a second curve on the same points with an
+unreachable tolerance stops at its budget of 3; a rerun runs nothing.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from maglev_sim.constants import STANDARD_GRAVITY as G0
+from maglev_studies.guideway import QUICK, Study, nondimensional_vehicle, study_references, two_dof_beam
+from maglev_studies.guideway.configs import START_TIME, two_dof_config
+from maglev_studies.guideway.refine import StudyCurve, refinement_section
+from maglev_studies.guideway.worker import STUDY_POINT_FN  # noqa: F401  (the points' worker-side analysis)
+
+THETA = np.linspace(0.0, math.pi, 200001)
+COARSE = (0.5, 0.6, 0.7, 0.8)
+RATE = 4000.0
+
+
+def fryba(alpha: float) -> float:
+    """max over the crossing of one undamped mode's midspan deflection / (P L^3/48EI)."""
+    q = (np.sin(THETA) - alpha * np.sin(THETA / alpha)) / (1.0 - alpha ** 2)
+    return float(np.abs(q).max() * 96.0 / math.pi ** 4)
+
+
+def fryba_peak() -> tuple[float, float]:
+    a = np.linspace(0.60, 0.64, 401)
+    v = np.array([fryba(x) for x in a])
+    return float(a[v.argmax()]), float(v.max())
+
+
+def moving_force(alpha: float):
+    """The study's single-span 2-DOF point, uncoupled, one mode, undamped, on one span, ended
+    50 ms after the load left it (the maximum near v/v_c 0.6 is on the span: the free
+    vibration after it is smaller, 1.65 against 1.77 of the one-mode static at 0.617)."""
+    cfg = two_dof_config("single_span", "uncoupled", alpha, RATE, 0.0, modes=1)
+    return cfg.replace(modal_damping=0.0, spans=1,
+                       duration=START_TIME + cfg.beam().span_length / cfg.vehicle_speed() + 0.05)
+
+
+def amplification_of(y_m: float):
+    beam = two_dof_beam("single_span", 1)
+    veh = nondimensional_vehicle()
+    static = (veh["primary_mass"] + veh["secondary_mass"]) * G0 * beam.span_length ** 3 / (48.0 * beam.bending_stiffness)
+
+    def value(extra: dict) -> float | None:
+        yg = (extra.get("two_dof") or {}).get("steady", {}).get("max_yg")
+        return None if yg is None else yg * abs(y_m) / static
+    return value
+
+
+def plan(tmp_path):
+    y_m, a_ref = study_references()
+    two = {"kind": "2dof", "y_m": y_m, "a_ref": a_ref, "history": False}
+    st = Study(QUICK)
+    for a in COARSE:
+        st.add(f"fryba/{a:g}", moving_force(a), f"moving force v/v_c={a:g}", **two)
+
+    def at(a: float):
+        return f"fryba/refine/{a:.9g}", moving_force(a), two
+    coarse = [(a, f"fryba/{a:g}") for a in COARSE]
+    value = amplification_of(y_m)
+    st.curves = [StudyCurve(5, "fryba", "alpha", coarse, at, value, 5e-4, 20),
+                 StudyCurve(5, "budget", "alpha", coarse, at, value, 1e-12, 3)]
+    st.execute(tmp_path / "sweep", workers=0, progress=False)
+    return st, value
+
+
+def test_refinement_finds_frybas_maximum_through_the_study(tmp_path) -> None:
+    st, value = plan(tmp_path)
+    alpha, peak = fryba_peak()
+    coarse = max(value(st.rec(f"fryba/{a:g}")) for a in COARSE)
+    assert peak - coarse > 5e-4                                # the grid alone misses it
+    fr, budget = st.refined
+    assert fr["status"] == "refined" and fr["tolerance_met"] and 0 < fr["points_added"] <= 20
+    assert fr["value"] == pytest.approx(peak, abs=1e-4)
+    assert fr["position"] == pytest.approx(alpha, abs=1e-3)
+    lo, hi = fr["bracket"]
+    assert (lo, hi) == (0.5, 0.7)                              # the coarse best's neighbours
+    # the budget: an unreachable tolerance stops at 3 added points, not converged, best so far kept
+    assert budget["points_added"] == 3 and not budget["tolerance_met"]
+    assert "not converged" in budget["status"]
+    # the added points are study points recorded like the grid's (the budget curve's 3 were
+    # the first curve's first 3: same bracket, same search, reused)
+    assert len(st.refine_records) == fr["points_added"]
+    assert st.outcome.ran == len(COARSE) + fr["points_added"]
+    assert len(st.outcome.points) == len(COARSE) + fr["points_added"]
+    section = refinement_section(st)
+    assert section["fig5"]["curves"]["fryba"]["position"] == fr["position"]
+    # a rerun asks for the same points and runs none of them
+    again, _ = plan(tmp_path)
+    assert again.outcome.ran == 0 and again.outcome.skipped == len(COARSE)
+    assert again.refined[0]["position"] == fr["position"] and again.refined[0]["value"] == fr["value"]
+    assert again.refined[0]["points_added"] == fr["points_added"]

@@ -31,7 +31,7 @@ and named (--retry-failed runs it again). Writes into --out:
 After the grid, every Fig. 5 curve (layout x coupling: max Y_g over v/v_c) and every Fig. 7
 curve (max midspan sag over speed, per magnet count) has its maximum refined: bounded Brent
 (maglev_sweeps.refine.refine_curve) inside the coarse best's bracket, to 0.002 in v/v_c
-(Fig. 5) and 0.5 m/s (Fig. 7), at most 20 added points a curve (--quick: 2), the added
+(Fig. 5) and 0.5 m/s (Fig. 7), at most 20 added points a curve (--quick: none), the added
 points study points like the grid's (same Dask workers, recorded, reused on a rerun). The
 JSON's "refinement" section and summary.md give per curve the refined position and value,
 the bracket, the points added and whether the tolerance was met; the Fig. 5 / 7 PNGs mark

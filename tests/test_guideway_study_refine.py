@@ -22,7 +22,6 @@ from maglev_sim.constants import STANDARD_GRAVITY as G0
 from maglev_studies.guideway import QUICK, Study, nondimensional_vehicle, study_references, two_dof_beam
 from maglev_studies.guideway.configs import START_TIME, two_dof_config
 from maglev_studies.guideway.refine import StudyCurve, refinement_section
-from maglev_studies.guideway.worker import STUDY_POINT_FN  # noqa: F401  (the points' worker-side analysis)
 
 THETA = np.linspace(0.0, math.pi, 200001)
 COARSE = (0.5, 0.6, 0.7, 0.8)
@@ -53,7 +52,8 @@ def moving_force(alpha: float):
 def amplification_of(y_m: float):
     beam = two_dof_beam("single_span", 1)
     veh = nondimensional_vehicle()
-    static = (veh["primary_mass"] + veh["secondary_mass"]) * G0 * beam.span_length ** 3 / (48.0 * beam.bending_stiffness)
+    weight = (veh["primary_mass"] + veh["secondary_mass"]) * G0
+    static = weight * beam.span_length ** 3 / (48.0 * beam.bending_stiffness)
 
     def value(extra: dict) -> float | None:
         yg = (extra.get("two_dof") or {}).get("steady", {}).get("max_yg")

@@ -44,7 +44,7 @@ class StudyGrid:
     figures: tuple[int, ...] = ()     # the figures to run (empty: the whole study; else cases only)
     modes: int | None = None          # modes per beam (None: 5 per single span, 10 per two-span beam)
     steady: str = "lead-in"           # Fig. 5: 'lead-in' (settle_time) or 'exact' (also the fixed point)
-    refine_points: int = 20           # Figs. 5, 7: points a curve's refinement may add (0: no refinement)
+    refine_points: int = 20           # Figs. 5, 7: points a curve's refinement may add (0: no refinement, QUICK)
     refine_tol_alpha: float = 0.002   # Fig. 5: the refined maximum's position to this in v/v_c
     refine_tol_speed: float = 0.5     # [m/s] Fig. 7: the same in speed (0.002 of Table 1's v_c, 249 m/s)
 
@@ -68,7 +68,7 @@ QUICK = StudyGrid("quick", sweep_rate=250.0, history_rate=250.0, settle_time=1.0
                   magnet_speeds=(50.0, 150.0), cars=(1, 2), car_speeds=(100.0, 150.0),
                   long_train_speeds=(100.0,),
                   psd_speeds=(100.0, 150.0), intercar=(2.26e5, 2.26e7), ode_alphas=(0.5,),
-                  ode_spans=3, rate_check=False, diagnostics=False, refine_points=2)
+                  ode_spans=3, rate_check=False, diagnostics=False, refine_points=0)
 
 
 def two_dof_spans(layout: str, speed: float, length: float, settle: float) -> int:

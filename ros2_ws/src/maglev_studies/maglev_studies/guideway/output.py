@@ -150,7 +150,8 @@ def _intro_lines(result: dict[str, Any], grid: StudyGrid, meta: dict[str, Any]) 
     lines = [
         "# The study's Section 2.5, Figs. 3-17, recomputed with the plant",
         "",
-        f"Mode: **{grid.name}**; {meta['points']} numeric-path runs, {meta['steps']} steps; wall time "
+        f"Mode: **{grid.name}**; {meta['points']} numeric-path runs (and {meta['refine_points']} the refinement added), "
+        f"{meta['steps']} steps; wall time "
         f"**{meta['wall_time']:.0f} s** ({meta['run_time']:.0f} s for the runs, of which {meta['refine_time']:.0f} s "
         f"the refinement's {meta['refine_points']} added points, {meta['analysis_time']:.0f} s "
         f"checks/analysis, {meta['figure_time']:.0f} s figures), CPU time of this process {meta['cpu_time']:.0f} s, "

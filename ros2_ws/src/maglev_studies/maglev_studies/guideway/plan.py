@@ -102,7 +102,7 @@ class Study:
         points = self.sweep_points()
         stream = stream or sys.stdout
         extend = None
-        if self.grid.refine_points > 0:
+        if self.curves or self.grid.refine_points > 0:
             from .refine import refine_curves, study_curves
 
             y_m, a_ref = study_references()

@@ -25,7 +25,7 @@ from maglev_sweeps.refine import Curve, Refine, refine_curve
 from .configs import StudyGrid, table1_config, two_dof_config
 from .worker import STUDY_POINT_FN
 
-FIG5_METRIC = "max_yg"          # two_dof_metrics' steady max Y_g (single: the last span; two-span: the larger of xi 0.5/1.5)
+FIG5_METRIC = "max_yg"          # two_dof_metrics' steady max Y_g (the last span; two-span: the larger of xi 0.5/1.5)
 FIG7_METRIC = "max_sag_m"       # table1_metrics' max midspan sag [m]
 
 
@@ -187,7 +187,8 @@ def refinement_section(st: Any) -> dict[str, Any]:
     """guideway_study.json's ``refinement``: the method, tolerances and each curve's result
     (Fig. 5 by 'layout/coupling', Fig. 7 by magnet count); ``enabled: False`` without one."""
     g = st.grid
-    out: dict[str, Any] = {"enabled": g.refine_points > 0, "max_points_per_curve": g.refine_points,
+    out: dict[str, Any] = {"enabled": g.refine_points > 0 or bool(st.refined),
+                           "max_points_per_curve": g.refine_points,
                            "method": "bounded Brent (maglev_sweeps.refine.refine_curve: scipy minimize_scalar "
                                      "'bounded') inside the coarse best's bracket",
                            "fig5": {"metric": f"steady {FIG5_METRIC} (Y_g)", "axis": "v/v_c",

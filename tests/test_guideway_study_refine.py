@@ -22,6 +22,7 @@ from maglev_sim.constants import STANDARD_GRAVITY as G0
 from maglev_studies.guideway import QUICK, Study, nondimensional_vehicle, study_references, two_dof_beam
 from maglev_studies.guideway.configs import START_TIME, two_dof_config
 from maglev_studies.guideway.refine import StudyCurve, refinement_section
+from maglev_sweeps.refine import MAX_ADDED
 
 THETA = np.linspace(0.0, math.pi, 200001)
 COARSE = (0.5, 0.6, 0.7, 0.8)
@@ -104,3 +105,33 @@ def test_refinement_finds_frybas_maximum_through_the_study(tmp_path) -> None:
     assert again.outcome.ran == 0 and again.outcome.skipped == len(COARSE)
     assert again.refined[0]["position"] == fr["position"] and again.refined[0]["value"] == fr["value"]
     assert again.refined[0]["points_added"] == fr["points_added"]
+
+
+def test_the_study_curves_plan_the_grid_points_at_the_grid_values() -> None:
+    """Fig. 5's and Fig. 7's curves (FULL, by case with --modes): a refined point at a grid
+    value is the grid's own point (the same config and worker-side analysis, so the same
+    sweep key: it would be reused, never run twice); the curves are the figure's
+    (4 layout x coupling, one per magnet count), each with the grid's tolerance and budget."""
+    import dataclasses
+
+    from maglev_studies.guideway import FULL, plan_study
+    from maglev_studies.guideway.plan import sweep_key
+    from maglev_studies.guideway.refine import study_curves, study_point_of
+
+    from maglev_studies.guideway.references import table1_static_sag
+
+    y_m, a_ref = study_references()
+    two = {"kind": "2dof", "y_m": y_m, "a_ref": a_ref}
+    t1 = {"kind": "table1", "static": table1_static_sag()}
+    for grid in (FULL, dataclasses.replace(FULL, figures=(5, 7), modes=3, alphas=(0.25, 0.3))):
+        st = plan_study(grid)
+        by_key = {p.key: sp.key for p, sp in zip(st.points, st.sweep_points())}
+        by_key.update({k: by_key[v] for k, v in st.alias.items()})
+        curves = study_curves(grid, two, t1, sweep_key)
+        assert [c.name for c in curves] == ["single_span/uncoupled", "single_span/coupled", "two_span/uncoupled",
+                                            "two_span/coupled"] + [str(n) for n in grid.magnets]
+        for c in curves:
+            assert (c.tol, c.max_points) == ((grid.refine_tol_alpha if c.figure == 5 else grid.refine_tol_speed),
+                                             MAX_ADDED)
+            for x, planned in (c.coarse_keys[0], c.coarse_keys[-1]):
+                assert study_point_of(*c.plan(x)).key == by_key[planned], (grid.name, c.name, x)

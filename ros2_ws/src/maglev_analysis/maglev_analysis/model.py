@@ -48,6 +48,10 @@ STEP_CHANNELS = ("y_p", "y_s", "air_gap")
 #: outputs per magnet (M*N wide) and per car (M wide), in the model's output order
 MAGNET_OUTPUTS = ("y_p", "v_p", "a_p", "f_p", "f_s")
 CAR_OUTPUTS = ("y_s", "v_s", "a_s")
+#: the outputs a pitch run's model adds, per car (M wide): theta [rad], omega [rad/s],
+#: alpha [rad/s^2], and the body acceleration [m/s^2] at the centre, front and rear end
+#: (maglev_sim.body_points.BODY_POINTS: x = 0, +l_b/2, -l_b/2; a_centre = a_s)
+PITCH_OUTPUTS = ("theta", "omega", "alpha", "a_centre", "a_front", "a_rear")
 
 
 def has_model(config: Mapping[str, Any] | None) -> bool:
@@ -86,6 +90,7 @@ class LoopModel:
     left_out: tuple[str, ...]           # what of the run the model does not contain
     vehicle: VehicleParameters          # per magnet / link
     description: str
+    pitch: bool = False                 # the bodies pitch: the rows add PITCH_OUTPUTS
 
     @property
     def n_magnets(self) -> int:
@@ -229,9 +234,6 @@ def _consist_of(config: Mapping[str, Any], n_cars: int | None, magnets_per_car: 
 def _left_out(config: Mapping[str, Any]) -> list[str]:
     """What of the run the LTI model does not contain."""
     out: list[str] = []
-    if (config.get("consist") or {}).get("pitch"):
-        out.append("the car bodies' pitch (the run has pitch: true; this model is heave-only, issue 24: its body "
-                   "acceleration is a point mass's, the run's is at the body's centre)")
     pa = config.get("primary_actuator") or {}
     if pa.get("model") == "electrohydraulic":
         out.append("the electro-hydraulic actuator's force and stroke limits (its lag is in the model)")
@@ -268,7 +270,8 @@ def loop_model(config: Mapping[str, Any], n_cars: int | None = None, magnets_per
                       config.get("secondary_actuator"), config.get("semi_active"), config.get("sensors"),
                       config.get("mode"), config.get("estimator"), bool(config.get("faults")),
                       config.get("guideway"), config.get("n_cars"), config.get("n_magnets"),
-                      config.get("controllers"), n_cars,
+                      config.get("controllers"), (config.get("run") or {}).get("skyhook"),
+                      (config.get("run") or {}).get("pitch_skyhook_damping"), n_cars,
                       magnets_per_car], sort_keys=True, default=str)
     found = _MODELS.get(key)
     if found is None:
@@ -282,9 +285,24 @@ def loop_model(config: Mapping[str, Any], n_cars: int | None = None, magnets_per
 _MODELS: dict[str, LoopModel] = {}
 
 
-def _build(config: Mapping[str, Any], n_cars: int | None, magnets_per_car: int | None) -> LoopModel:
+def _consist(config: Mapping[str, Any], m_cars: int, n_per: int, kv: float, cv: float):
+    """The run's Consist: M, N, k_v, c_v (heave only: the magnets' positions do not enter), and
+    with ``consist.pitch`` the whole section (positions, l_b, J) the plant used."""
     from maglev_sim.consist import Consist
-    from maglev_sim.vehicle import vehicle_matrices
+
+    c = config.get("consist") or {}
+    try:
+        if not c.get("pitch"):
+            return Consist(n_cars=m_cars, magnets_per_car=n_per, intercar_stiffness=kv, intercar_damping=cv)
+        return Consist.from_mapping({**c, "n_cars": m_cars, "magnets_per_car": n_per, "intercar_stiffness": kv,
+                                     "intercar_damping": cv}, where="run_config.consist")
+    except (ParameterError, TypeError) as exc:
+        raise BagError(f"run_config: {exc}") from None
+
+
+def _build(config: Mapping[str, Any], n_cars: int | None, magnets_per_car: int | None) -> LoopModel:
+    from maglev_sim.body_points import BODY_POINTS
+    from maglev_sim.vehicle import dofs, pitch_inertia, vehicle_matrices
 
     m_cars, n_per, kv, cv = _consist_of(config, n_cars, magnets_per_car)
     left = _left_out(config)
@@ -300,18 +318,17 @@ def _build(config: Mapping[str, Any], n_cars: int | None, magnets_per_car: int |
         left.append("the plant's own vehicle values (the bag has only the car's, shared out over the N magnets)")
     primary = _section(config, "primary_control", PrimaryControlParameters, "run_config.primary_control")
     secondary = _section(config, "secondary_control", SecondaryControlParameters, "run_config.secondary_control")
-    laws = _laws(config, primary, secondary, n_per)
-    try:
-        consist = Consist(n_cars=m_cars, magnets_per_car=n_per, intercar_stiffness=kv, intercar_damping=cv)
-    except ParameterError as exc:
-        raise BagError(f"run_config: {exc}") from None
-    vm = vehicle_matrices(vehicle, consist)
+    consist = _consist(config, m_cars, n_per, kv, cv)
+    laws, skyhook = _laws(config, primary, secondary, consist)
+    vm = vehicle_matrices(vehicle, consist)   # the plant's matrices (with pitch: y_s, theta per car)
     n, m = consist.n_magnets, consist.n_cars
-    nv = vm.a.shape[0]
+    nv, nd = vm.a.shape[0], dofs(consist)
     car = consist.magnet_car
     pa = config.get("primary_actuator") or {}
     lag = laws["primary"] is not None and pa.get("model") == "electrohydraulic"
-    sizes = {ch: (law.a.shape[0] if law is not None else 0) for ch, law in laws.items()}
+    per_link = {ch: (list(law) if isinstance(law, (list, tuple)) else [law] * n) if law is not None else None
+                for ch, law in laws.items()}        # each magnet's / link's law
+    sizes = {ch: (law[0].a.shape[0] if law is not None else 0) for ch, law in per_link.items()}
     nz, ns = n * sizes["primary"], n * sizes["secondary"]
     nq = n if lag else 0
     nx = nv + nz + ns + nq
@@ -322,13 +339,13 @@ def _build(config: Mapping[str, Any], n_cars: int | None, magnets_per_car: int |
     # the forces as functions of the state and the input: f = F x + G y_i (per magnet / link)
     force = {ch: (np.zeros((n, nx)), np.zeros((n, n))) for ch in laws}
     start = {"primary": nv, "secondary": nv + nz}
-    for ch, law in laws.items():         # each magnet / link runs its own copy of the law
-        if law is None:
+    for ch, links in per_link.items():   # each magnet / link runs its own copy of the law
+        if links is None:
             continue
         size = sizes[ch]
         F, G = force[ch]
-        for j in range(n):
-            sx, su = _magnet_signals(vm, law.inputs, j, int(car[j]), nv, nx)
+        for j, law in enumerate(links):
+            sx, su = _magnet_signals(vm, law.inputs, j, int(car[j]), nv, nx, nd)
             sl = slice(start[ch] + j * size, start[ch] + (j + 1) * size)
             a[sl] += law.b @ sx
             a[sl, sl] += law.a
@@ -350,15 +367,27 @@ def _build(config: Mapping[str, Any], n_cars: int | None, magnets_per_car: int |
     b_f = vm.b[:, n:]
     a[:nv] += b_f @ np.vstack([f_p, f_s])
     b[:nv] += b_f @ np.vstack([g_p, g_s])
-    # outputs: the vehicle's [y_p, y_s, v_p, v_s, a_p, a_s] with the forces, then f_p, f_s
+    # outputs: the vehicle's [y_p, y_s, v_p, v_s, a_p, a_s] (with pitch [y_p, y_s, theta, v_p,
+    # v_s, omega, a_p, a_s, alpha]) with the forces, then f_p, f_s (then the body points)
     c_v = np.hstack([vm.c, np.zeros((vm.c.shape[0], nx - nv))]) + vm.d[:, n:] @ np.vstack([f_p, f_s])
     c = np.vstack([c_v, f_p, f_s])
     d = np.vstack([vm.d[:, :n] + vm.d[:, n:] @ np.vstack([g_p, g_s]), g_p, g_s])
+    layout = (("y_p", n), ("y_s", m), ("v_p", n), ("v_s", m), ("a_p", n), ("a_s", m), ("f_p", n), ("f_s", n))
+    if consist.pitch:
+        layout = (("y_p", n), ("y_s", m), ("theta", m), ("v_p", n), ("v_s", m), ("omega", m), ("a_p", n),
+                  ("a_s", m), ("alpha", m), ("f_p", n), ("f_s", n))
     rows, at = {}, 0
-    for name, width in (("y_p", n), ("y_s", m), ("v_p", n), ("v_s", m), ("a_p", n), ("a_s", m),
-                        ("f_p", n), ("f_s", n)):
+    for name, width in layout:
         rows[name] = slice(at, at + width)
         at += width
+    if consist.pitch:                    # a point x ahead of the centre: a_s + x alpha (maglev_sim.body_points)
+        half = 0.5 * consist.body_length
+        a_s, alpha = rows["a_s"], rows["alpha"]
+        for point, share in BODY_POINTS.items():
+            c = np.vstack([c, c[a_s] + share * half * c[alpha]])
+            d = np.vstack([d, d[a_s] + share * half * d[alpha]])
+            rows[f"a_{point}"] = slice(at, at + m)
+            at += m
     controllers = config.get("controllers") or {}
 
     def plugin(ch: str) -> str:
@@ -366,44 +395,85 @@ def _build(config: Mapping[str, Any], n_cars: int | None, magnets_per_car: int |
         return f"{ch} plug-in {entry.get('law')} (its linear model)" if entry.get("kind") == "plugin" else ""
     named = ", ".join(x for x in (
         plugin("primary") or (f"lag-lead K/N = {primary.gain / n_per:.4g} N/m per magnet" if primary else ""),
-        plugin("secondary") or (f"skyhook c_sky = {secondary.skyhook_damping:.4g} N s/m per car" if secondary else ""),
+        plugin("secondary") or (_skyhook_words(skyhook, secondary) if secondary else ""),
         f"actuator lag {pa.get('bandwidth_hz'):g} Hz" if lag else "") if x) or "passive"
     desc = (f"{m} x {n_per} vehicle (maglev_sim.vehicle, the plant's per-magnet values: m_p {vehicle.primary_mass:.5g} kg,"
             f" k_p {vehicle.primary_stiffness:.4g} N/m, c_p {vehicle.primary_damping:.4g} N s/m per magnet, "
             f"m_s {vehicle.secondary_mass:.5g} kg per car" + (f", k_v {kv:.4g} N/m, c_v {cv:.4g} N s/m" if m > 1 else "")
+            + (f"; pitch: J {pitch_inertia(vehicle, consist):.4g} kg m^2, l_b {consist.body_length:g} m, levers x_n "
+               + ", ".join(f"{x:g}" for x in consist.link_levers[:n_per]) + " m" if consist.pitch else "")
             + f"), {named}; continuous time")
-    return LoopModel(a, b, c, d, m, n_per, rows, tuple(left), vehicle, desc)
+    return LoopModel(a, b, c, d, m, n_per, rows, tuple(left), vehicle, desc, consist.pitch)
 
 
-def _laws(config: Mapping[str, Any], primary, secondary, n_per: int) -> dict[str, Any]:
-    """Each channel's law per magnet / link as a maglev_control.law_models.LinearLaw: the
-    lag-lead with K / N, the skyhook with c_sky / N, or a plug-in's own linear model (per
-    magnet / link, as the plug-in runs) where the run config's ``controllers`` has one."""
+def _skyhook_words(skyhook: dict[str, Any], secondary) -> str:
+    """The secondary law in the model's description."""
+    kind = skyhook.get("kind", "heave")
+    words = f"skyhook c_sky = {secondary.skyhook_damping:.4g} N s/m per car"
+    if kind == "local":
+        return words + " (local: each link -(c_sky/N)(v_s + x_n omega))"
+    if kind == "modal":
+        return words + f" (modal: c_theta = {skyhook['c_theta']:.4g} N m s/rad, shared over the links)"
+    return words
+
+
+def _laws(config: Mapping[str, Any], primary, secondary, consist) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Each channel's law per magnet / link as a maglev_control.law_models.LinearLaw (or a
+    list of one per link): the lag-lead with K / N, the skyhook with c_sky / N, or a plug-in's
+    own linear model (per magnet / link, as the plug-in runs) where the run config's
+    ``controllers`` has one. With pitch the skyhook is the run's variant (``run.skyhook``,
+    maglev_control.law_params.resolve_skyhook): heave as without pitch; local, link n
+    -(c_sky/N)(v_s + x_n omega); modal, F = -c_sky v_s and M = -c_theta omega shared out by
+    maglev_control.controllers.modal_share. Also returns the skyhook's kind and c_theta."""
+    from maglev_control.controllers import modal_share
     from maglev_control.law_models import LinearLaw, from_document
+    from maglev_control.law_params import pitch_skyhook_damping, resolve_skyhook
 
+    n_per = consist.magnets_per_car
+    run = config.get("run") or {}
+    kind = resolve_skyhook(run.get("skyhook"), consist.pitch)
+    skyhook: dict[str, Any] = {"kind": kind}
     laws: dict[str, Any] = {"primary": None, "secondary": None}
     if primary is not None:              # u = K/N [y_p + (a - b) z], z' = -b z + y_p, command -u
         k = primary.gain / n_per
         laws["primary"] = LinearLaw(np.array([[-primary.pole]]), np.array([[1.0]]),
                                     np.array([[-k * (primary.zero - primary.pole)]]), np.array([[-k]]), ("y_p",))
-    if secondary is not None:            # per link of car i: -c_sky v_s[i] / N
+    if secondary is not None and kind == "heave":   # per link of car i: -c_sky v_s[i] / N
         laws["secondary"] = LinearLaw(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)),
                                       np.array([[-secondary.skyhook_damping / n_per]]), ("v_s",))
+    elif secondary is not None:          # per link j: f_j = -g_v v_s[i] - g_w omega[i]
+        c_sky, levers = secondary.skyhook_damping, consist.link_levers[:n_per]
+        if kind == "local":
+            gains = [(c_sky / n_per, c_sky / n_per * x) for x in levers]
+        elif kind == "modal":
+            c_theta = pitch_skyhook_damping(c_sky, levers, run.get("pitch_skyhook_damping"))
+            skyhook["c_theta"] = c_theta
+            share = modal_share(levers)
+            gains = [(c_sky * share[k, 0], c_theta * share[k, 1]) for k in range(n_per)]
+        else:
+            raise BagError(f"run_config: run.skyhook = {kind!r}: expected heave, local or modal")
+        laws["secondary"] = [LinearLaw(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)),
+                                       np.array([[-g_v, -g_w]]), ("v_s", "omega"))
+                             for _ in range(consist.n_cars) for g_v, g_w in gains]
     for ch, entry in (config.get("controllers") or {}).items():
         if ch in laws and (entry or {}).get("kind") == "plugin" and entry.get("linear_model"):
             try:
                 laws[ch] = from_document(entry["linear_model"])
             except (KeyError, TypeError, ValueError) as exc:
                 raise BagError(f"run_config: controllers.{ch}.linear_model: {exc}") from None
-    return laws
+    return laws, skyhook
 
 
-def _magnet_signals(vm, names: Sequence[str], j: int, i_car: int, nv: int, nx: int
+def _magnet_signals(vm, names: Sequence[str], j: int, i_car: int, nv: int, nx: int, nd: int
                     ) -> tuple[np.ndarray, np.ndarray]:
-    """(S_x, S_u): the signals ``names`` (maglev_control.law_models.MODEL_INPUTS) of magnet j
-    and its car i_car as S_x x + S_u y_i, over the loop's state x (nx wide) and y_i (n wide)."""
+    """(S_x, S_u): the signals ``names`` (maglev_control.law_models.MODEL_INPUTS, and with pitch
+    ``omega``, the car's pitch rate) of magnet j and its car i_car as S_x x + S_u y_i, over the
+    loop's state x (nx wide) and y_i (n wide); nd: the vehicle's DOFs (its velocity rows follow
+    its nd positions)."""
     n, m = vm.n_magnets, vm.n_cars
-    rows = {"y_p": j, "y_s": n + i_car, "v_p": n + m + j, "v_s": 2 * n + m + i_car}   # the vehicle's outputs
+    rows = {"y_p": j, "y_s": n + i_car, "v_p": nd + j, "v_s": nd + n + i_car}   # the vehicle's outputs
+    if nd > n + m:                       # pitch: theta after y_s, omega after v_s
+        rows.update(theta=n + m + i_car, omega=nd + n + m + i_car)
     sx, su = np.zeros((len(names), nx)), np.zeros((len(names), n))
     for r, name in enumerate(names):
         if name == "gap":                # y_p - y_i

@@ -28,6 +28,15 @@ from .skyhook import clip_semi_active, skyhook_force
 SKYHOOKS = ("heave", "local", "modal")
 
 
+def modal_share(link_levers) -> np.ndarray:
+    """The modal skyhook's sharing rule: N x 2 matrix S taking a car's heave force F [N] and
+    pitch moment M [N m] to its N link forces f = S [F; M], the least-norm forces with
+    sum f = F and sum x_n f = M: S = A^T (A A^T)^-1, A = [1 ... 1; x_1 ... x_N] (x_n [m])."""
+    x = np.asarray(link_levers, dtype=float)
+    a = np.vstack([np.ones_like(x), x])
+    return a.T @ np.linalg.inv(a @ a.T)
+
+
 class SensorSampleError(ValueError):
     """A sensor sample cannot be used (wrong length, NaN/Inf)."""
 
@@ -211,8 +220,7 @@ class SecondaryController:
         if self._pitch:
             x = np.asarray(config.link_levers)
             self._lever = np.tile(x, config.n_cars)                     # x_n of each link [m]
-            a = np.vstack([np.ones_like(x), x])
-            self._modal_share = a.T @ np.linalg.inv(a @ a.T)           # N x 2: [F, M] -> link forces
+            self._modal_share = modal_share(x)                          # N x 2: [F, M] -> link forces
 
     def fresh(self) -> bool:
         """No sample seen yet."""

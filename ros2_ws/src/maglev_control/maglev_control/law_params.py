@@ -88,9 +88,7 @@ class LawRun:
 
     def resolved_skyhook(self) -> str:
         """The secondary skyhook of the run: the ``skyhook`` set, else local with pitch, heave without."""
-        if self.skyhook is not None:
-            return self.skyhook
-        return "local" if getattr(self, "pitch", False) else "heave"
+        return resolve_skyhook(self.skyhook, bool(getattr(self, "pitch", False)))
 
     def law_kind(self, channel: str) -> str:
         """'external' (a node the project does not start), 'plugin' or 'project' (the design's law)."""
@@ -222,10 +220,24 @@ def _pitch_skyhook(run: Any, law: SecondaryControlParameters, consist: Consist) 
     if kind == "heave":
         return {}
     levers = consist.link_levers[:consist.magnets_per_car]
-    c_theta = run.pitch_skyhook_damping
-    if c_theta is None:
-        c_theta = law.skyhook_damping / consist.magnets_per_car * float(np.sum(levers ** 2))
+    c_theta = pitch_skyhook_damping(law.skyhook_damping, levers, run.pitch_skyhook_damping)
     return {"skyhook": kind, "link_levers": [float(x) for x in levers], "pitch_skyhook_damping": float(c_theta)}
+
+
+def resolve_skyhook(skyhook: str | None, pitch: bool) -> str:
+    """The secondary skyhook of a run: ``skyhook`` when set, else local with pitch, heave without."""
+    if skyhook is not None:
+        return skyhook
+    return "local" if pitch else "heave"
+
+
+def pitch_skyhook_damping(skyhook_damping: float, levers: np.ndarray, given: float | None = None) -> float:
+    """c_theta [N m s/rad] of the modal skyhook: ``given``, else (c_sky / N) sum x_n^2 over a
+    car's N link levers x_n [m] (c_sky [N s/m] per car), the local law's pitch damping."""
+    if given is not None:
+        return given
+    levers = np.asarray(levers, dtype=float)
+    return skyhook_damping / levers.size * float(np.sum(levers ** 2))
 
 
 def plugin_node_parameters(run: Any, channel: str, consist: Consist) -> dict[str, Any]:

@@ -516,3 +516,23 @@ def body_acceleration_psd_g2(model: LoopModel, rough: RoughnessParameters, f_hz:
     w = 2.0 * math.pi * f[pos]
     out[pos] = 2.0 * math.pi * rough.amplitude * rough.speed * (w[:, None] ** 2) * np.abs(ys) ** 2 / G0 ** 2
     return out
+
+
+def body_point_psd(model: LoopModel, rough: RoughnessParameters, f_hz: np.ndarray, delays: Sequence[float],
+                   point: str) -> np.ndarray:
+    """Analytic one-sided PSD [(m/s^2)^2/Hz] of the vertical acceleration at each car body's
+    ``point`` (maglev_sim.body_points.BODY_POINTS: centre, front, rear; a pitch model's
+    ``a_<point>`` rows) under the roughness of ``body_acceleration_psd_g2``:
+    2 pi A v |A_point / Y_i|^2 / w^2 (frequency x car); NaN at f = 0."""
+    name = f"a_{point}"
+    if name not in model.rows:
+        raise ValueError(f"body_point_psd: point {point!r}: expected one of "
+                         f"{sorted(k[2:] for k in model.rows if k in ('a_centre', 'a_front', 'a_rear'))} "
+                         "(the body points are a pitch model's outputs)")
+    f = np.asarray(f_hz, dtype=float)
+    out = np.full((f.size, model.n_cars), np.nan)
+    pos = f > 0
+    h = model.frequency_response(f[pos], delays)[name]
+    w = 2.0 * math.pi * f[pos]
+    out[pos] = 2.0 * math.pi * rough.amplitude * rough.speed * np.abs(h) ** 2 / (w[:, None] ** 2)
+    return out

@@ -14,6 +14,11 @@
   end against the model's (``body_point_psd``), inside the Welch PSD's 95 % band in at least
   85 % of the bins of the roughness band (measured: 90-97 %), while the front's model is
   not the rear's.
+* The analysis and report of a pitch roughness bag: the model is the run's (nothing left
+  out), the recorded centre's roughness-band r.m.s. over the model's within 0.12 of 1 (the
+  heave-only consist's tolerance, tests/test_analysis_consist.py; measured 1.05), and the
+  comfort table's r.m.s. at the centre and ends, body_points.json beside the model's,
+  within 0.1 of 1 (measured 1.02-1.05).
 """
 from __future__ import annotations
 
@@ -144,3 +149,28 @@ def test_roughness_body_point_psds_against_the_model() -> None:
     g2 = body_acceleration_psd_g2(lm, rough, f_probe, delays)[:, 0] * STANDARD_GRAVITY ** 2
     band = (f_probe >= 0.1) & (f_probe <= 50.0)
     assert np.allclose(g2[band], model_of["centre"], rtol=1e-8)
+
+
+def test_a_pitch_roughness_report_has_the_model_beside_the_recording(tmp_path: Path) -> None:
+    """The analysis of a pitch run's bag: the model is the run's (nothing left out), the
+    recorded centre PSD over the model's in the roughness band near 1, and the report's
+    comfort table gives body_points.json's r.m.s. at the centre and ends beside the model's."""
+    from maglev_analysis import write_report
+
+    run = tmp_path / "pitch_rough"
+    simulate_run(RunConfig(pitch=True, vehicle="table1", magnets_per_car=4, magnet_positions=POSITIONS,
+                           scenario="roughness", duration=14.0, start_time=0.0, fade_in=1.0, seed=3), run)
+    result = analyze_run(run / "bag")
+    n = result.numbers
+    assert n["model"]["exact"] is True and n["model"]["left_out"] == []
+    ba = n["body_acceleration"]
+    assert ba["band_rms"]["ratio"] == pytest.approx(1.0, abs=0.12)
+    bp = ba["body_points"]
+    assert set(bp["recorded_m_s2"]) == set(bp["model_m_s2"]) == {"centre", "front", "rear"}
+    for point, rec in bp["recorded_m_s2"].items():
+        assert rec / bp["model_m_s2"][point] == pytest.approx(1.0, abs=0.1), point   # measured 1.02-1.05
+    assert abs(bp["model_m_s2"]["front"] / bp["model_m_s2"]["rear"] - 1) > 0.05
+    md = write_report(result, run / "analysis").read_text(encoding="utf-8")
+    assert "the car bodies' pitch" not in md and "heave-only" not in md
+    for point in ("centre", "front end", "rear end"):
+        assert f"| r.m.s. acceleration at the body's {point} |" in md

@@ -343,6 +343,23 @@ def _limit_text(lim: dict[str, Any] | None, named: bool = True) -> str:
     return f"exceeds{name}: up to {lim['worst_ratio']:.3g} × the limit, at {lim['worst_frequency_hz']:.3g} Hz"
 
 
+def _body_point_rows(ba: dict[str, Any]) -> list[str]:
+    """A pitch run: the r.m.s. acceleration at the body's centre and ends, the run's
+    body_points.json (recorded, its whole stationary part) beside the model's (roughness band)."""
+    bp = ba.get("body_points")
+    if not bp:
+        return []
+    lo, hi = bp["band_hz"]
+    rows = []
+    for point in ("centre", "front", "rear"):
+        rec, mod = bp["recorded_m_s2"].get(point), bp["model_m_s2"].get(point)
+        ratio = f" (recorded / model {rec / mod:.3f})" if rec is not None and mod else ""
+        rows.append(f"| r.m.s. acceleration at the body's {point}{' end' if point != 'centre' else ''} | "
+                    f"recorded: body_points.json, its PSD's bins; model: {lo:g}–{hi:g} Hz | "
+                    f"{_num(rec)} m/s² | {_num(mod)} m/s²{ratio} |")
+    return rows
+
+
 def _comfort_table(ba: dict[str, Any]) -> list[str]:
     """One car: every r.m.s. figure with its band or weighting, recorded and model, and ride comfort."""
     from maglev_sim.constants import STANDARD_GRAVITY as G0
@@ -358,6 +375,7 @@ def _comfort_table(ba: dict[str, Any]) -> list[str]:
                     + ("—" if b.get("ratio") is None else f"{b['ratio']:.3f}")
                     + (f"; the model inside the {100 * ba['confidence']:g} % band at {100 * inside:.0f} % of its bins"
                        if inside is not None else "") + ") |")
+    rows += _body_point_rows(ba)
     rc = ba.get("ride_comfort")
     if rc:
         lo, hi = ba.get("lowest_bin_hz"), ba["fs_hz"] / 2

@@ -334,6 +334,8 @@ def _body_acceleration(result: RunAnalysis, config: dict[str, Any], scen: dict[s
             inside = (psd.f_hz >= lo) & (psd.f_hz <= hi)
             cover = (pm[inside, i] >= psd_g.lower[inside]) & (pm[inside, i] <= psd_g.upper[inside])
             entry["model_inside_band_fraction"] = float(np.mean(cover)) if cover.size else None
+            if result.model.pitch:
+                entry["body_points"] = _body_points(result, rough, psd.f_hz, band, i)
         if i == 0 and entry["body_mode_resolved"] is False:
             from .spectra import FEWEST_SEGMENTS, nperseg_to_resolve, samples_to_resolve
 
@@ -349,6 +351,30 @@ def _body_acceleration(result: RunAnalysis, config: dict[str, Any], scen: dict[s
         out.append(entry)
     if result.psd_per_car:
         result.psd_g2 = result.psd_per_car[0].psd_g2
+    return out
+
+
+def _body_points(result: RunAnalysis, rough, f_hz: np.ndarray, band: tuple[float, float], car: int
+                 ) -> dict[str, Any]:
+    """A pitch run's car ``car``: the model's roughness-band r.m.s. [m/s^2] at the body's centre,
+    front and rear end (model.body_point_psd), beside the recorded r.m.s. of the run's
+    body_points.json (maglev_numeric.simulate.write_body_points) where the run directory has one."""
+    import json
+
+    lo, hi = band
+    out: dict[str, Any] = {"band_hz": [lo, hi], "model_m_s2": {}, "recorded_m_s2": {}}
+    for point in ("centre", "front", "rear"):
+        pm = model.body_point_psd(result.model, rough, f_hz, _delays(result.layout), point)[:, car]
+        out["model_m_s2"][point] = _band_rms(f_hz, pm, lo, hi)
+    path = Path(result.bag.path).parent / "body_points.json"
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+    except (OSError, ValueError) as exc:
+        result.notes.append(f"body_points.json beside the bag unreadable ({exc}): the model's body points alone")
+        doc = {}
+    for row in doc.get("points") or []:
+        if row.get("car") == car and row.get("point") in out["model_m_s2"]:
+            out["recorded_m_s2"][row["point"]] = row.get("rms_m_s2")
     return out
 
 

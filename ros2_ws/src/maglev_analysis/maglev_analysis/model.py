@@ -18,10 +18,21 @@ controllers of this run used, for every vehicle set and consist:
 - the secondary law: ``secondary_control`` is the car's skyhook c_sky on its body
   velocity; each of the car's N links carries 1/N of the force (docs/conventions.md);
 - an electro-hydraulic primary actuator (``primary_actuator.model``): its first-order lag
-  of ``bandwidth_hz`` on each magnet's force.
+  of ``bandwidth_hz`` on each magnet's force;
+- pitch (``consist.pitch``, issue 24): the consist's whole section (magnet positions, so the
+  levers x_n; body length l_b; J) into the same ``vehicle_matrices`` (heave y_s and pitch
+  theta per car, nose-up positive, docs/conventions.md "Pitch"); the skyhook as the run's
+  ``run.skyhook`` resolved by ``maglev_control.law_params.resolve_skyhook``: heave (c_sky/N
+  per link on the centre's v_s), local (link n: -(c_sky/N)(v_s + x_n omega)), modal
+  (F = -c_sky v_s, M = -c_theta omega, c_theta by ``law_params.pitch_skyhook_damping``,
+  shared out by ``maglev_control.controllers.modal_share``). The outputs add theta [rad],
+  omega [rad/s], alpha [rad/s^2] per car after y_s, v_s, a_s, and after f_s the
+  acceleration [m/s^2] at each body's centre, front and rear end (``PITCH_OUTPUTS``, the
+  points of ``maglev_sim.body_points``; a_centre = a_s). y_s is the centre's.
 
 It is continuous time (python-control ``StateSpace``, input y_i per magnet; outputs y_p,
-v_p, a_p, f_p, f_s per magnet / link and y_s, v_s, a_s per car). The run closes the same
+v_p, a_p, f_p, f_s per magnet / link and y_s, v_s, a_s per car, and with pitch
+``PITCH_OUTPUTS`` per car). The run closes the same
 loop sampled at ``control_period`` (exact ZOH of the plant, the laws discretised), which
 the model does not contain: at the default 1 kHz that moves step metrics by about a
 control period and fractions of a percent (tests/test_report_review.py). What else of a

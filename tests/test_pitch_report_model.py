@@ -22,7 +22,6 @@
 """
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,7 +31,7 @@ from maglev_analysis import analyze_run, read_bag
 from maglev_analysis.model import body_point_psd, loop_model, roughness_of
 from maglev_analysis.spectra import welch_psd
 from maglev_bringup.graph_config import RunConfig, node_parameters
-from maglev_numeric.simulate import plant_values, simulate, simulate_run
+from maglev_numeric.simulate import plant_values, simulate_run
 from maglev_sim.plant_setup import build_loop, make_setup
 from maglev_sim.step_metrics import step_metrics
 
@@ -121,11 +120,22 @@ def test_pitch_step_metrics_in_the_analysis(pitch_step) -> None:
         assert e["predicted"]["overshoot"] == pytest.approx(rec.overshoot, abs=0.1), where
 
 
-def test_roughness_body_point_psds_against_the_model() -> None:
-    cfg = RunConfig(pitch=True, vehicle="table1", magnets_per_car=4, magnet_positions=POSITIONS,
-                    scenario="roughness", duration=14.0, start_time=0.0, fade_in=1.0, seed=3)
-    result = simulate(cfg)
+ROUGH = RunConfig(pitch=True, vehicle="table1", magnets_per_car=4, magnet_positions=POSITIONS,
+                  scenario="roughness", duration=14.0, start_time=0.0, fade_in=1.0, seed=3)
+
+
+@pytest.fixture(scope="module")
+def pitch_rough(tmp_path_factory):
+    """One 14 s roughness run (a run directory: bag, body_points.json) and its arrays."""
+    run = tmp_path_factory.mktemp("pitch_rough") / "run"
+    result = simulate_run(ROUGH, run)
     assert result.exit_code == 0
+    return run, result
+
+
+def test_roughness_body_point_psds_against_the_model(pitch_rough) -> None:
+    cfg = ROUGH
+    _, result = pitch_rough
     setup = make_setup(plant_values(result.parameters))
     config = setup.run_config_document()
     lm, rough = loop_model(config), roughness_of(config)
@@ -151,15 +161,13 @@ def test_roughness_body_point_psds_against_the_model() -> None:
     assert np.allclose(g2[band], model_of["centre"], rtol=1e-8)
 
 
-def test_a_pitch_roughness_report_has_the_model_beside_the_recording(tmp_path: Path) -> None:
+def test_a_pitch_roughness_report_has_the_model_beside_the_recording(pitch_rough) -> None:
     """The analysis of a pitch run's bag: the model is the run's (nothing left out), the
     recorded centre PSD over the model's in the roughness band near 1, and the report's
     comfort table gives body_points.json's r.m.s. at the centre and ends beside the model's."""
     from maglev_analysis import write_report
 
-    run = tmp_path / "pitch_rough"
-    simulate_run(RunConfig(pitch=True, vehicle="table1", magnets_per_car=4, magnet_positions=POSITIONS,
-                           scenario="roughness", duration=14.0, start_time=0.0, fade_in=1.0, seed=3), run)
+    run, _ = pitch_rough
     result = analyze_run(run / "bag")
     n = result.numbers
     assert n["model"]["exact"] is True and n["model"]["left_out"] == []

@@ -182,3 +182,24 @@ def test_a_pitch_roughness_report_has_the_model_beside_the_recording(pitch_rough
     assert "the car bodies' pitch" not in md and "heave-only" not in md
     for point in ("centre", "front end", "rear end"):
         assert f"| r.m.s. acceleration at the body's {point} |" in md
+
+
+def test_a_two_car_pitch_report_lists_each_cars_body_points(tmp_path) -> None:
+    """Two coupled cars that pitch: the report's per-car table is followed by each car's
+    centre and ends, body_points.json beside the model (within 0.15 of 1, a shorter run:
+    measured 0.92-1.03)."""
+    from maglev_analysis import write_report
+
+    run = tmp_path / "pitch_2x4"
+    simulate_run(ROUGH.replace(cars=2, duration=10.0), run)
+    result = analyze_run(run / "bag")
+    per_car = result.numbers["body_acceleration_per_car"]
+    assert [e["car"] for e in per_car] == [0, 1]
+    for e in per_car:
+        bp = e["body_points"]
+        for point, rec in bp["recorded_m_s2"].items():
+            assert rec / bp["model_m_s2"][point] == pytest.approx(1.0, abs=0.15), (e["car"], point)
+    md = write_report(result, run / "analysis").read_text(encoding="utf-8")
+    for car in (1, 2):
+        for point in ("centre", "front end", "rear end"):
+            assert f"| {car} | {point} | " in md

@@ -317,6 +317,17 @@ def _psd_md(n: dict[str, Any]) -> list[str]:
            + (f"; the roughness-band r.m.s. integrates the PSD over {b['band_hz'][0]:g}–{b['band_hz'][1]:g} Hz"
               if b else "") + "; a_w is the W_k-weighted r.m.s. of the PSD (ISO 2631-1 Annex A)"
            + (f"; limit curve: {lim['curve']}" if lim else "") + ".", ""]
+    if any(ba.get("body_points") for ba in per_car):   # a pitch run: each car's centre and ends
+        md += ["| car | body point | r.m.s., body_points.json [m/s²] | r.m.s., model, roughness band [m/s²] | "
+               "recorded / model |", "|---|---|---|---|---|"]
+        for ba in per_car:
+            bp = ba.get("body_points") or {}
+            for point, mod in (bp.get("model_m_s2") or {}).items():
+                rec = bp["recorded_m_s2"].get(point)
+                ratio = f"{rec / mod:.3f}" if rec is not None and mod else "—"
+                md.append(f"| {ba['car'] + 1} | {point}{' end' if point != 'centre' else ''} | {_num(rec)} | "
+                          f"{_num(mod)} | {ratio} |")
+        md.append("")
     return md
 
 

@@ -3,6 +3,7 @@
 frequency response, loop health; writes report.md, analysis.json and PNG figures.
 
     python scripts/analyze_bag.py RUN_DIR_OR_BAG [--out DIR] [--force] [--limit-curve FILE]
+                                  [--window START:END | all]
 
 RUN_DIR_OR_BAG is a run directory (its bag/), a rosbag2 directory or an .mcap file. The
 report goes to --out (default: <run_dir>/analysis, <bag_dir>/analysis, or <file>_analysis
@@ -11,6 +12,13 @@ own earlier report: the default directory, or one whose analysed_bag.json (writt
 every report) names this bag; anything else (another bag's report, other files) is refused
 unless --force, which writes the report into it (files of this report are replaced, others
 are left as they are).
+
+--window START:END analyses only the messages with a log time (the run's simulated time) in
+[START, END) seconds (600: to the end, :60 from the start; the run's events and config
+whole), reading only the MCAP chunks that hold them: the memory is the window's, not the
+bag's. Without it a bag up to 600 s long is analysed whole and a longer one in its first
+300 s (the report says which window, and why); --window all reads any bag whole. A window
+outside the bag is refused (exit 2) naming the bag's span.
 
 Exit status: 0 analysed (warnings, e.g. a truncated bag, are printed), 2 not a bag of
 this project, or an --out that is refused (the error names the file and what was
@@ -114,16 +122,21 @@ def main(argv: list[str] | None = None) -> int:
                              "(this report's files are replaced, others left as they are)")
     parser.add_argument("--limit-curve", type=Path, default=None,
                         help="ride-comfort limit curve file (format of maglev_sim.ride_comfort.LimitCurve)")
+    parser.add_argument("--window", default=None, metavar="START:END",
+                        help="analyse the messages with a log time in [START, END) seconds only (600: to the end, :60 "
+                             "from the start; events and run config whole); 'all': the whole bag; default: the whole "
+                             "bag up to 600 s, a longer one its first 300 s")
     args = parser.parse_args(argv)
     from maglev_analysis import BagError, analyze_run, summary_lines, write_report  # after --help
-    from maglev_analysis.bag_reader import resolve_bag
+    from maglev_analysis.bag_reader import parse_window, resolve_bag
 
     try:
         bag = resolve_bag(args.bag)           # the one resolver of the bag tools
         default = default_out(args.bag, bag)
         out = args.out if args.out is not None else default
         check_out(out, bag, default, args.force)
-        result = analyze_run(bag, limit_curve=args.limit_curve)
+        window = "auto" if args.window is None else parse_window(args.window)
+        result = analyze_run(bag, limit_curve=args.limit_curve, window=window)
     except (BagError, OutError) as exc:
         print(f"analyze_bag: error: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT

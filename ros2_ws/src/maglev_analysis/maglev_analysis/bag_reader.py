@@ -13,6 +13,7 @@ the same as for a bag recorded one message per step (which it reads too). Anythi
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,7 +23,7 @@ import yaml
 
 from .cdr_bulk import DecodedMessages, decode_messages
 from .errors import BagError
-from .mcap_scan import McapScan, scan_mcap
+from .mcap_scan import McapScan, scan_mcap, time_span_ns
 
 from maglev_sim.recording import split_file_index  # noqa: E402  (rosbag2's names of a split bag's files)
 from maglev_sim.step_batch import pad_ragged, rows_reader  # noqa: E402
@@ -44,6 +45,13 @@ UNDECODED_TOPICS = frozenset({DIAGNOSTICS_TOPIC})
 GUIDEWAY_LAYOUT_TOPICS = frozenset({GUIDEWAY_TOPIC, STATE_TOPIC})
 #: fields whose changing length is the expected reason (a flexible guideway run)
 GUIDEWAY_RAGGED_FIELDS = ("loaded_spans", "modal_beams")
+#: topics a windowed read takes whole whatever the window: the run's config and its events
+#: (how the run ended, its faults, the loop's stops); they are a handful of messages
+WHOLE_TOPICS = frozenset({RUN_CONFIG_TOPIC, EVENTS_TOPIC})
+#: [s] how far past a window's end a windowed read takes the batch messages of a batched bag
+#: (a batch's log time is its last row's; 50 steps are 0.05 s at 1 kHz): their rows are then
+#: cut to the window exactly
+BATCH_READ_PAST_S = 1.0
 
 
 @dataclass
@@ -91,6 +99,10 @@ class Bag:
     run_config: dict[str, Any] | None
     warnings: list[str] = field(default_factory=list)
     complete: bool = True
+    #: a windowed read (read_bag's ``window``): ``start_s`` / ``end_s`` [s] of log time, the
+    #: messages in [start, end) (end None: to the end of the bag), ``bag_start_s`` /
+    #: ``bag_end_s`` the first and last log time of the whole bag; None: the whole bag was read
+    window: dict[str, Any] | None = None
 
     def topic(self, name: str) -> TopicData | None:
         return self.topics.get(name)
@@ -125,12 +137,14 @@ def _bag_files(path: str | Path) -> tuple[list[Path], dict[str, int], list[str]]
     return files, counts, warnings
 
 
-def _bag_scan(path: str | Path) -> tuple[Path, list[Path], list[McapScan], dict[str, int], list[str]]:
+def _bag_scan(path: str | Path, window_ns: tuple[int, int] | None = None
+              ) -> tuple[Path, list[Path], list[McapScan], dict[str, int], list[str]]:
     """(the resolved bag, its files, their scans, the counts of metadata.yaml, warnings): the
-    files of :func:`_bag_files`, each scanned once, the duplicates among them refused."""
+    files of :func:`_bag_files`, each scanned once (only the messages with a log time in
+    ``window_ns`` [ns], and the WHOLE_TOPICS, when it is given), the duplicates among them refused."""
     bag = resolve_bag(path)
     files, counts, warnings, listed = _listed_files(bag)
-    scans = [scan_mcap(f) for f in files]
+    scans = [scan_mcap(f, window_ns, WHOLE_TOPICS) for f in files]
     _check_duplicates(bag, scans, listed)
     return bag, files, scans, counts, warnings
 
@@ -286,7 +300,69 @@ def _typestore(scans: list[McapScan]):
     return store
 
 
-def read_bag(path: str | Path, topics: list[str] | None = None, bulk: bool = True) -> Bag:
+def bag_time_span(path: str | Path) -> tuple[float, float]:
+    """(first, last) log time [s] of a bag's messages (every file of a split bag): from each
+    file's summary statistics, without reading a message; a file without them (its writer was
+    killed) is scanned. Raises BagError for a bag without a message."""
+    bag = resolve_bag(path)
+    spans: list[tuple[int, int]] = []
+    for f in _listed_files(bag)[0]:
+        span = time_span_ns(f)
+        if span is None:
+            times = [t for t in scan_mcap(f).log_times.values() if len(t)]
+            span = (min(int(t.min()) for t in times), max(int(t.max()) for t in times)) if times else None
+        if span is not None:
+            spans.append(span)
+    if not spans:
+        raise BagError(f"{bag}: no message in the bag (expected a recorded run)")
+    return min(a for a, _ in spans) * 1e-9, max(b for _, b in spans) * 1e-9
+
+
+def parse_window(text: str) -> tuple[float, float] | None:
+    """``START:END`` [s] of log time (the run's simulated time) -> (start, end); either may be
+    left out (``600:`` to the end, ``:60`` from the start: -inf / inf); ``all`` -> None (the
+    whole bag). Raises BagError naming what is wrong and what is expected."""
+    text = text.strip()
+    if text.lower() == "all":
+        return None
+    what = (f"window {text!r}: expected START:END in seconds of bag time (e.g. 600:900, 600: to the end, "
+            f":60 from the start) or 'all'")
+    a, sep, b = text.partition(":")
+    if not sep:
+        raise BagError(what)
+    try:
+        start = float(a) if a.strip() else -math.inf
+        end = float(b) if b.strip() else math.inf
+    except ValueError:
+        raise BagError(what) from None
+    if math.isnan(start) or math.isnan(end) or start == math.inf or end == -math.inf:
+        raise BagError(what)
+    if not start < end:
+        raise BagError(f"window {text!r}: START {start:g} s is not before END {end:g} s; expected START < END")
+    return start, end
+
+
+def check_window(window: tuple[float, float], span: tuple[float, float], bag: str | Path) -> dict[str, Any]:
+    """The window [start, end) [s] against the bag's span [first, last] [s]: refused (BagError)
+    when they do not meet; returns the Bag.window record (an open end given as -inf / inf is
+    the bag's first log time / None)."""
+    start, end = float(window[0]), float(window[1])
+    first, last = span
+    if not start < end or math.isnan(start) or math.isnan(end):
+        raise BagError(f"window {start:g}:{end:g} s: expected START < END")
+    if start > last or end <= first:
+        raise BagError(f"window {_fmt_window(start, end)} is outside the bag {bag}: its messages span "
+                       f"{first:.6g} s to {last:.6g} s; expected a window that meets that span")
+    return {"start_s": max(start, first) if math.isinf(start) else start,
+            "end_s": None if math.isinf(end) else end, "bag_start_s": first, "bag_end_s": last}
+
+
+def _fmt_window(start: float, end: float) -> str:
+    return f"[{'' if math.isinf(start) else f'{start:g}'}, {'end' if math.isinf(end) else f'{end:g}'}) s"
+
+
+def read_bag(path: str | Path, topics: list[str] | None = None, bulk: bool = True,
+             window: tuple[float, float] | None = None) -> Bag:
     """Read a run directory or .mcap file.
 
     Args:
@@ -294,10 +370,22 @@ def read_bag(path: str | Path, topics: list[str] | None = None, bulk: bool = Tru
             run directory of run_graph.py / simulate.py (its ``bag/`` is read).
         topics: only these topics (default: every topic of this project found).
         bulk: False decodes every message with rosbags (slow reference path).
+        window: (start, end) [s] of log time (the run's simulated time): only the messages in
+            [start, end) (ends may be -inf / inf), and every message of WHOLE_TOPICS; of a
+            finished file only the chunks that meet the window are read (mcap_scan), so the
+            memory is the window's, not the bag's. The Bag's ``window`` records it.
     Raises:
-        BagError: not an MCAP bag, not CDR, or none of this project's topics in it.
+        BagError: not an MCAP bag, not CDR, or none of this project's topics in it; a window
+            that does not meet the bag's span.
     """
-    path, files, scans, counts, warnings = _bag_scan(path)
+    window_rec, window_ns, cut_ns = None, None, None
+    if window is not None:
+        window_rec = check_window(window, bag_time_span(path), resolve_bag(path))
+        lo = -2**62 if math.isinf(window[0]) else int(round(float(window[0]) * 1e9))
+        hi = 2**62 if math.isinf(window[1]) else int(round(float(window[1]) * 1e9))
+        cut_ns = (lo, hi)
+        window_ns = (lo, hi if hi == 2**62 else hi + int(BATCH_READ_PAST_S * 1e9))
+    path, files, scans, counts, warnings = _bag_scan(path, window_ns)
     for scan in scans:
         warnings.extend(scan.warnings)
     found_topics = {ch.topic for s in scans for ch in s.channels.values()}
@@ -359,13 +447,19 @@ def read_bag(path: str | Path, topics: list[str] | None = None, bulk: bool = Tru
             warnings.append(f"{path}: both {per_step} and {topic} recorded; {topic} ignored")
         elif rows is not None:
             out[per_step] = rows
+    if cut_ns is not None:
+        for topic, data in list(out.items()):
+            keep = (data.log_time >= cut_ns[0]) & (data.log_time < cut_ns[1])
+            if topic not in WHOLE_TOPICS and not keep.all():
+                out[topic] = data.select(np.flatnonzero(keep))
+        counts = {}   # metadata.yaml counts the whole bag
     for topic, expected in counts.items():
         got = n_batches.get(topic, 0) if topic in BATCHED else len(out[topic]) if topic in out else 0
         if topic in TOPIC_TYPES and topic not in UNDECODED_TOPICS and got < expected:
             warnings.append(f"{path}: {topic}: {got} message(s) read, metadata.yaml lists {expected}")
     run_config = _run_config(out.get(RUN_CONFIG_TOPIC), warnings, path)
     complete = all(s.complete for s in scans)
-    return Bag(path, files, out, run_config, warnings, complete)
+    return Bag(path, files, out, run_config, warnings, complete, window_rec)
 
 
 def _unbatch(topic: str, items: list[tuple[McapScan, int]], store: Any,

@@ -202,3 +202,62 @@ def _put_batches(put: Any, m: LoopMessages, s: dict[str, np.ndarray], st_p: np.n
         "secondary_status": st_s[k0:k1], "primary_round_trip": np.asarray(rt[k0:k1], np.float64),
         "secondary_round_trip": np.asarray(rt[k0:k1], np.float64), "step_wall_time": np.full(n, 1e-5),
         "deadline_missed": np.zeros(n, dtype=np.bool_)}), ns)
+
+
+def long_run_body_acceleration(seed: int, block: int, n: int) -> np.ndarray:
+    """The body acceleration [m/s^2] :func:`write_long_run` writes in block ``block`` (n steps):
+    white noise of unit variance, reproducible per (seed, block)."""
+    return np.random.default_rng([seed, block]).standard_normal(n)
+
+
+def write_long_run(path: str | Path, config: Mapping[str, Any], duration_s: float, seed: int = 0,
+                   max_bag_duration: float = 0.0, block_steps: int = 10_000) -> Path:
+    """A synthetic run of ``duration_s`` [s] at ``config['control_period']`` (one magnet, one
+    car), bulk-encoded block by block (maglev_sim.cdr_bulk_encode) and written as the recorder
+    writes, split by ``max_bag_duration`` [s] (maglev_sim.recording.SafeBagWriter): per step a
+    SuspensionSensors, PlantState, LoopStatus and both ActuatorCommands (the per-step layout),
+    the run config and the run_started / run_finished events. The body acceleration is
+    :func:`long_run_body_acceleration` (white noise), the air gap the nominal one plus 1e-4
+    times it; the state's arrays zero, round trips 100 us, every command status OK. Memory: one
+    block. Returns the bag directory."""
+    from maglev_sim.loop_messages import COMMAND_TYPE
+    from maglev_sim.recording import SafeBagWriter
+    from maglev_sim.topics import recorded_topic_types
+
+    period = float(config.get("control_period") or 1e-3)
+    n_steps = int(round(duration_s / period))
+    store = maglev_typestore()
+    m = LoopMessages(store)
+    gap0 = float(config.get("nominal_air_gap", 0.01))
+    topic_order = (names.SENSORS, names.STATE, names.LOOP_STATUS, names.PRIMARY_COMMAND, names.SECONDARY_COMMAND)
+    with SafeBagWriter(path, recorded_topic_types("per_step"), store, flush_period=1e9,
+                       max_duration=max_bag_duration) as w:
+        w.write(names.RUN_CONFIG, 0, m.string(json.dumps(dict(config))))
+        w.write(names.EVENTS, 0, m.event(0, 0.0, 0, "synthetic", "run_started", "synthetic long run"))
+        for block, k0 in enumerate(range(0, n_steps, block_steps)):
+            n = min(block_steps, n_steps - k0)
+            k = np.arange(k0, k0 + n, dtype=np.uint64)
+            ns = np.round(k.astype(np.float64) * period * 1e9).astype(np.int64)
+            head = {"header.stamp.sec": (ns // 1_000_000_000).astype(np.int32),
+                    "header.stamp.nanosec": (ns % 1_000_000_000).astype(np.uint32), "header.frame_id": "",
+                    "step": k}
+            a = long_run_body_acceleration(seed, block, n)[:, None]
+            col = np.zeros((n, 1))
+            payloads = [
+                m.bulk(SENSORS_TYPE).encode({**head, "air_gap": gap0 + 1e-4 * a, "magnet_acceleration": col,
+                                             "body_acceleration": a, "guideway_deflection": col}, n),
+                m.plant_states({**{f: head[f] for f in ("header.stamp.sec", "header.stamp.nanosec", "step")},
+                                **{name: col for name in _STATE_SIGNALS}}),
+                m.loop_statuses({**{f: head[f] for f in ("header.stamp.sec", "header.stamp.nanosec", "step")},
+                                 "primary_status": np.zeros(n, np.uint8), "secondary_status": np.zeros(n, np.uint8),
+                                 "primary_round_trip": np.full(n, 1e-4), "secondary_round_trip": np.full(n, 1e-4),
+                                 "step_wall_time": np.full(n, 1e-5), "deadline_missed": np.zeros(n, np.bool_)}),
+                m.bulk(COMMAND_TYPE).encode({**head, "header.frame_id": "primary_controller", "force": col}, n),
+                m.bulk(COMMAND_TYPE).encode({**head, "header.frame_id": "secondary_controller", "force": col}, n)]
+            times = np.repeat(ns, len(topic_order)).tolist()
+            w.write_many([t for _ in range(n) for t in topic_order], times,
+                         [p for row in zip(*payloads) for p in row])
+        t_end = float((n_steps - 1) * period)
+        w.write(names.EVENTS, int(round(t_end * 1e9)), m.event(n_steps - 1, t_end, 0, "synthetic", "run_finished",
+                                                               json.dumps({"steps": n_steps, "exit_code": 0})))
+    return Path(path)

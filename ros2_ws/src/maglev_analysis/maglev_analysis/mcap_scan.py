@@ -185,8 +185,18 @@ def _scan_records(builder: _Builder, buf, base: int, start: int, end: int) -> tu
     return n, pos
 
 
-def scan_mcap(path: str | Path) -> McapScan:
-    """Scan one MCAP file. Raises :class:`BagError` if it is not an MCAP file at all."""
+def scan_mcap(path: str | Path, window_ns: tuple[int, int] | None = None,
+              whole_topics: frozenset[str] = frozenset()) -> McapScan:
+    """Scan one MCAP file. Raises :class:`BagError` if it is not an MCAP file at all.
+
+    Args:
+        window_ns: only the messages with a log time in [start, end) [ns] (and those of
+            ``whole_topics``, all of them): with the file's summary (a finished file) only the
+            chunks that hold such messages are read and decompressed (:func:`_scan_window`),
+            so ``McapScan.data`` holds the window, not the file; a file without a summary (its
+            writer was killed) is scanned whole and then cut to the window.
+        whole_topics: topics kept whole whatever the window (a run's events and config).
+    """
     path = Path(path)
     try:
         fh = open(path, "rb")
@@ -200,7 +210,134 @@ def scan_mcap(path: str | Path) -> McapScan:
             raise BagError(f"{path}: not an MCAP file (expected the MCAP magic "
                            f"{MAGIC!r} at the start, found {head!r})")
         mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
-    return _scan(path, memoryview(mm), size)
+    if window_ns is None:
+        return _scan(path, memoryview(mm), size)
+    scan = _scan_window(path, memoryview(mm), size, window_ns, whole_topics)
+    if scan is None:   # no summary: the whole file, then its messages cut to the window
+        scan = _scan(path, memoryview(mm), size)
+        _cut(scan, window_ns, whole_topics)
+    return scan
+
+
+def _in_window(times: np.ndarray, window_ns: tuple[int, int]) -> np.ndarray:
+    return (times >= window_ns[0]) & (times < window_ns[1])
+
+
+def _cut(scan: McapScan, window_ns: tuple[int, int], whole_topics: frozenset[str]) -> None:
+    """Keep the messages of ``scan`` in the window (and every message of ``whole_topics``)."""
+    for cid in list(scan.positions):
+        ch = scan.channels.get(cid)
+        if ch is not None and ch.topic in whole_topics:
+            continue
+        keep = _in_window(scan.log_times[cid], window_ns)
+        scan.positions[cid], scan.log_times[cid] = scan.positions[cid][keep], scan.log_times[cid][keep]
+
+
+def _chunk_records(buf, pos: int) -> tuple[bytes | memoryview, str]:
+    """The decompressed records of the Chunk record at byte ``pos`` of ``buf``, and its compression."""
+    p = pos + 9
+    _, _, usize, _ = struct.unpack_from("<QQQI", buf, p)
+    comp, p = _string(buf, p + 28)
+    (clen,) = _U64.unpack_from(buf, p)
+    blob = bytes(buf[p + 8: p + 8 + clen]) if comp else buf[p + 8: p + 8 + clen]
+    return _decompress(comp, blob, usize, partial=False), comp
+
+
+def _index_at(buf, pos: int) -> np.ndarray:
+    """The (log_time, offset) entries of the MessageIndex record at byte ``pos``."""
+    (nbytes,) = struct.unpack_from("<I", buf, pos + 11)
+    return np.frombuffer(buf[pos + 15: pos + 15 + nbytes], dtype="<u8").reshape(-1, 2)
+
+
+def _scan_window(path: Path, buf: memoryview, size: int, window_ns: tuple[int, int],
+                 whole_topics: frozenset[str]) -> McapScan | None:
+    """The messages of a finished MCAP file in a log-time window, read through its summary
+    (mcap's reader: schemas, channels, the chunk index with each chunk's time range and
+    message-index offsets): a chunk whose time range meets the window is decompressed and its
+    indexed messages in the window kept; of a chunk outside it only the messages of
+    ``whole_topics`` are copied out (a few bytes), the chunk dropped. None when the file
+    has no summary or chunk index (the caller scans it whole)."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as fh:
+            summary = make_reader(fh).get_summary()
+    except (McapError, OSError, ValueError, struct.error, EOFError):
+        return None
+    if summary is None or (not summary.chunk_indexes and summary.statistics
+                           and summary.statistics.message_count):
+        return None
+    b = _Builder()
+    for sid, sc in summary.schemas.items():
+        b.schemas[sid] = Schema(sid, sc.name, sc.encoding, bytes(sc.data))
+    for cid, ch in summary.channels.items():
+        b.channels[cid] = Channel(cid, ch.schema_id, ch.topic, ch.message_encoding)
+    whole = {cid for cid, ch in b.channels.items() if ch.topic in whole_topics}
+    lo, hi = window_ns
+    warnings: list[str] = []
+    for ci in summary.chunk_indexes:
+        meets = ci.message_start_time < hi and ci.message_end_time >= lo
+        wanted = set(ci.message_index_offsets) if meets else whole & set(ci.message_index_offsets)
+        if not wanted:
+            continue
+        try:
+            records, _ = _chunk_records(buf, ci.chunk_start_offset)
+        except BagError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - zstd/lz4 errors: the chunk is corrupt
+            warnings.append(f"{path}: chunk at byte {ci.chunk_start_offset} cannot be decompressed "
+                            f"({ci.compression}: {exc}): its messages are skipped, the rest of the file is read")
+            continue
+        picked: list[tuple[int, np.ndarray]] = []
+        for cid in sorted(wanted):
+            entries = _index_at(buf, ci.message_index_offsets[cid])
+            entries = entries[_index_entries_valid(records, cid, entries)]
+            if cid not in whole:
+                entries = entries[_in_window(entries[:, 0].astype(np.int64), window_ns)]
+            if len(entries):
+                picked.append((cid, entries[np.argsort(entries[:, 1], kind="stable")]))
+        if not picked:
+            continue
+        if meets:
+            base = b.add_part(records)
+            for cid, entries in picked:
+                b.add_messages(cid, base + entries[:, 1].astype(np.int64), entries[:, 0].astype(np.int64))
+            continue
+        for cid, entries in picked:   # outside the window: copy out the few messages kept whole
+            for t, off in entries.tolist():
+                (length,) = _U64.unpack_from(records, off + 1)
+                base = b.add_part(bytes(records[off: off + 9 + length]))
+                b.add_messages(cid, np.array([base]), np.array([t]))
+    data = np.empty(b.size + 8, dtype=np.uint8)
+    data[-8:] = 0
+    offset = 0
+    for part in b.parts:
+        data[offset: offset + len(part)] = np.frombuffer(part, dtype=np.uint8)
+        offset += len(part)
+    scan = McapScan(path=path, data=data, schemas=b.schemas, channels=b.channels, warnings=warnings,
+                    complete=not warnings)
+    for cid in b.pos:
+        scan.positions[cid] = np.concatenate(b.pos[cid])
+        scan.log_times[cid] = np.concatenate(b.times[cid])
+    return scan
+
+
+def time_span_ns(path: str | Path) -> tuple[int, int] | None:
+    """(first, last) log time [ns] of an MCAP file's messages from its summary's statistics
+    (no message is read); None without them (a file whose writer was killed) or without messages."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as fh:
+            summary = make_reader(fh).get_summary()
+    except (McapError, OSError, ValueError, struct.error, EOFError):
+        return None
+    stats = summary.statistics if summary is not None else None
+    if stats is None or not stats.message_count:
+        return None
+    return int(stats.message_start_time), int(stats.message_end_time)
 
 
 def _scan(path: Path, buf: memoryview, size: int) -> McapScan:

@@ -18,6 +18,11 @@ def summary_lines(result: RunAnalysis) -> list[str]:
              f"{(cfg.get('scenario') or {}).get('kind', '?')}{consist}, "
              f"{sum(len(t) for t in result.bag.topics.values())} messages"
              + ("" if result.bag.complete else " (INCOMPLETE bag)")]
+    window = n["bag"].get("window")
+    if window:
+        end = "end" if window["end_s"] is None else f"{window['end_s']:.6g} s"
+        lines.append(f"  analysed window {window['start_s']:.6g} s to {end} of {window['bag_start_s']:.6g}-"
+                     f"{window['bag_end_s']:.6g} s ({'--window' if window.get('chosen') == 'given' else 'default for a long bag'})")
     if result.step:
         lines += _step_summary(result)
     lines += _body_acceleration_summary(n)

@@ -52,6 +52,15 @@ def write_report(result: RunAnalysis, out_dir: str | Path) -> Path:
     return path
 
 
+def window_md(window: dict | None) -> list[str]:
+    """The header's line for a windowed analysis (numbers['bag']['window']; none for the whole bag)."""
+    if not window:
+        return []
+    from .run_analysis import window_note
+
+    return [f"- {window_note(window, window.get('chosen', 'given'))}; every number below is of this window"]
+
+
 def _header_md(result: RunAnalysis) -> list[str]:
     """Title, the run (bag, design, scenario, consist, guideway), warnings and message counts."""
     lay, gw = result.layout, result.guideway
@@ -59,6 +68,7 @@ def _header_md(result: RunAnalysis) -> list[str]:
     md: list[str] = [f"# {report_title(result)}", "",
                      f"- bag: `{result.bag.path}` ({'every file complete' if result.bag.complete else 'INCOMPLETE'})",
                      run_status_md(result.numbers.get("run_status") or {}),
+                     *window_md(result.numbers["bag"].get("window")),
                      f"- design: {cfg.get('design', 'unknown')}; scenario: "
                      f"{json.dumps(cfg.get('scenario')) if cfg.get('scenario') else 'unknown'}"]
     if lay is not None:

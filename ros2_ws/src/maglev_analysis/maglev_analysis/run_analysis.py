@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from . import model
-from .bag_reader import Bag, TopicData, read_bag
+from .bag_reader import Bag, TopicData, bag_time_span, read_bag
 from .errors import BagError
 from .loop_health import loop_health
 from .spectra import FrequencyResponseEstimate, Psd, h1_estimate, welch_psd
@@ -49,6 +49,13 @@ from .step_analysis import ConsistLayout, StepAnalysis, analyze_step, consist_la
 from maglev_sim.constants import STANDARD_GRAVITY as G0  # PSDs are reported in g^2/Hz
 from maglev_sim.topics import EVENTS, SENSORS, STATE
 STATIONARY_KINDS = ("roughness", "sine")
+#: [s] a bag longer than this is analysed in a window unless one is given (a one-hour run at
+#: 1 kHz is 3.6 million steps: read whole it would take gigabytes)
+LONG_BAG_S = 600.0
+#: [s] that default window: the bag's first DEFAULT_WINDOW_S (the start of the run, its step
+#: or the fade-in of its roughness, then minutes of the stationary response: a PSD at 0.1 Hz
+#: resolution from about 15 segments)
+DEFAULT_WINDOW_S = 300.0
 #: H1 bins with a magnitude-squared coherence below this are not compared with the model
 #: (and drawn grey): the output is not explained by the input there
 COHERENCE_MIN = 0.9
@@ -127,15 +134,43 @@ def _cols(a: np.ndarray) -> np.ndarray:
     return a.reshape(len(a), -1) if a.ndim != 2 else a
 
 
-def analyze_run(path: str | Path, limit_curve: str | Path | None = None, bag: Bag | None = None) -> RunAnalysis:
-    """Read a run and compute step, PSD/ride comfort, H1 and loop-health results."""
-    bag = bag if bag is not None else read_bag(path)
+def default_window(path: str | Path) -> tuple[tuple[float, float] | None, str]:
+    """The window [s] a run is analysed in when none is given, and why: the whole bag (None)
+    up to LONG_BAG_S of log time, else its first DEFAULT_WINDOW_S."""
+    first, last = bag_time_span(path)
+    if last - first <= LONG_BAG_S:
+        return None, "the whole bag"
+    return (first, first + DEFAULT_WINDOW_S), (
+        f"the default window for a bag longer than {LONG_BAG_S:g} s: its first {DEFAULT_WINDOW_S:g} s "
+        f"(the bag spans {first:.6g} s to {last:.6g} s; --window START:END chooses another, --window all the whole bag)")
+
+
+def analyze_run(path: str | Path, limit_curve: str | Path | None = None, bag: Bag | None = None,
+                window: tuple[float, float] | None | str = "auto") -> RunAnalysis:
+    """Read a run and compute step, PSD/ride comfort, H1 and loop-health results.
+
+    Args:
+        window: (start, end) [s] of log time: only the messages in [start, end) are analysed
+            (read_bag's window; the run's events and config whole); None: the whole bag;
+            "auto" (default): the whole bag up to LONG_BAG_S, a longer one in
+            :func:`default_window`. ``numbers['bag']['window']`` says which.
+    """
+    reason = "given"
+    if bag is None:
+        if isinstance(window, str):
+            if window != "auto":
+                raise BagError(f"window {window!r}: expected (start, end) in seconds, None (the whole bag) or 'auto'")
+            window, reason = default_window(path)
+        bag = read_bag(path, window=window)
     config = bag.run_config or {}
     scen = config.get("scenario") or {}
     kind = scen.get("kind")
     layout = consist_layout(config, bag)
     numbers: dict[str, Any] = {"bag": _bag_numbers(bag), "run_config": bag.run_config, "consist": layout.as_dict()}
     result = RunAnalysis(bag, numbers, notes=[], layout=layout)
+    if bag.window is not None:
+        numbers["bag"]["window"] = {**bag.window, "chosen": reason}
+        result.notes.append(window_note(bag.window, reason))
     if model.why_no_model(config):   # an external controller, or a plug-in without a linear model
         result.notes.append(model.why_no_model(config))
     _model(result, config)
@@ -150,10 +185,18 @@ def analyze_run(path: str | Path, limit_curve: str | Path | None = None, bag: Ba
     return result
 
 
+def window_note(window: dict[str, Any], reason: str) -> str:
+    """The report's words for an analysed window (Bag.window) and why it was chosen."""
+    end = "the end of the bag" if window["end_s"] is None else f"{window['end_s']:.6g} s"
+    return (f"analysed window: log time {window['start_s']:.6g} s to {end} (messages in [start, end); the run's "
+            f"events and config whole) of a bag spanning {window['bag_start_s']:.6g} s to {window['bag_end_s']:.6g} s"
+            + ("" if reason == "given" else f": {reason}"))
+
+
 def _bag_numbers(bag: Bag) -> dict[str, Any]:
     """The bag's files, completeness, warnings and per-topic message counts."""
     return {"path": str(bag.path), "files": [str(f) for f in bag.files], "complete": bag.complete,
-            "warnings": list(bag.warnings),
+            "warnings": list(bag.warnings), "window": None,
             "topics": {k: {"messages": len(v), "bulk_decoded": v.n_bulk, "fallback_decoded": v.n_fallback}
                        for k, v in sorted(bag.topics.items())}}
 

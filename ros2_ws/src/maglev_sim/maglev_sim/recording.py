@@ -24,6 +24,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import struct
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -316,9 +317,7 @@ class SafeBagWriter:
             if end == start:
                 self._next_file()
                 continue
-            write = self._storage.write
-            for i in range(start, end):
-                write(conns[i], times[i], data[i])
+            _store_messages(self._storage, conns, times, data, start, end)
             w, f = self._writer, self.files[-1]
             per_channel = Counter(c.id for c in conns[start:end])
             for conn_id, k in per_channel.items():
@@ -399,6 +398,48 @@ class SafeBagWriter:
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
+
+
+#: a Message record's opcode, length, channel id, sequence, log and publish time (MCAP spec)
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+#: rosbags' McapWriter closes its pending chunk once it holds more than this [B]
+_CHUNK_BYTES = 2**20
+
+
+def _store_messages(storage: McapWriter, conns: Sequence[Any], times: Sequence[int],
+                    data: Sequence[bytes | memoryview], start: int, end: int) -> None:
+    """``storage.write(conns[i], times[i], data[i])`` for i in [start, end): what rosbags'
+    McapWriter.write does (the same bytes, the same chunk index, time ranges and counts, the
+    chunk closed past 1 MiB), in one loop with the record head packed at once: about 5x
+    faster per message than calling it (the recorder's batch rows, the synthetic long runs)."""
+    pack = _MESSAGE_HEAD.pack
+    stats = storage.channel_stats
+    lo, hi = storage.message_start_time, storage.message_end_time
+    chunk = storage.chunk
+    bio, msgs = chunk.bio, chunk.msgs
+    c_lo, c_hi = chunk.message_start_time, chunk.message_end_time
+    for i in range(start, end):
+        t, d, cid = times[i], data[i], conns[i].id
+        if t < lo:
+            lo = t
+        if t > hi:
+            hi = t
+        if t < c_lo:
+            c_lo = t
+        if t > c_hi:
+            c_hi = t
+        stats[cid] += 1
+        msgs[cid].append((t, bio.tell()))
+        bio.write(pack(0x05, 22 + len(d), cid, 0, t, t))
+        bio.write(d)
+        if bio.tell() > _CHUNK_BYTES:
+            chunk.message_start_time, chunk.message_end_time = c_lo, c_hi
+            storage.close_chunk()
+            chunk = storage.chunk
+            bio, msgs = chunk.bio, chunk.msgs
+            c_lo, c_hi = chunk.message_start_time, chunk.message_end_time
+    chunk.message_start_time, chunk.message_end_time = c_lo, c_hi
+    storage.message_start_time, storage.message_end_time = lo, hi
 
 
 def _yaml_text(data: Any) -> str:

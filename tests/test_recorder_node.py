@@ -334,3 +334,66 @@ def test_per_step_layout_writes_each_batch_as_its_rows(ros_domain: int, tmp_path
 def test_a_bad_bag_layout_exits_2_naming_it(ros_domain: int, tmp_path: Path) -> None:
     assert "bag_layout" in parameter_error(RecorderNode, {"bag_path": str(tmp_path / "b"), "bag_layout": "rows"})
     assert not (tmp_path / "b").exists()
+
+
+def test_sigint_takes_what_the_subscriptions_hold_before_closing(ros_domain: int, tmp_path: Path) -> None:
+    """Stopped by SIGINT alone (no run_finished) the moment DDS has acknowledged every sample:
+    the executor has not taken them all yet (1000 samples and 200 batches of 10 rows written as
+    2000 per-step messages), and the recorder takes what its subscriptions hold before closing
+    the bag: every sample and every row in it."""
+    bag = tmp_path / "bag"
+    n_s, n_b, rows = 1000, 200, 10
+    with NodeProcess(MODULE, {"bag_path": str(bag)}, tmp_path) as rec, RosSession() as s:
+        probe = start_probe(s)
+        for b in range(n_b):
+            for k in range(b * n_s // n_b, (b + 1) * n_s // n_b):
+                probe.pubs[topics.SENSORS].publish(sensor_msg(k))
+            probe.pubs[topics.STATE_BATCH].publish(state_batch(list(range(b * rows, (b + 1) * rows))))
+        wait_acked(probe, topics.SENSORS)
+        wait_acked(probe, topics.STATE_BATCH)
+        rec.send_signal(signal.SIGINT)
+        assert rec.wait(timeout=20) == ExitCode.INTERRUPTED, rec.stderr()
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    assert counts[topics.SENSORS] == n_s and counts[topics.STATE] == n_b * rows, (counts, rec.stderr())
+    b = read_bag(bag)
+    assert b.complete
+    sens = b.topics[topics.SENSORS]
+    assert sens["step"].tolist() == list(range(n_s))
+    np.testing.assert_allclose(sens.stamp, [T0 + k * 1e-3 for k in range(n_s)], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(np.asarray(sens["air_gap"], float)[:, 0], [sensor_msg(k).air_gap[0] for k in range(n_s)])
+    assert b.topics[topics.STATE]["step"].tolist() == list(range(n_b * rows))
+
+
+def test_a_lagging_recorder_loses_what_keep_last_drops_and_exits_5_counting_it(ros_domain: int,
+                                                                                     tmp_path: Path) -> None:
+    """The data topics keep the last 1000 samples (DDS memory bounded): a recorder stopped
+    (SIGSTOP) while 10,000 are published gets at most what the transport's buffers and the
+    writer's 1000-deep history still hold (in the runs seen, none of them before its 1 s drain
+    timeout), and after run_finished counts the rest as missing (its log names the topic and
+    how many) and exits 5. (1500 were all delivered: the shared-memory transport buffered them.)"""
+    bag = tmp_path / "bag"
+    n = 10_000
+    finished = event_msg(n, "run_finished", json.dumps(
+        {"steps": n, "exit_code": 0, "published": {topics.SENSORS: n, topics.STATE_BATCH: 0,
+                                                   topics.LOOP_STATUS_BATCH: 0}}))
+    with NodeProcess(MODULE, {"bag_path": str(bag), "drain_timeout": 1.0}, tmp_path) as rec, RosSession() as s:
+        probe = start_probe(s)
+        rec.send_signal(signal.SIGSTOP)
+        try:
+            for k in range(n):
+                probe.pubs[topics.SENSORS].publish(sensor_msg(k))
+        finally:
+            rec.send_signal(signal.SIGCONT)
+        wait_acked(probe, topics.SENSORS)      # what the writer still holds (the newest 1000) has arrived
+        probe.pubs[topics.EVENTS].publish(finished)
+        assert s.spin_until(lambda: rec.poll() is not None, timeout=60.0), \
+            "waited 60 s for the recorder to exit after run_finished: " + rec.stderr()
+        assert rec.poll() == ExitCode.RECORDING_INCOMPLETE, rec.stderr()
+        log = rec.stderr()
+    sens = read_bag(bag).topics[topics.SENSORS]
+    got = len(sens)
+    assert got < n, log
+    steps = sens["step"].tolist()
+    assert steps == sorted(set(steps)) and set(steps) <= set(range(n))   # each at most once, in order
+    assert f"'{topics.SENSORS}': {n - got}" in log                   # what is missing, counted

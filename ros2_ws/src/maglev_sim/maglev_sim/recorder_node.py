@@ -6,8 +6,15 @@ latest seen. With ``bag_layout`` "per_step" (the default run's) each state / loo
 batch is written as the per-step PlantState / LoopStatus messages of its rows, each at its
 own stamp (maglev_sim.loop_messages.batch_rows, encoded in bulk): the file holds
 /maglev/state and /maglev/loop_status instead of the batches; "batched" writes the batches
-as they arrive. SIGINT/SIGTERM close the bag cleanly; SIGKILL loses at most the last
+as they arrive. SIGINT/SIGTERM close the bag cleanly, after taking what the subscriptions
+still hold (samples DDS has acknowledged but the executor had not yet taken: each taken
+until none is left, for at most ``STOP_DRAIN_MAX``); SIGKILL loses at most the last
 ``flush_period`` seconds (maglev_sim.recording).
+
+The data topics are reliable, keep last 1000 (maglev_sim.ros_common.qos_for): a recorder
+that lags more than 1000 messages behind on a topic loses the oldest (DDS memory stays
+bounded); the drain after ``run_finished`` counts them against the plant's publish counts,
+names them in the log and exits 5 (RECORDING_INCOMPLETE).
 
 When the plant announces ``run_finished`` with its publish counts, the recorder waits
 until it has that many messages of each data topic (or ``drain_timeout``), and for the
@@ -45,6 +52,9 @@ from .exit_codes import ExitCode
 
 STAMPED_TYPES = {t for t in topics.TOPIC_TYPES.values() if t.startswith(("maglev_msgs/", "rosgraph_msgs/"))}
 LAST_COMMAND_WAIT = 1.0   # [s] after run_finished, for the commands of the last step (another writer than the plant's)
+#: [s] on SIGINT / SIGTERM, the longest the recorder takes the messages its subscriptions hold
+#: before it closes the bag (run_graph's stop allows a node 5 s after SIGINT)
+STOP_DRAIN_MAX = 2.0
 
 
 def stamp_ns(data: bytes) -> int:
@@ -235,10 +245,46 @@ class RecorderNode(Node):
             return   # a controller's answer to the last step may still be on its way
         if missing:
             self.get_logger().error(f"closing the bag with messages missing after the drain timeout: {missing}")
-        self.close()
+        self._close_bag()
         self.done.set_result(ExitCode.OK if not missing else ExitCode.RECORDING_INCOMPLETE)
 
+    def take_pending(self, budget: float = STOP_DRAIN_MAX) -> int:
+        """Take and record every message the subscriptions hold (DDS acknowledged it, the
+        executor has not taken it: a stop by a signal ends the spinning between two callbacks),
+        subscription by subscription until a pass over all takes none, for at most ``budget``
+        [s]. Returns how many were taken."""
+        deadline = time.monotonic() + budget
+        taken = 0
+        while time.monotonic() < deadline:
+            before = taken
+            for sub in self._subs:
+                with sub.handle:
+                    while time.monotonic() < deadline:
+                        got = sub.handle.take_message(sub.msg_type, sub.raw)
+                        if got is None:
+                            break
+                        sub.callback(got[0])
+                        taken += 1
+            if taken == before:
+                break
+        return taken
+
     def close(self) -> None:
+        """The way out of a stop (SIGINT, SIGTERM, an error): what the subscriptions hold taken
+        (:meth:`take_pending`), then the bag closed. After run_finished the bag is closed already."""
+        writer = getattr(self, "writer", None)
+        if writer is None or writer.closed:
+            return
+        try:
+            n = self.take_pending()
+        except Exception as err:  # noqa: BLE001 - a stop must still close the bag
+            self.get_logger().error(f"could not take the messages still held before closing the bag: {err}")
+        else:
+            if n:
+                self.get_logger().info(f"stopped: took the {n} message(s) the subscriptions still held")
+        self._close_bag()
+
+    def _close_bag(self) -> None:
         writer = getattr(self, "writer", None)
         if writer is not None and not writer.closed:
             writer.close()

@@ -17,7 +17,7 @@ are left as they are).
 [START, END) seconds (600: to the end, :60 from the start; the run's events and config
 whole), reading only the MCAP chunks that hold them: the memory is the window's, not the
 bag's. Without it a bag up to 600 s long is analysed whole and a longer one in its first
-300 s (the report says which window, and why); --window all reads any bag whole. A window
+120 s (the report says which window, and why); --window all reads any bag whole. A window
 outside the bag is refused (exit 2) naming the bag's span.
 
 Exit status: 0 analysed (warnings, e.g. a truncated bag, are printed), 2 not a bag of
@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--window", default=None, metavar="START:END",
                         help="analyse the messages with a log time in [START, END) seconds only (600: to the end, :60 "
                              "from the start; events and run config whole); 'all': the whole bag; default: the whole "
-                             "bag up to 600 s, a longer one its first 300 s")
+                             "bag up to 600 s, a longer one its first 120 s")
     args = parser.parse_args(argv)
     from maglev_analysis import BagError, analyze_run, summary_lines, write_report  # after --help
     from maglev_analysis.bag_reader import parse_window, resolve_bag

@@ -4,13 +4,13 @@ one-hour run at 1 kHz (3.6 million steps, every per-step topic, split per minute
 like the real-time soak's bag) and times scripts/analyze_bag.py on it, each in its own
 process, with that process's peak RSS; prints and saves the numbers as JSON.
 
-    python scripts/bench_long_bag.py [--seconds 3600] [--split 60] [--windows default,3300:3600]
-                                     [--reference 300] [--out out/bench/long_bag.json] [--keep DIR]
+    python scripts/bench_long_bag.py [--seconds 3600] [--split 60] [--windows default,3480:3600]
+                                     [--reference 120] [--out out/bench/long_bag.json] [--keep DIR]
 
 The bag (maglev_analysis.bag_writer.write_long_run: bulk-encoded, white body acceleration)
 is written in a temporary directory (``--keep DIR``: there, and kept; an existing bag there is
 reused). Each entry of ``--windows`` is one analysis: ``default`` (no --window: a bag over
-600 s is analysed in its first 300 s), ``START:END`` (--window), ``all`` (the whole bag: its
+600 s is analysed in its first 120 s), ``START:END`` (--window), ``all`` (the whole bag: its
 memory grows with the bag; not run by default). ``--reference S`` also writes an S-second
 bag and analyses it whole, the memory the default window should match (0: none).
 """
@@ -80,9 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=3600.0, help="length of the synthetic run [s] (1 kHz)")
     ap.add_argument("--split", type=float, default=60.0, help="max_bag_duration of its bag [s] (0: one file)")
-    ap.add_argument("--windows", default="default,3300:3600",
+    ap.add_argument("--windows", default="default,3480:3600",
                     help="comma-separated analyses: default, START:END, all")
-    ap.add_argument("--reference", type=float, default=300.0,
+    ap.add_argument("--reference", type=float, default=120.0,
                     help="also analyse a bag this long whole [s] (0: none)")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "bench" / "long_bag.json")
     ap.add_argument("--keep", type=Path, default=None, help="write the bag here and keep it (reused if it exists)")

@@ -287,7 +287,7 @@ def _typestore(scans: list[McapScan]):
     types: dict[str, Any] = {}
     for scan in scans:
         for schema in scan.schemas.values():
-            if schema.encoding == "ros2msg":
+            if schema.encoding == "ros2msg" and schema.name not in types:   # a split bag: each file has them all
                 try:
                     types.update(get_types_from_msg(schema.data.decode("utf-8"), schema.name))
                 except Exception as exc:  # noqa: BLE001

@@ -53,9 +53,10 @@ STATIONARY_KINDS = ("roughness", "sine")
 #: 1 kHz is 3.6 million steps: read whole it would take gigabytes)
 LONG_BAG_S = 600.0
 #: [s] that default window: the bag's first DEFAULT_WINDOW_S (the start of the run, its step
-#: or the fade-in of its roughness, then minutes of the stationary response: a PSD at 0.1 Hz
-#: resolution from about 15 segments)
-DEFAULT_WINDOW_S = 300.0
+#: or the fade-in of its roughness, then two minutes of the stationary response: a PSD at
+#: 0.061 Hz resolution from 13 segments; the analysis's peak RSS about 330 MB at 1 kHz,
+#: scripts/bench_long_bag.py)
+DEFAULT_WINDOW_S = 120.0
 #: H1 bins with a magnitude-squared coherence below this are not compared with the model
 #: (and drawn grey): the output is not explained by the input there
 COHERENCE_MIN = 0.9

@@ -1,4 +1,5 @@
-"""RecorderNode alone, in a child process: the test node publishes known messages.
+"""RecorderNode alone, in a child process (one test: in this process, never spun, to hold
+messages in its subscriptions until it stops): the test node publishes known messages.
 
 The bag is read back with rosbags (rosbag2 Reader + the project's typestore), with the
 ``mcap`` library (ros2msg schemas) and with maglev_analysis.read_bag (after SIGKILL).
@@ -336,33 +337,44 @@ def test_a_bad_bag_layout_exits_2_naming_it(ros_domain: int, tmp_path: Path) -> 
     assert not (tmp_path / "b").exists()
 
 
-def test_sigint_takes_what_the_subscriptions_hold_before_closing(ros_domain: int, tmp_path: Path) -> None:
-    """Stopped by SIGINT alone (no run_finished) the moment DDS has acknowledged every sample:
-    the executor has not taken them all yet (1000 samples and 200 batches of 10 rows written as
-    2000 per-step messages), and the recorder takes what its subscriptions hold before closing
-    the bag: every sample and every row in it."""
+def test_a_stop_takes_what_the_subscriptions_hold_before_closing(ros_domain: int, tmp_path: Path) -> None:
+    """The recorder's way out of SIGINT / SIGTERM (ros_common.run_node: the spinning stops
+    between two callbacks, then close()): messages DDS has acknowledged that the executor has
+    not taken are taken and written before the bag closes. The recorder runs in this process
+    and is never spun, so every message is still in its subscriptions when close() comes (in a
+    child process the executor mostly keeps up, and what it had not taken was lost only under
+    load: a CI run's SIGINT left most of a bag unwritten)."""
     bag = tmp_path / "bag"
-    n_s, n_b, rows = 1000, 200, 10
-    with NodeProcess(MODULE, {"bag_path": str(bag)}, tmp_path) as rec, RosSession() as s:
-        probe = start_probe(s)
-        for b in range(n_b):
-            for k in range(b * n_s // n_b, (b + 1) * n_s // n_b):
-                probe.pubs[topics.SENSORS].publish(sensor_msg(k))
-            probe.pubs[topics.STATE_BATCH].publish(state_batch(list(range(b * rows, (b + 1) * rows))))
-        wait_acked(probe, topics.SENSORS)
-        wait_acked(probe, topics.STATE_BATCH)
-        rec.send_signal(signal.SIGINT)
-        assert rec.wait(timeout=20) == ExitCode.INTERRUPTED, rec.stderr()
+    n_s, n_b, rows = 1000, 100, 10
+    with RosSession({"bag_path": str(bag)}) as s:
+        rec = RecorderNode()              # not added to the session's executor: it takes nothing itself
+        try:
+            probe = start_probe(s)
+            for b in range(n_b):
+                for k in range(b * n_s // n_b, (b + 1) * n_s // n_b):
+                    probe.pubs[topics.SENSORS].publish(sensor_msg(k))
+                probe.pubs[topics.STATE_BATCH].publish(state_batch(list(range(b * rows, (b + 1) * rows))))
+            probe.pubs[topics.EVENTS].publish(event_msg(3, "run_started", "graph connected"))
+            for topic in (topics.SENSORS, topics.STATE_BATCH, topics.EVENTS):
+                wait_acked(probe, topic)  # in the recorder's subscriptions
+            assert sum(rec.received.values()) == 0
+            rec.close()
+        finally:
+            rec.close()
+            rec.destroy_node()
     meta = yaml.safe_load((bag / "metadata.yaml").read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
-    assert counts[topics.SENSORS] == n_s and counts[topics.STATE] == n_b * rows, (counts, rec.stderr())
+    assert counts[topics.SENSORS] == n_s and counts[topics.STATE] == n_b * rows and counts[topics.EVENTS] == 1
     b = read_bag(bag)
     assert b.complete
     sens = b.topics[topics.SENSORS]
     assert sens["step"].tolist() == list(range(n_s))
     np.testing.assert_allclose(sens.stamp, [T0 + k * 1e-3 for k in range(n_s)], rtol=0, atol=1e-9)
-    np.testing.assert_array_equal(np.asarray(sens["air_gap"], float)[:, 0], [sensor_msg(k).air_gap[0] for k in range(n_s)])
-    assert b.topics[topics.STATE]["step"].tolist() == list(range(n_b * rows))
+    np.testing.assert_array_equal(np.asarray(sens["air_gap"], float)[:, 0],
+                                  [sensor_msg(k).air_gap[0] for k in range(n_s)])
+    state = b.topics[topics.STATE]
+    assert state["step"].tolist() == list(range(n_b * rows))
+    assert state["primary_force"].tolist() == [state_row(k)["primary_force"] for k in range(n_b * rows)]
 
 
 def test_a_lagging_recorder_loses_what_keep_last_drops_and_exits_5_counting_it(ros_domain: int,

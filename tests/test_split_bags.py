@@ -280,3 +280,29 @@ def test_recorder_closes_a_split_bag_with_metadata_listing_every_file(ros_domain
         sensors = [c for c in r.connections if c.topic == topics.SENSORS]
         steps = [r.deserialize(raw, c.msgtype).step for c, _, raw in r.messages(connections=sensors)]
     assert steps == list(range(n_s))
+
+
+def test_write_many_writes_the_bytes_rosbags_writes_message_by_message(tmp_path: Path) -> None:
+    """SafeBagWriter.write_many stores its records in one loop (maglev_sim.recording._store_messages);
+    the files must be byte for byte what rosbags' McapWriter.write gives called per message
+    (SafeBagWriter.write), chunks closed and files split at the same messages."""
+    from maglev_sim.recording import SafeBagWriter
+
+    rng = np.random.default_rng(5)
+    data = [bytes(rng.integers(0, 256, int(rng.integers(40, 3000)), dtype=np.uint8)) for _ in range(3000)]
+    names = [(topics.SENSORS, topics.PRIMARY_COMMAND, topics.EVENTS)[i % 3] for i in range(len(data))]
+    times = sorted(int(x) for x in rng.integers(0, 10**10, len(data)))
+    store = maglev_typestore()
+    for how in ("one", "many"):
+        (tmp_path / how).mkdir()
+        with SafeBagWriter(tmp_path / how / "bag", topics.TOPIC_TYPES, store, flush_period=1e9,
+                           max_duration=3.0) as w:
+            if how == "one":
+                for topic, t, d in zip(names, times, data):
+                    w.write(topic, t, d)
+            else:
+                w.write_many(names, times, data)
+    one, many = sorted((tmp_path / "one" / "bag").iterdir()), sorted((tmp_path / "many" / "bag").iterdir())
+    assert [f.name for f in one] == [f.name for f in many] and len(one) >= 4     # 3 s splits of 10 s, metadata
+    for a, b in zip(one, many):
+        assert a.read_bytes() == b.read_bytes(), a.name

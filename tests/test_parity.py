@@ -5,7 +5,8 @@ Both build the plant, the sensors and the loop with maglev_sim.plant_setup from 
 resolved node parameters, and the controllers with maglev_control.controller_setup; the
 graph only adds DDS between them, and CDR carries float64 exactly. So "identical" is the
 expectation (bit for bit), not a tolerance. The step scenario is compared in
-tests/test_graph_end_to_end.py (the same graph runs that check the model), the others here.
+tests/test_graph_end_to_end.py (the same graph runs that check the model), the others here;
+the default suite runs a covering subset of the design x scenario cross, --long the rest.
 """
 from __future__ import annotations
 
@@ -26,8 +27,16 @@ SCENARIOS = {
 }
 
 
-@pytest.mark.parametrize("scenario", sorted(SCENARIOS))
-@pytest.mark.parametrize("design", DESIGN_NAMES)
+# The default suite runs each design once and each scenario at least once (the designs are
+# the controllers' code paths, the scenarios the plant's input; the pairing changes neither);
+# the other eight pairs of the cross are in the long set (--long).
+DEFAULT_PAIRS = {("tr06_passive", "sine"), ("passive_adjustment", "bump"), ("active_primary", "roughness"),
+                 ("active_primary_semiactive_secondary", "sine")}
+CASES = [pytest.param(d, s, marks=() if (d, s) in DEFAULT_PAIRS else pytest.mark.long)
+         for d in DESIGN_NAMES for s in sorted(SCENARIOS)]
+
+
+@pytest.mark.parametrize("design, scenario", CASES)
 def test_graph_and_numeric_path_record_identical_state(design: str, scenario: str, ros_domain: int,
                                                        tmp_path) -> None:
     cfg = RunConfig(design=design, **SCENARIOS[scenario])
@@ -41,13 +50,36 @@ def test_graph_and_numeric_path_record_identical_state(design: str, scenario: st
         assert np.max(np.abs(numeric.state["primary_force"])) > 1.0
 
 
-def test_the_single_process_bag_holds_every_sample_and_command(ros_domain: int, tmp_path) -> None:
+def test_the_default_pairs_cover_every_design_and_scenario() -> None:
+    assert {d for d, _ in DEFAULT_PAIRS} == set(DESIGN_NAMES)
+    assert {s for _, s in DEFAULT_PAIRS} == set(SCENARIOS)
+
+
+# Two graph runs, each read by two tests: a 2 x 2 semi-active consist in one process and a
+# 2 x 3 consist with inter-car springs in one process per node, both with state batches of 7
+# steps (the default per-step bag layout).
+CONSIST_2X2 = RunConfig(design="active_primary_semiactive_secondary", scenario="roughness", duration=0.3,
+                        fade_in=0.1, start_time=0.0, cars=2, magnets_per_car=2, semi_active=True, batch_steps=7)
+CONSIST_2X3 = CONSIST_2X2.replace(magnets_per_car=3, intercar_stiffness=2.0e5)
+
+
+@pytest.fixture(scope="module")
+def consist_runs(tmp_path_factory, module_domain: int) -> dict[bool, tuple]:
+    """single_process -> (config, graph result, numeric result, numeric bag directory)."""
+    base = tmp_path_factory.mktemp("parity")
+    out = {}
+    for single_process, cfg in ((True, CONSIST_2X2), (False, CONSIST_2X3)):
+        name = "one" if single_process else "many"
+        graph = run_graph(cfg, base / f"graph_{name}", single_process=single_process, domain_id=module_domain,
+                          quiet=True)
+        out[single_process] = (cfg, graph, simulate(cfg, bag=base / f"numeric_{name}"), base / f"numeric_{name}")
+    return out
+
+
+def test_the_single_process_bag_holds_every_sample_and_command(consist_runs) -> None:
     """--single-process with a 2 x 2 semi-active consist: the bag has every sample and every
     command, each decodable by the strict readers (no warning), with the numeric path's values."""
-    cfg = RunConfig(design="active_primary_semiactive_secondary", scenario="roughness", duration=0.3,
-                    fade_in=0.1, start_time=0.0, cars=2, magnets_per_car=2, semi_active=True)
-    graph = run_graph(cfg, tmp_path / "graph", single_process=True, domain_id=ros_domain, quiet=True)
-    numeric = simulate(cfg)
+    _cfg, graph, numeric, _ = consist_runs[True]
     bag = read_bag(graph.bag_path)
     assert bag.warnings == [] and bag.complete
     sensors = bag.topic("/maglev/sensors")
@@ -63,12 +95,8 @@ def test_the_single_process_bag_holds_every_sample_and_command(ros_domain: int, 
     assert_state_identical(graph.bag_path, numeric)
 
 
-def test_parity_holds_for_a_multicar_consist_with_separate_processes(ros_domain: int, tmp_path) -> None:
-    cfg = RunConfig(design="active_primary_semiactive_secondary", scenario="roughness", duration=0.3,
-                    fade_in=0.1, start_time=0.0, cars=2, magnets_per_car=3, intercar_stiffness=2.0e5,
-                    semi_active=True)
-    graph = run_graph(cfg, tmp_path / "graph", domain_id=ros_domain, quiet=True)
-    numeric = simulate(cfg)
+def test_parity_holds_for_a_multicar_consist_with_separate_processes(consist_runs) -> None:
+    _cfg, graph, numeric, _ = consist_runs[False]
     assert numeric.state["primary_displacement"].shape == (300, 6)
     assert numeric.state["secondary_displacement"].shape == (300, 2)
     assert_state_identical(graph.bag_path, numeric)
@@ -103,30 +131,27 @@ def test_simulate_run_writes_a_run_directory_the_tools_read(tmp_path) -> None:
 
 @pytest.mark.parametrize("single_process", [True, False])
 def test_the_recorders_per_step_bag_is_the_numeric_paths_message_for_message(single_process: bool,
-                                                                             ros_domain: int, tmp_path) -> None:
+                                                                             consist_runs) -> None:
     """The default bag layout: the graph's recorder expands the plant's batches, the numeric
     path writes the rows in bulk from its arrays; /maglev/state, the samples and the commands
     are the same messages (bytes, log times) in both bags, and /maglev/loop_status the same
     steps, stamps and statuses (its round trips and cycle times are the graph's wall clock)."""
     from maglev_analysis.bag_reader import raw_messages
 
-    cfg = RunConfig(design="active_primary_semiactive_secondary", scenario="roughness", duration=0.3, fade_in=0.1,
-                    start_time=0.0, cars=2, magnets_per_car=2, semi_active=True, batch_steps=7)
-    assert cfg.bag_layout == "per_step"
-    graph = run_graph(cfg, tmp_path / "graph", single_process=single_process, domain_id=ros_domain, quiet=True)
-    simulate(cfg, bag=tmp_path / "numeric")
+    cfg, graph, _numeric, numeric_bag = consist_runs[single_process]
+    assert cfg.bag_layout == "per_step" and cfg.batch_steps == 7
 
     def by_topic(path):
         out: dict[str, list] = {}
         for m in raw_messages(path)[0]:
             out.setdefault(m.topic, []).append((m.log_time, m.data))
         return out
-    g, n = by_topic(graph.bag_path), by_topic(tmp_path / "numeric")
+    g, n = by_topic(graph.bag_path), by_topic(numeric_bag)
     assert "/maglev/state_batch" not in g and "/maglev/loop_status_batch" not in g
     for topic in ("/maglev/state", "/maglev/sensors", "/maglev/primary/command", "/maglev/secondary/command"):
         assert len(g[topic]) == len(n[topic]) == 300, topic
         assert g[topic] == n[topic], f"{topic}: the graph's and the numeric path's messages differ"
-    gs, ns = read_bag(graph.bag_path).topic("/maglev/loop_status"), read_bag(tmp_path / "numeric").topic(
+    gs, ns = read_bag(graph.bag_path).topic("/maglev/loop_status"), read_bag(numeric_bag).topic(
         "/maglev/loop_status")
     np.testing.assert_array_equal(gs.log_time, ns.log_time)
     for name in ("step", "header.stamp.sec", "header.stamp.nanosec", "primary_status", "secondary_status"):

@@ -172,13 +172,14 @@ def test_graph_and_numeric_path_give_the_same_numbers_for_the_same_faults(ros_do
 
 
 def test_a_killed_controller_is_restarted_and_rejoins(ros_domain: int, tmp_path) -> None:
-    cfg = RunConfig(**BASE, duration=2.0, command_timeout=0.5,
+    # 0.8 s: 480 steps after the restart, with the rejoin bound below well inside them
+    cfg = RunConfig(**BASE, duration=0.8, command_timeout=0.5,
                     faults=[{"kind": "controller_restart", "controller": "primary", "start": 300, "end": 320}])
     result = run_graph(cfg, tmp_path / "r", domain_id=ros_domain, quiet=True)
     s = result.summary
     c = s["commands"]["primary"]
     assert c["deaths"] >= 1 and c["recoveries"] >= 1
-    assert c["accepted"] + c["fallback_steps"] == s["steps"] == 2000
+    assert c["accepted"] + c["fallback_steps"] == s["steps"] == 800
     back = [e["step"] for e in s["events"] if e["code"] == "controller_recovered" and e["step"] >= 320]
     assert back, "the restarted controller rejoined"
     # lockstep holds the sample of step 320 until the new process announces node_ready, so

@@ -3,7 +3,9 @@
 With ideal actuators and sensors the lockstep graph's recorded y_p and y_s step responses
 must match the model library's continuous-time responses for all four designs (overshoot
 within 0.5 percentage points, 5 % settling time within 1 %), and two runs with the same
-seed must record identical data.
+seed must record identical data. The default suite runs the step responses of all four
+designs through the numeric path and the study's full design through the graph; the graph
+runs of the other three are in the long set (``python3 scripts/dev.py test --long``).
 """
 from __future__ import annotations
 
@@ -32,23 +34,44 @@ def _recorded_response(bag_dir, field: str) -> tuple[np.ndarray, np.ndarray]:
     return t[keep] - START, y[keep] / AMPLITUDE
 
 
-@pytest.mark.parametrize("design", DESIGN_NAMES)
-def test_lockstep_step_response_matches_model(design: str, ros_domain: int, tmp_path) -> None:
+def _step_config(design: str) -> RunConfig:
     duration = 3.6 if design in ("tr06_passive", "active_primary") else 2.0
-    cfg = RunConfig(design=design, scenario="step", duration=duration, amplitude=AMPLITUDE, start_time=START)
+    return RunConfig(design=design, scenario="step", duration=duration, amplitude=AMPLITUDE, start_time=START)
+
+
+def _assert_step_response_is_the_models(design: str, bag_dir) -> None:
+    g_p, g_s = transfer_functions(get_design(design))
+    for out, field, g in (("y_p", "primary_displacement", g_p), ("y_s", "secondary_displacement", g_s)):
+        model = step_response_metrics(g)
+        t, y = _recorded_response(bag_dir, field)
+        got = step_metrics(t, y, steady_state=model.steady_state)
+        assert abs(got.overshoot - model.overshoot) <= 0.5, (design, out, got, model)
+        assert got.settling_time == pytest.approx(model.settling_time, rel=0.01), (design, out, got, model)
+
+
+@pytest.mark.parametrize("design", DESIGN_NAMES)
+def test_numeric_step_response_matches_model(design: str, tmp_path) -> None:
+    """The same runs and the same checks as the graph's below, through the numeric path (which
+    records the graph's state bit for bit: the graph tests assert it, tests/test_parity.py too)."""
+    cfg = _step_config(design)
+    numeric = simulate(cfg, bag=tmp_path / "bag")
+    assert numeric.summary["steps"] == round(cfg.duration * cfg.control_rate)
+    _assert_step_response_is_the_models(design, tmp_path / "bag")
+
+
+# The graph's step responses are 2-3.6 s of lockstep in one process per node: the full study
+# design runs in the default suite, the other three designs in the long set (--long).
+@pytest.mark.parametrize("design", [d if d == "active_primary_semiactive_secondary" else
+                                    pytest.param(d, marks=pytest.mark.long) for d in DESIGN_NAMES])
+def test_lockstep_step_response_matches_model(design: str, ros_domain: int, tmp_path) -> None:
+    cfg = _step_config(design)
     result = run_graph(cfg, tmp_path / "run", domain_id=ros_domain, quiet=True)
-    assert result.summary["steps"] == round(duration * cfg.control_rate)
+    assert result.summary["steps"] == round(cfg.duration * cfg.control_rate)
     for channel in ("primary", "secondary"):
         counters = result.summary["commands"][channel]
         assert counters["accepted"] == result.summary["steps"], counters
         assert counters["fallback_steps"] == 0 and counters["rejected"] == 0
-    g_p, g_s = transfer_functions(get_design(design))
-    for out, field, g in (("y_p", "primary_displacement", g_p), ("y_s", "secondary_displacement", g_s)):
-        model = step_response_metrics(g)
-        t, y = _recorded_response(result.bag_path, field)
-        got = step_metrics(t, y, steady_state=model.steady_state)
-        assert abs(got.overshoot - model.overshoot) <= 0.5, (design, out, got, model)
-        assert got.settling_time == pytest.approx(model.settling_time, rel=0.01), (design, out, got, model)
+    _assert_step_response_is_the_models(design, result.bag_path)
     # the numeric path (no DDS) records the identical state (tests/test_parity.py for the rest)
     assert_state_identical(result.bag_path, simulate(cfg))
 
@@ -66,10 +89,11 @@ def test_same_seed_gives_identical_bags(ros_domain: int, tmp_path) -> None:
             if name.startswith("header.frame_id"):
                 continue
             np.testing.assert_array_equal(values, tb.fields[name], err_msg=f"{topic} {name}")
-    # and a different seed gives a different guideway
-    c = run_graph(cfg.replace(seed=8), tmp_path / "c", domain_id=ros_domain, quiet=True)
-    gc = read_bag(c.bag_path).topic("/maglev/sensors")["guideway_deflection"]
-    assert not np.array_equal(gc, bag_a.topic("/maglev/sensors")["guideway_deflection"])
+    # and a different seed gives a different guideway (the numeric path's: the seed's input is
+    # the plant's, which the graph records bit for bit, tests/test_parity.py)
+    ga = bag_a.topic("/maglev/sensors")["guideway_deflection"]
+    np.testing.assert_array_equal(ga, simulate(cfg).sensors["guideway_deflection"])
+    assert not np.array_equal(simulate(cfg.replace(seed=8)).sensors["guideway_deflection"], ga)
 
 
 def test_single_process_graph_runs_the_same_loop(ros_domain: int, tmp_path) -> None:

@@ -1,11 +1,12 @@
 """scripts/guideway_study.py and maglev_studies.guideway (Section 2.5, Figs. 3-17).
 
-Fast checks (about 40-60 s, most of it the --quick script: through the sweep on a
-LocalCluster, then again in process reusing every recorded point): the nondimensional 2-DOF vehicle
-has the stated ratios (recomputed here from Table 1's beam, not with the module's helpers),
-slow uncoupled crossings give the static deflections (F L^3 / 48 EI, and the influence-line
-sums of a car with N magnets), the helpers' arithmetic, and the --quick run writes every
-file with numbers that pass the study's own cross-checks.
+The nondimensional 2-DOF vehicle has the stated ratios (recomputed here from Table 1's beam,
+not with the module's helpers), slow uncoupled crossings give the static deflections
+(F L^3 / 48 EI, and the influence-line sums of a car with N magnets), the helpers' arithmetic,
+the study by case writes the full study's JSON sections. In the long set (``--long``: 2-4 min,
+the whole --quick study through the sweep on a LocalCluster, then again in process reusing
+every recorded point): the --quick run writes every file with numbers that pass the study's
+own cross-checks.
 """
 from __future__ import annotations
 
@@ -134,6 +135,7 @@ def test_slow_two_magnet_car_gives_the_influence_line_sum():
     assert -run.midspan[:, 0].min() == pytest.approx(11 / 16 * weight * L ** 3 / (48 * EI), rel=1.5e-3)
 
 
+@pytest.mark.long
 def test_quick_script_writes_its_files(tmp_path):
     out = tmp_path / "study"
     proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "guideway_study.py"), "--quick", "--out", str(out)],

@@ -367,6 +367,7 @@ def test_largest_dynamic_amplification_fryba():
         assert ours == pytest.approx(expected, rel=1e-3)
 
 
+@pytest.mark.long
 def test_static_limit_single_span():
     """alpha = 0.01: the midspan influence line and the deflection under the load.
 
@@ -388,6 +389,7 @@ def test_static_limit_single_span():
         2 * P / (MASS * L * OMEGA1 ** 2), rel=1e-12)
 
 
+@pytest.mark.long
 def test_static_limit_two_span_against_fe():
     v = 0.01 * V_CRIT
     res = moving_force_response(beam(10, 0.03), [P], v, n_spans=2, layout="two_span", time_step=4e-3)
@@ -492,6 +494,8 @@ def test_rate_under_a_moving_load_is_the_time_derivative_of_its_deflection():
 
 
 # ---------------------------------------------------------------- convergence
+# (the long set, --long: 35 crossings at up to 4 kHz; the default suite checks the module's
+# accuracy at its default step against the closed forms above)
 
 def _step_error(h: float, hold: str, n_spans: int = 1, alpha: float = 0.5) -> float:
     v = alpha * V_CRIT
@@ -503,6 +507,7 @@ def _step_error(h: float, hold: str, n_spans: int = 1, alpha: float = 0.5) -> fl
     return float(np.abs(res.midspan - ref).max() / np.abs(ref).max())
 
 
+@pytest.mark.long
 @pytest.mark.parametrize("hold,order", [("foh", 2.0), ("midpoint", 2.0), ("zoh", 1.0)])
 def test_step_size_convergence_rate(hold, order):
     """Steps that divide the span crossing time: entry, support crossing and exit fall on
@@ -516,6 +521,7 @@ def test_step_size_convergence_rate(hold, order):
     assert np.all(np.abs(rates - order) < 0.1), rates
 
 
+@pytest.mark.long
 @pytest.mark.parametrize("hold", ["foh", "midpoint"])
 def test_step_size_convergence_off_grid(hold):
     """Round steps (the plant's 1 kHz among them): a load's entry, support crossing and

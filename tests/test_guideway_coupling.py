@@ -24,14 +24,18 @@ WEIGHT = (V.primary_mass + V.secondary_mass) * STANDARD_GRAVITY
 @pytest.mark.parametrize("layout, spans", [("single_span", 2), ("two_span", 2)])
 def test_uncoupled_beam_is_the_moving_force_problem(layout: str, spans: int) -> None:
     """Uncoupled, the beams carry the vehicle's constant weight: the plant's midspan history
-    equals the moving-force library's (exact modal steps with a first-order hold at a fine
-    step, a different scheme), and the vehicle rides on that deflection."""
+    equals the moving-force library's (exact modal steps with a first-order hold at a finer
+    step, a different scheme), and the vehicle rides on that deflection. The library's step is
+    0.04 ms, 2.5 times finer than the plant's substep and off its grid (at the plant's own
+    0.1 ms the two agree to 1e-12: the same scheme). Measured: the plant differs from the
+    library at 0.02 ms by 0.9e-7 of the peak (the h^2 error of its 0.1 ms substep), so the
+    library's own error at 0.04 ms is about 1.5e-8 of it; the bound is 2e-3."""
     speed = 80.0
     cfg = RunConfig(design="tr06_passive", scenario="crossing", guideway=layout, coupling="uncoupled",
                     spans=spans, speed=speed, start_time=0.05, record=False)
     res = simulate(cfg)
     t = res.state["time"] - 0.05
-    ref = moving_force_response(BEAM, [-WEIGHT], speed, n_spans=spans, layout=layout, time_step=2.0e-5,
+    ref = moving_force_response(BEAM, [-WEIGHT], speed, n_spans=spans, layout=layout, time_step=4.0e-5,
                                 duration=float(t[-1]) + 1e-3)
     for span in range(spans):
         want = np.interp(t, ref.time, ref.midspan[:, span])
@@ -74,6 +78,7 @@ def test_stiff_heavy_beam_coupled_is_the_rigid_guideway() -> None:
     assert np.max(np.abs(soft.state["secondary_displacement"] - rigid.state["secondary_displacement"])) > 1e-3
 
 
+@pytest.mark.long
 def test_coupled_step_converges_at_second_order_to_the_ode() -> None:
     """The coupled 2-DOF crossing of two single spans (150 m/s, v/v_c 0.6: the support
     crossing falls inside a substep) against an independent DOP853 solution of the same

@@ -24,6 +24,7 @@ BEAM = gs.two_dof_beam("single_span")
 VEHICLE = gs.nondimensional_vehicle()
 
 
+@pytest.mark.long   # 170-200 s each here; tests/test_steady_plant.py holds the plant's exact state to a long lead-in in the default set
 @pytest.mark.parametrize("alpha", [0.2875, 0.5])
 def test_exact_repetitive_state_equals_a_long_lead_in(alpha: float) -> None:
     speed = alpha * BEAM.critical_speed

@@ -7,7 +7,7 @@
   there (sum x_n = 0), so the local skyhook leaves the heave y_s as the heave skyhook gives it
   (to round-off) and damps the pitch the heave skyhook does not reach; modal with its default
   c_theta = (c_sky/N) sum x_n^2 is then the local law (f_n = F/N + M x_n / sum x^2).
-* Refusals: local/modal without pitch; local/modal in the graph (no gyro topic yet).
+* Refusals: local/modal without pitch (the graph runs them: tests/test_pitch_graph.py).
 """
 from __future__ import annotations
 
@@ -87,8 +87,7 @@ def test_pitch_skyhooks_are_refused_where_they_cannot_work() -> None:
         RunConfig(skyhook="local")
     with pytest.raises(ParameterError, match="expected skyhook: modal"):
         RunConfig(pitch=True, magnets_per_car=2, pitch_skyhook_damping=1e6)
-    with pytest.raises(ParameterError, match="gyro has no topic"):
-        check_runs([RunConfig(pitch=True, magnets_per_car=2)], "graph")
+    check_runs([RunConfig(pitch=True, magnets_per_car=2)], "graph")   # the graph has the gyro's topic now
 
 
 def test_graph_runs_a_pitching_car_with_the_heave_skyhook_as_the_numeric_path(ros_domain: int, tmp_path) -> None:

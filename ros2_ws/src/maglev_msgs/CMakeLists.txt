@@ -14,6 +14,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/GuidewayState.msg"
   "msg/PlantStateBatch.msg"
   "msg/LoopStatusBatch.msg"
+  "msg/BodyPitchSensors.msg"
+  "msg/PitchState.msg"
   DEPENDENCIES std_msgs
 )
 

@@ -178,6 +178,8 @@ def node_parameters(cfg: Any, bag_path: str = "", summary_path: str = "",
         + ([NODE_NAMES["recorder"]] if expect_recorder else []),
         "required_subscribers_all_topics": 1 if expect_recorder else 0,
         "summary_path": summary_path, "requests_path": requests_path})
+    if consist.pitch:   # the pitch sensors' readers: our secondary controller (not an external one), the recorder
+        plant["required_pitch_subscribers"] = int("secondary" in ours) + int(expect_recorder)
     if cfg.external:
         plant.update({"external_controllers": list(cfg.external), "startup_timeout": float(cfg.external_timeout)})
     nodes = {
@@ -193,6 +195,8 @@ def node_parameters(cfg: Any, bag_path: str = "", summary_path: str = "",
                                          "max_bag_size": int(cfg.max_bag_size),
                                          "max_bag_duration": float(cfg.max_bag_duration),
                                          "min_free_disk_mb": float(cfg.min_free_disk_mb)}
+        if consist.pitch:
+            nodes[NODE_NAMES["recorder"]]["pitch"] = True
     if cfg.foxglove:   # a viewer only: the plant never waits for it (maglev_analysis.foxglove_bridge_node)
         nodes[NODE_NAMES["foxglove"]] = {"host": cfg.foxglove_host, "port": int(cfg.foxglove_port),
                                          "stats_path": foxglove_stats_path, "executor": cfg.executor}

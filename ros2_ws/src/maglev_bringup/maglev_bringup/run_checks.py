@@ -4,7 +4,6 @@
 - flags that would do nothing in this runner (simulate.py has no wall clock and no DDS
   graph: ``mode: realtime``, ``realtime_priority``, ``foxglove``);
 - a restart fault with ``--single-process`` (a process cannot be killed inside one);
-- pitch with the local or modal skyhook in the graph (its pitch-rate gyro has no topic yet);
 - SCHED_FIFO that this user may not use; a Foxglove address the bridge cannot listen on;
 - a limit-curve file that is missing or unreadable;
 - a run that cannot fit in memory (``estimate_memory``: the roughness profile, the numeric
@@ -168,9 +167,6 @@ def check_graph_run(cfg: Any, single_process: bool) -> None:
             raise ParameterError(f"a controller_restart fault of the {f.get('controller')} controller with external = "
                                  f"{cfg.external}: the orchestrator cannot kill and restart a process it did not "
                                  "start: expected the project's controller, or controller_silent for an external one")
-    if cfg.pitch and cfg.resolved_skyhook() != "heave":
-        raise ParameterError(f"pitch with skyhook = {cfg.resolved_skyhook()!r} in the graph: the pitch-rate gyro has no "
-                             "topic yet (issue 24): expected simulate.py (the numeric path), or --skyhook heave")
     if single_process and any(f.get("kind") in RESTART_KINDS for f in cfg.faults):
         raise ParameterError("a controller_restart or recorder_restart fault kills and restarts a node's "
                              "process: expected one process per node (not --single-process)")

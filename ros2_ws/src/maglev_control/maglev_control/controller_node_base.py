@@ -10,6 +10,11 @@ no message object per step); bytes that are no SuspensionSensors get an event
 maglev_control.plugins) the node declares the law's own parameters as ``law_params.NAME``;
 a step the law fails on gets no command and an event ``law_failed`` (the plant does not
 wait for it and counts the step).
+
+With pitch (parameter ``pitch``, the secondary controller of a run with pitch: true) the node also
+subscribes /maglev/pitch_sensors and pairs each BodyPitchSensors with the SuspensionSensors of the
+same step (whichever comes second completes the pair; DDS orders each topic, not the two): the law
+is given the sample with ``pitch_rate`` and the end accelerometers (maglev_sim.cdr_wire.WireSensors).
 """
 from __future__ import annotations
 
@@ -18,15 +23,17 @@ from typing import Any, Callable
 import numpy as np
 from rclpy.node import Node
 
-from maglev_msgs.msg import ActuatorCommand, RunEvent, SuspensionSensors
+from maglev_msgs.msg import ActuatorCommand, BodyPitchSensors, RunEvent, SuspensionSensors
 from maglev_sim import topics
-from maglev_sim.cdr_wire import WireFormatError, WireSensors, read_sensors
+from maglev_sim.cdr_wire import WireFormatError, WirePitchSensors, WireSensors, read_pitch_sensors, read_sensors
 from maglev_sim.loop_messages import LoopMessages
 from maglev_sim.diagnostics import OK, WARN, Status
 from maglev_sim.ros_common import declare, qos_for, refuse_undeclared, start_diagnostics
 
 from .controllers import SensorSampleError
 
+#: samples of one topic kept while the other topic's of the same step is awaited (pitch pairing)
+MAX_UNPAIRED = 1000
 LOGGED_FAILURES = 5   # a law that fails every step: the first few in the log, then every 1000th (events: each)
 
 
@@ -52,6 +59,12 @@ class ControllerNode(Node):
         # raw: the sample is read from its CDR bytes (maglev_sim.cdr_wire), no message objects
         self.sub = self.create_subscription(SuspensionSensors, topics.SENSORS, self._on_sensor_bytes,
                                             qos_for(topics.SENSORS), raw=True)
+        #: with pitch: the pitch sensors' subscription, and each topic's samples awaiting the other's
+        self.pitch_sub = None
+        self._unpaired: tuple[dict[int, WireSensors], dict[int, WirePitchSensors]] = ({}, {})
+        if self.p.get("pitch"):
+            self.pitch_sub = self.create_subscription(BodyPitchSensors, topics.PITCH_SENSORS, self._on_pitch_bytes,
+                                                      qos_for(topics.PITCH_SENSORS), raw=True)
         self._last_step: int | None = None
         self._messages = LoopMessages()   # the project's one serializer (maglev_sim.loop_messages)
         self._name = self.get_name()
@@ -84,7 +97,8 @@ class ControllerNode(Node):
     def _announce_ready(self) -> None:
         """Tell the plant (RunEvent 'node_ready') once our endpoints are matched both ways."""
         if self.pub.get_subscription_count() < self.p["required_command_subscribers"] \
-                or self.sub.get_publisher_count() < 1:
+                or self.sub.get_publisher_count() < 1 \
+                or (self.pitch_sub is not None and self.pitch_sub.get_publisher_count() < 1):
             return
         self._ready_timer.cancel()
         self.pub_events.publish(self._messages.event(0, 0.0, RunEvent.INFO, self._name, "node_ready",
@@ -104,7 +118,39 @@ class ControllerNode(Node):
             self._unusable(0, 0, 0, f"a message on {topics.SENSORS} that is not readable: {err}",
                            code="sensor_sample_unreadable")
             return
-        self._on_sensors(msg)
+        if self.pitch_sub is None:
+            self._on_sensors(msg)
+            return
+        pitch = self._unpaired[1].pop(msg.step, None)
+        if pitch is None:
+            self._keep(0, msg.step, msg)
+        else:
+            self._on_sensors(msg.with_pitch(pitch))
+
+    def _on_pitch_bytes(self, data: bytes) -> None:
+        """A BodyPitchSensors sample: the pair of its step's SuspensionSensors, or kept until it comes."""
+        try:
+            msg = read_pitch_sensors(data)
+        except WireFormatError as err:
+            self._unusable(0, 0, 0, f"a message on {topics.PITCH_SENSORS} that is not readable: {err}",
+                           code="sensor_sample_unreadable")
+            return
+        sensors = self._unpaired[0].pop(msg.step, None)
+        if sensors is None:
+            self._keep(1, msg.step, msg)
+        else:
+            self._on_sensors(sensors.with_pitch(msg))
+
+    def _keep(self, which: int, step: int, msg) -> None:
+        """Keep an unpaired sample (``which``: 0 sensors, 1 pitch sensors); a new run (step 0)
+        forgets the old run's, and at most MAX_UNPAIRED are kept (the oldest go)."""
+        kept = self._unpaired[which]
+        if step == 0:
+            for d in self._unpaired:
+                d.clear()
+        kept[step] = msg
+        if len(kept) > MAX_UNPAIRED:
+            del kept[min(kept)]
 
     def _unusable(self, step: int, sec: int, nanosec: int, text: str, code: str = "sensor_sample_rejected") -> None:
         """Not answered: an error in the log and an event for the plant (sensor_sample_rejected:

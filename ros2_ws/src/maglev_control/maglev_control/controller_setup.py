@@ -47,7 +47,18 @@ def secondary_parameter_spec() -> ParamSpec:
     (maglev_control.law_params.secondary_node_defaults) and its own."""
     return secondary_node_defaults() + [
         ("velocity_washout_hz", 0.0, "high-pass of the integrated body accelerometer [Hz] (0 = none)"),
-    ] + LAW_SPEC
+    ] + [entry for entry in PITCH_SPEC if entry[0] not in {name for name, _, _ in secondary_node_defaults()}] \
+        + LAW_SPEC
+
+
+#: the secondary node's pitch parameters (issue 24; set by maglev_control.law_params for a run with
+#: pitch, so a heave-only run's parameters are as before)
+PITCH_SPEC: ParamSpec = [
+    ("pitch", False, "the car bodies pitch: pair each sample with the /maglev/pitch_sensors of its step"),
+    ("skyhook", "heave", "heave | local | modal (local and modal need pitch; docs/conventions.md)"),
+    ("link_levers", [0.0], "local / modal skyhook: x_n [m] of a car's N links ahead of its centre"),
+    ("pitch_skyhook_damping", 0.0, "modal skyhook: c_theta [N m s/rad] per car"),
+]
 
 
 def with_defaults(spec: ParamSpec, values: dict[str, Any]) -> dict[str, Any]:

@@ -216,16 +216,19 @@ def secondary_node_parameters(run: Any, law: SecondaryControlParameters, consist
 
 
 def _pitch_skyhook(run: Any, law: SecondaryControlParameters, consist: Consist) -> dict[str, Any]:
-    """The pitch skyhook's settings (local / modal, the links' levers x_n [m], c_theta [N m s/rad]);
-    none for the heave skyhook (so a heave-only run's parameters are as before)."""
+    """With pitch, ``pitch`` (the node reads the pitch sensors) and the pitch skyhook's settings (local /
+    modal, the links' levers x_n [m], c_theta [N m s/rad]); none without pitch (so a heave-only run's
+    parameters are as before)."""
     kind = run.resolved_skyhook() if hasattr(run, "resolved_skyhook") else "heave"
+    pitch = {"pitch": True} if getattr(run, "pitch", False) else {}   # the node pairs the pitch sensors
     if kind == "heave":
-        return {}
+        return pitch
     levers = consist.link_levers[:consist.magnets_per_car]
     c_theta = run.pitch_skyhook_damping
     if c_theta is None:
         c_theta = law.skyhook_damping / consist.magnets_per_car * float(np.sum(levers ** 2))
-    return {"skyhook": kind, "link_levers": [float(x) for x in levers], "pitch_skyhook_damping": float(c_theta)}
+    return {**pitch, "skyhook": kind, "link_levers": [float(x) for x in levers],
+            "pitch_skyhook_damping": float(c_theta)}
 
 
 def plugin_node_parameters(run: Any, channel: str, consist: Consist) -> dict[str, Any]:

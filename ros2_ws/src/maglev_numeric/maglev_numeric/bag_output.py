@@ -23,7 +23,8 @@ import numpy as np
 
 from maglev_sim import topics
 from maglev_sim.loop import Event, SensorSample, StepRecord
-from maglev_sim.loop_messages import CLOCK_TYPE, COMMAND_TYPE, SENSORS_TYPE, LoopMessages
+from maglev_sim.loop_messages import (CLOCK_TYPE, COMMAND_TYPE, PITCH_SENSORS_TYPE, PITCH_STATE_TYPE, SENSORS_TYPE,
+                                     LoopMessages)
 from maglev_sim.loop_output import LoopOutput
 from maglev_sim.recording import SafeBagWriter
 from maglev_sim.sensors import CHANNELS
@@ -32,9 +33,9 @@ from maglev_sim.step_batch import STATE_ARRAYS, STATUS_FIELDS, StepBatcher, stam
 from .run_arrays import CHUNK, SensorArrays, StateArrays
 
 #: at equal log times, the order the step makes its messages in
-_RANK = {topics.SENSORS: 0, topics.CLOCK: 1, topics.PRIMARY_COMMAND: 2, topics.SECONDARY_COMMAND: 3,
-         topics.LOOP_STATUS: 4, topics.LOOP_STATUS_BATCH: 4, topics.STATE: 5, topics.STATE_BATCH: 5,
-         topics.GUIDEWAY: 6, topics.EVENTS: 7}
+_RANK = {topics.SENSORS: 0, topics.PITCH_SENSORS: 1, topics.CLOCK: 2, topics.PRIMARY_COMMAND: 3,
+         topics.SECONDARY_COMMAND: 4, topics.LOOP_STATUS: 5, topics.LOOP_STATUS_BATCH: 5, topics.STATE: 6,
+         topics.STATE_BATCH: 6, topics.GUIDEWAY: 7, topics.PITCH_STATE: 8, topics.EVENTS: 9}
 _STATUS_NAMES = tuple(n for n, _ in STATUS_FIELDS)
 
 
@@ -47,12 +48,15 @@ class BulkBagOutput(LoopOutput):
         state, sensors: the run's arrays (the port adds every record and sample to them
             before it hands them on here).
         bag_layout: "per_step" or "batched" (maglev_sim.topics.BAG_LAYOUTS).
+        pitch: the car bodies pitch: /maglev/pitch_sensors and /maglev/pitch_state too (one per
+            step in either layout, from the sensor arrays' gyro and end accelerometers and the state
+            arrays' pitch).
     """
 
     def __init__(self, writer: SafeBagWriter, messages: LoopMessages, batcher: StepBatcher, clock_every: int,
                  source: str, beam: tuple[float, int] | None, state: StateArrays, sensors: SensorArrays,
-                 bag_layout: str) -> None:
-        super().__init__(writer.write, messages, batcher, clock_every, source, beam=beam)
+                 bag_layout: str, pitch: bool = False) -> None:
+        super().__init__(writer.write, messages, batcher, clock_every, source, beam=beam, pitch=pitch)
         topics.recorded_topic_types(bag_layout)   # a layout it knows, or ValueError
         self.writer = writer
         self.per_step = bag_layout == "per_step"
@@ -62,12 +66,15 @@ class BulkBagOutput(LoopOutput):
         self._batches: list[tuple[int, int]] = []   # closed batches (row ranges) not written yet
         self._since_chunk = 0
         self._samples_done = self._rows_done = 0    # rows of the arrays written as messages
+        self._pitch_done = 0                         # rows of the state arrays written as PitchState
         self._commands: dict[tuple[str, str], list[tuple[int, float, Any]]] = {}
         self._extra: list[tuple[str, int, bytes]] = []   # events, guideway states: encoded already
 
     # ------------------------------------------------------------------ LoopOutput's calls
     def sample(self, s: SensorSample) -> None:
         self.published[topics.SENSORS] += 1     # the sample itself is in the sensor arrays
+        if self.pitch:
+            self.published[topics.PITCH_SENSORS] += 1
 
     def command(self, step: int, t: float, force: Any, frame_id: str, topic: str) -> None:
         items = self._commands.get((topic, frame_id))
@@ -77,6 +84,8 @@ class BulkBagOutput(LoopOutput):
 
     def record(self, rec: StepRecord) -> None:
         self._rows += 1
+        if self.pitch:
+            self.published[topics.PITCH_STATE] += 1
         if self._rows - self._batch_open >= self.batcher.batch_steps:
             self._close_batch()
         g = rec.guideway
@@ -118,6 +127,8 @@ class BulkBagOutput(LoopOutput):
             self._rows_done = self.state.count
         else:
             parts += self._batch_parts()
+        if self.pitch:
+            parts += self._pitch_state_parts()
         for topic, ns, data in self._extra:
             parts.append((topic, np.array([ns], dtype=np.int64), [data]))
         self._extra.clear()
@@ -151,6 +162,12 @@ class BulkBagOutput(LoopOutput):
         cols = {"header.stamp.sec": sec, "header.stamp.nanosec": ns, "header.frame_id": "", "step": step,
                 **{ch: a[ch][r0:r1] for ch in CHANNELS}}
         parts = [(topics.SENSORS, log, self.messages.bulk(SENSORS_TYPE).encode(cols, r1 - r0))]
+        if self.pitch:   # BodyPitchSensors of the same samples (LoopMessages.pitch_sensors' fields)
+            cols = {"header.stamp.sec": sec, "header.stamp.nanosec": ns, "header.frame_id": "", "step": step,
+                    "pitch_rate": a["pitch_rate"][r0:r1], "body_acceleration_centre": a["body_acceleration"][r0:r1],
+                    "body_acceleration_front": a["body_acceleration_front"][r0:r1],
+                    "body_acceleration_rear": a["body_acceleration_rear"][r0:r1]}
+            parts.append((topics.PITCH_SENSORS, log, self.messages.bulk(PITCH_SENSORS_TYPE).encode(cols, r1 - r0)))
         tick = np.nonzero(step % self.clock_every == 0)[0]
         if tick.size:
             clock = self.messages.bulk(CLOCK_TYPE).encode({"clock.sec": sec[tick], "clock.nanosec": ns[tick]},
@@ -176,6 +193,19 @@ class BulkBagOutput(LoopOutput):
                     "step": np.asarray(steps, dtype=np.int64), "force": force}
             parts.append((topic, sec * 1_000_000_000 + ns, self.messages.bulk(COMMAND_TYPE).encode(cols, len(steps))))
         return parts
+
+    def _pitch_state_parts(self) -> list[tuple[str, np.ndarray, list[bytes]]]:
+        """One /maglev/pitch_state per state row not written yet (LoopMessages.pitch_state's fields)."""
+        a, r0, r1 = self.state.arrays, self._pitch_done, self.state.count
+        self._pitch_done = r1
+        if r1 == r0:
+            return []
+        after = a["step"][r0:r1]                     # the state after step k is step k + 1
+        sec, ns = stamp_arrays(after * self.batcher.period)
+        cols = {"header.stamp.sec": sec, "header.stamp.nanosec": ns, "header.frame_id": "", "step": after,
+                "pitch": a["pitch"][r0:r1], "pitch_rate": a["pitch_rate"][r0:r1]}
+        return [(topics.PITCH_STATE, sec * 1_000_000_000 + ns,
+                 self.messages.bulk(PITCH_STATE_TYPE).encode(cols, r1 - r0))]
 
     def _row_columns(self, r0: int, r1: int) -> tuple[dict[str, Any], dict[str, Any]]:
         """(the state's, the loop status's) per-step columns of rows r0..r1 (the
@@ -246,4 +276,4 @@ def bulk_output(setup: Any, writer: SafeBagWriter, messages: LoopMessages, sourc
 
     o = output_settings(setup)
     return BulkBagOutput(writer, messages, o["batcher"], o["clock_every"], source, o["beam"], state, sensors,
-                         bag_layout)
+                         bag_layout, pitch=o["pitch"])

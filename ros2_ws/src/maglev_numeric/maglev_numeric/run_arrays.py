@@ -144,14 +144,16 @@ class StateArrays(_Rows):
 
 class SensorArrays(_Rows):
     """Each step's sensor sample (as sent to the controllers); arrays (steps, width); with
-    ``pitch`` also each car's ``pitch_rate`` gyro [rad/s]."""
+    ``pitch`` also each car's ``pitch_rate`` gyro [rad/s] and ``body_acceleration_front`` / ``_rear``
+    [m/s^2] (the accelerometers at the body's ends)."""
 
     def __init__(self, n_steps: int, n_magnets: int, n_cars: int, pitch: bool = False) -> None:
         width = {"body_acceleration": n_cars}
         arrays: dict[str, np.ndarray] = {"step": np.zeros(n_steps, dtype=np.int64), "time": np.zeros(n_steps)}
         arrays.update({ch: np.zeros((n_steps, width.get(ch, n_magnets))) for ch in CHANNELS})
-        if pitch:
-            arrays["pitch_rate"] = np.zeros((n_steps, n_cars))
+        if pitch:   # the gyro and the body's end accelerometers (BodyPitchSensors)
+            for name in ("pitch_rate", "body_acceleration_front", "body_acceleration_rear"):
+                arrays[name] = np.zeros((n_steps, n_cars))
         super().__init__(arrays)
 
     def add(self, s: SensorSample) -> None:
@@ -163,5 +165,5 @@ class SensorArrays(_Rows):
     def _store(self, i: int, n: int, columns: list[tuple]) -> None:
         rows = slice(i, i + n)
         for name, values in zip(_SAMPLE, columns):
-            if name in self.arrays:   # pitch_rate: with pitch only
+            if name in self.arrays:   # pitch_rate, the end accelerometers: with pitch only
                 _fill(self.arrays[name][rows], values)

@@ -139,7 +139,7 @@ def _simulate(cfg: RunConfig, bag: Path | None, progress: Callable[[int, int], N
     writer = output = None
     if bag is not None:
         messages = LoopMessages()
-        writer = SafeBagWriter(bag, topics.recorded_topic_types(cfg.bag_layout), messages.typestore,
+        writer = SafeBagWriter(bag, topics.recorded_topic_types(cfg.bag_layout, pitch), messages.typestore,
                                max_bytes=int(cfg.max_bag_size), max_duration=float(cfg.max_bag_duration))
         output = bulk_output(setup, writer, messages, NODE_NAMES["plant"], state, sensors, cfg.bag_layout)
         output.run_config(setup.run_config_document())

@@ -16,7 +16,8 @@ a uint32 count (aligned 4) and its elements (8-byte elements aligned 8):
     std_msgs/Header header   int32 sec, uint32 nanosec, string frame_id (uint32 length incl. NUL, bytes)
     uint64 step
     float64[] ...            ActuatorCommand: force; SuspensionSensors: air_gap,
-                             magnet_acceleration, body_acceleration, guideway_deflection
+                             magnet_acceleration, body_acceleration, guideway_deflection;
+                             BodyPitchSensors: pitch_rate, body_acceleration_centre, _front, _rear
 
 Anything else (another encapsulation, a count that runs past the end, more bytes after
 the last field than serialisers pad) raises :class:`WireFormatError` naming the message.
@@ -60,6 +61,29 @@ class WireSensors:
     magnet_acceleration: np.ndarray   # [m/s^2]
     body_acceleration: np.ndarray     # [m/s^2]
     guideway_deflection: np.ndarray   # [m]
+    # a run with pitch: the BodyPitchSensors of the same step (``with_pitch``; None without)
+    pitch_rate: np.ndarray | None = None                # [rad/s] per car
+    body_acceleration_front: np.ndarray | None = None   # [m/s^2] per car
+    body_acceleration_rear: np.ndarray | None = None    # [m/s^2] per car
+
+    def with_pitch(self, p: "WirePitchSensors") -> "WireSensors":
+        """This sample with the gyro and end accelerometers of ``p`` (the same step)."""
+        self.pitch_rate, self.body_acceleration_front, self.body_acceleration_rear = (
+            p.pitch_rate, p.body_acceleration_front, p.body_acceleration_rear)
+        return self
+
+
+@dataclass(slots=True)
+class WirePitchSensors:
+    """A BodyPitchSensors sample (a run with pitch): each car's gyro and body accelerometers."""
+
+    step: int
+    sec: int
+    nanosec: int
+    pitch_rate: np.ndarray                 # [rad/s]
+    body_acceleration_centre: np.ndarray   # [m/s^2]
+    body_acceleration_front: np.ndarray    # [m/s^2]
+    body_acceleration_rear: np.ndarray     # [m/s^2]
 
 
 def _header_and_step(data: bytes, what: str) -> tuple[str, int, int, int, int]:
@@ -121,3 +145,15 @@ def read_sensors(data: bytes) -> WireSensors:
     guide, pos = _float64_sequence(data, pos, e, what, "guideway_deflection")
     _check_end(data, pos, what, 4)
     return WireSensors(step, sec, nanosec, gap, acc_p, acc_s, guide)
+
+
+def read_pitch_sensors(data: bytes) -> WirePitchSensors:
+    """The fields of a BodyPitchSensors sample's CDR bytes. Raises WireFormatError."""
+    what = "BodyPitchSensors"
+    e, sec, nanosec, step, pos = _header_and_step(data, what)
+    rate, pos = _float64_sequence(data, pos, e, what, "pitch_rate")
+    centre, pos = _float64_sequence(data, pos, e, what, "body_acceleration_centre")
+    front, pos = _float64_sequence(data, pos, e, what, "body_acceleration_front")
+    rear, pos = _float64_sequence(data, pos, e, what, "body_acceleration_rear")
+    _check_end(data, pos, what, 4)
+    return WirePitchSensors(step, sec, nanosec, rate, centre, front, rear)

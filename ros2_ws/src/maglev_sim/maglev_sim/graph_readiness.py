@@ -31,6 +31,7 @@ class Requirements:
     readers_on_every_topic: int                           # required_subscribers_all_topics (the recorder: 1)
     ready_nodes: frozenset[str] = frozenset()             # required_ready_nodes
     external: tuple[str, ...] = ()                        # external_controllers
+    pitch_readers: int = 0                                # required_pitch_subscribers (a run with pitch)
 
 
 def why_not_connected(c: GraphCounts, r: Requirements) -> str:
@@ -49,6 +50,9 @@ def why_not_connected(c: GraphCounts, r: Requirements) -> str:
             return (f"{c.sensor_readers}/{r.sensor_readers} readers of {topics.SENSORS} matched: the external "
                     f"{' and '.join(r.external)} controller must subscribe it (RELIABLE, docs/controller-protocol.md)")
         return f"{c.sensor_readers}/{r.sensor_readers} sensor subscribers"
+    have = c.topic_readers.get(topics.PITCH_SENSORS, 0)
+    if have < r.pitch_readers:
+        return f"{topics.PITCH_SENSORS}: {have}/{r.pitch_readers} subscribers"
     need = r.readers_on_every_topic
     for topic, have in c.topic_readers.items():
         if topic != topics.CLOCK and have < need:

@@ -30,6 +30,8 @@ STATE_BATCH_TYPE = "maglev_msgs/msg/PlantStateBatch"
 STATUS_BATCH_TYPE = "maglev_msgs/msg/LoopStatusBatch"
 EVENT_TYPE = "maglev_msgs/msg/RunEvent"
 GUIDEWAY_TYPE = "maglev_msgs/msg/GuidewayState"
+PITCH_SENSORS_TYPE = "maglev_msgs/msg/BodyPitchSensors"
+PITCH_STATE_TYPE = "maglev_msgs/msg/PitchState"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 STRING_TYPE = "std_msgs/msg/String"
 _EMPTY_F = np.zeros(0)
@@ -84,6 +86,20 @@ class LoopMessages:
         """SuspensionSensors of a maglev_sim.loop.SensorSample."""
         return self.sensors(sample.step, sample.time, sample.air_gap, sample.magnet_acceleration,
                             sample.body_acceleration, sample.guideway_deflection)
+
+    def pitch_sensors(self, sample: Any) -> bytes:
+        """BodyPitchSensors of a maglev_sim.loop.SensorSample of a run with pitch (its gyro and the
+        body's accelerometers at the centre and both ends; the stamp and step of its SuspensionSensors)."""
+        return self._encoders[PITCH_SENSORS_TYPE].encode({
+            **header(sample.time), "step": sample.step, "pitch_rate": sample.pitch_rate,
+            "body_acceleration_centre": sample.body_acceleration,
+            "body_acceleration_front": sample.body_acceleration_front,
+            "body_acceleration_rear": sample.body_acceleration_rear})
+
+    def pitch_state(self, step: int, t: float, pitch: Sequence[float], pitch_rate: Sequence[float]) -> bytes:
+        """PitchState: the state at step ``step`` (t [s]); theta [rad] and its rate [rad/s] per car."""
+        return self._encoders[PITCH_STATE_TYPE].encode({**header(t), "step": step, "pitch": pitch,
+                                                        "pitch_rate": pitch_rate})
 
     def command(self, step: int, sec: int, nanosec: int, force: Sequence[float], frame_id: str) -> bytes:
         """ActuatorCommand answering step ``step`` (the stamp of its sample); ``frame_id``: the controller."""

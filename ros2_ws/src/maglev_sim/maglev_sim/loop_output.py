@@ -3,10 +3,11 @@
 The plant node sends these bytes on DDS, the numeric path into its bag; both through
 :class:`LoopOutput`, so both write the same messages with the same cadence:
 
-- every sample: ``/maglev/sensors``, and ``/clock`` on every ``clock_every``-th step;
+- every sample: ``/maglev/sensors`` (with pitch also ``/maglev/pitch_sensors``), and ``/clock``
+  on every ``clock_every``-th step;
 - every step's record: a row of the current state / loop-status batch (sent when
   ``batch_steps`` rows wait, and the rest by ``flush`` before run_finished), and with a
-  flexible guideway its ``/maglev/guideway`` state;
+  flexible guideway its ``/maglev/guideway`` state, with pitch its ``/maglev/pitch_state``;
 - every event: ``/maglev/events`` from the plant;
 - once: ``/maglev/run_config``.
 ``published`` counts what went out on the data topics (run_finished names these counts,
@@ -41,11 +42,13 @@ class LoopOutput:
         clock_every: /clock on every this many steps.
         source: the plant node's name (RunEvent.source).
         beam: (span length [m], modes per beam) of a flexible guideway, else None.
-        publish_state: False: the state batches are not sent (loop status still is).
+        publish_state: False: the state batches are not sent (loop status still is; nor the pitch state).
+        pitch: the car bodies pitch: the pitch topics too (maglev_sim.topics.PITCH_TOPIC_TYPES).
     """
 
     def __init__(self, send: Send, messages: LoopMessages, batcher: StepBatcher, clock_every: int,
-                 source: str, beam: tuple[float, int] | None = None, publish_state: bool = True) -> None:
+                 source: str, beam: tuple[float, int] | None = None, publish_state: bool = True,
+                 pitch: bool = False) -> None:
         self.send = send
         self.messages = messages
         self.batcher = batcher
@@ -56,6 +59,11 @@ class LoopOutput:
         self.published: dict[str, int] = {topics.SENSORS: 0, topics.STATE_BATCH: 0, topics.LOOP_STATUS_BATCH: 0}
         if beam is not None:
             self.published[topics.GUIDEWAY] = 0
+        self.pitch = bool(pitch)
+        if self.pitch:
+            self.published[topics.PITCH_SENSORS] = 0
+            if publish_state:
+                self.published[topics.PITCH_STATE] = 0
 
     def run_config(self, document: dict[str, Any]) -> None:
         """/maglev/run_config (JSON), stamped at t = 0."""
@@ -66,6 +74,9 @@ class LoopOutput:
         ns = _ns(s.time)
         self.send(topics.SENSORS, ns, self.messages.sample(s))
         self.published[topics.SENSORS] += 1
+        if self.pitch:
+            self.send(topics.PITCH_SENSORS, ns, self.messages.pitch_sensors(s))
+            self.published[topics.PITCH_SENSORS] += 1
         if s.step % self.clock_every == 0:
             self.send(topics.CLOCK, ns, self.messages.clock(s.time))
 
@@ -83,6 +94,11 @@ class LoopOutput:
             t = (rec.step + 1) * self.batcher.period
             self.send(topics.GUIDEWAY, _ns(t), self.messages.guideway(rec.step + 1, t, g, *self.beam))
             self.published[topics.GUIDEWAY] += 1
+        if self.pitch and self.publish_state:
+            t = (rec.step + 1) * self.batcher.period
+            tr = rec.truth
+            self.send(topics.PITCH_STATE, _ns(t), self.messages.pitch_state(rec.step + 1, t, tr.theta, tr.omega))
+            self.published[topics.PITCH_STATE] += 1
 
     def flush(self) -> None:
         """Send the waiting rows as one loop-status and one state batch (nothing waits: nothing)."""

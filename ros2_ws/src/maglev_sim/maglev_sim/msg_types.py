@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 MAGLEV_TYPES = ("SuspensionSensors", "ActuatorCommand", "PlantState", "LoopStatus", "RunEvent", "GuidewayState",
-               "PlantStateBatch", "LoopStatusBatch")
+               "PlantStateBatch", "LoopStatusBatch", "BodyPitchSensors", "PitchState")
 
 
 def msg_dir() -> Path | None:

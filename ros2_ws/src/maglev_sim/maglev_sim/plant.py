@@ -29,6 +29,7 @@ from .finite import all_finite
 from .guideway_coupling import FlexibleGuideway
 from .guideway_inputs import GuidewayInput
 from .parameters import ParameterError, VehicleParameters, check_period
+from .body_points import BODY_POINTS
 from .vehicle import SINGLE, dofs, vehicle_matrices
 
 BLOCK_STEPS = 512  # steps of guideway input precomputed at once (ideal actuators)
@@ -45,6 +46,8 @@ class SensorSample(NamedTuple):
     body_acceleration: np.ndarray      # [m/s^2]
     guideway_deflection: np.ndarray    # [m]
     pitch_rate: np.ndarray | None = None   # [rad/s] per car, nose-up positive (a gyro; pitch only)
+    body_acceleration_front: np.ndarray | None = None   # [m/s^2] per car at x = +l_b/2 (pitch only)
+    body_acceleration_rear: np.ndarray | None = None    # [m/s^2] per car at x = -l_b/2 (pitch only)
 
     def as_dict(self) -> dict[str, np.ndarray]:
         """The four channels by name (maglev_sim.sensors.CHANNELS)."""
@@ -147,6 +150,9 @@ class Plant:
             self._rows.update(theta=slice(n + cars, nd), omega=slice(nd + n + cars, 2 * nd),
                               alpha=slice(2 * nd + n + cars, 3 * nd))
             self._lever = consist.link_levers   # x_j of each link [m] (maglev_sim.consist)
+            # the end accelerometers' positions x [m] ahead of the centre (maglev_sim.body_points)
+            self._ends = tuple(BODY_POINTS[end] * 0.5 * consist.body_length for end in ("front", "rear"))
+            self._omega_prev = np.zeros(cars)   # omega at the previous step (rest before t=0)
         self._c, self._d_y, self._d_f = m.c, m.d[:, :n], m.d[:, n:]
         self._n_pv, self._n_out = 2 * nd, 3 * nd      # position + velocity rows; all rows
         # the C rows of positions and velocities are identities and D_f is zero there: the
@@ -303,10 +309,17 @@ class Plant:
             a_p, a_s = out[r["a_p"]], out[r["a_s"]]
         else:
             raise ParameterError(f"accelerometer = {accelerometer!r}: expected 'mean' or 'instantaneous'")
-        if self.pitch:   # an ideal gyro per car
+        if self.pitch:   # an ideal gyro per car, accelerometers at the body's ends too
+            omega = out[r["omega"]]
+            if accelerometer == "mean":   # (v_k - v_{k-1}) / T of v_s + x omega, as body_point_accelerations
+                v_s, v_prev, om_prev = out[r["v_s"]], self._v_prev[1], self._omega_prev
+                front, rear = ((v_s + x * omega - (v_prev + x * om_prev)) / self.period for x in self._ends)
+            else:                         # a_s + x alpha
+                alpha = out[r["alpha"]]
+                front, rear = (a_s + x * alpha for x in self._ends)
             return SensorSample(self.step_index, self.time, air_gap=self.nominal_air_gap + out[r["y_p"]] - y_i,
                                 magnet_acceleration=a_p, body_acceleration=a_s, guideway_deflection=y_i,
-                                pitch_rate=out[r["omega"]])
+                                pitch_rate=omega, body_acceleration_front=front, body_acceleration_rear=rear)
         return SensorSample(self.step_index, self.time, air_gap=self.nominal_air_gap + out[r["y_p"]] - y_i,
                             magnet_acceleration=a_p,
                            body_acceleration=a_s, guideway_deflection=y_i)
@@ -364,6 +377,8 @@ class Plant:
         out0 = self._now()[2]
         r = self._rows
         self._v_prev = (out0[r["v_p"]], out0[r["v_s"]])
+        if self.pitch:
+            self._omega_prev = out0[r["omega"]]
         if self.beam is not None:
             self._advance_flexible(t0)
         elif self.ideal:

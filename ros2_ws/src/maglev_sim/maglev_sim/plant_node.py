@@ -4,7 +4,8 @@ Wiring only. The loop (read / update / write, command gates, statistics) is
 maglev_sim.loop, what happens between steps (lockstep or real time, watchdog, restarts,
 the end of the run) maglev_sim.runner, what goes out when maglev_sim.loop_output, the
 physics maglev_sim.plant built by maglev_sim.plant_setup. This node is the runner's port
-over DDS: it publishes the bytes LoopOutput makes (/maglev/sensors every step, the state
+over DDS: it publishes the bytes LoopOutput makes (/maglev/sensors every step, with pitch
+/maglev/pitch_sensors and /maglev/pitch_state too, the state
 and loop-status batches, /maglev/guideway, /maglev/events, /maglev/run_config, /clock),
 hands the commands it reads from /maglev/primary/command and /maglev/secondary/command
 (straight from their CDR bytes, maglev_sim.cdr_wire) and the controllers' node_ready /
@@ -56,6 +57,8 @@ def parameter_spec() -> list[tuple[str, Any, str]]:
         ("external_controllers", [""], "channels (primary, secondary) whose controller the project does not start: "
                                        "waited for by matched endpoints, not node_ready (docs/controller-protocol.md)"),
         ("required_subscribers_all_topics", 0, "subscribers needed on every published topic (recorder: 1)"),
+        ("required_pitch_subscribers", 0, "with pitch: readers of /maglev/pitch_sensors needed before step 0 "
+                                          "(the secondary controller, the recorder)"),
         ("publish_state", True, "publish the ground truth (/maglev/state_batch)"),
         ("summary_path", "", "write the run summary JSON here at the end ('' = don't)"),
         ("requests_path", "", "append the process restarts a restart fault needs here, one JSON line each "
@@ -88,8 +91,10 @@ class PlantNode(Node):
                                  progress=self._progress, progress_every=max(1, n // 10))
         # every run has every publisher (the recorder waits for one on every topic); the
         # guideway's publishes only with a flexible guideway
+        # (with pitch the pitch topics too: maglev_sim.topics.run_topic_types)
         self._pubs = {t: self.create_publisher(message_class(typename), t, qos_for(t))
-                      for t, typename in topics.TOPIC_TYPES.items() if t not in topics.COMMAND_TOPICS.values()}
+                      for t, typename in topics.run_topic_types(self.setup.consist.pitch).items()
+                      if t not in topics.COMMAND_TOPICS.values()}
         self._command_subs = {
             name: self.create_subscription(ActuatorCommand, topic, self._command_callback(name), qos_for(topic),
                                            raw=True)
@@ -98,7 +103,7 @@ class PlantNode(Node):
         self._external = [name for name in p["external_controllers"] if name]
         self._requirements = Requirements(p["required_sensor_subscribers"], p["required_subscribers_all_topics"],
                                           frozenset(name for name in p["required_ready_nodes"] if name),
-                                          tuple(self._external))
+                                          tuple(self._external), p["required_pitch_subscribers"])
         unknown = [name for name in self._external if name not in topics.COMMAND_TOPICS]
         if unknown:
             raise ParameterError(f"parameter 'external_controllers' = {p['external_controllers']!r}: expected some of "

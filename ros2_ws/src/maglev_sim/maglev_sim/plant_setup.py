@@ -188,10 +188,12 @@ def build_output(setup: PlantSetup, send: Send, messages: LoopMessages, source: 
 
 def output_settings(setup: PlantSetup) -> dict[str, Any]:
     """What a run's output is made of: its StepBatcher (batches of ``batch_steps``), /clock
-    every ``clock_every`` steps, the beam (span length, modes) of a flexible guideway or None."""
+    every ``clock_every`` steps, the beam (span length, modes) of a flexible guideway or None, the
+    pitch topics or not (the consist's ``pitch``)."""
     p, c, g = setup.values, setup.consist, setup.guideway
     return {"batcher": StepBatcher(p["batch_steps"], p["control_period"], c.n_magnets, c.n_cars, g.flexible),
-            "clock_every": p["clock_every"], "beam": (g.beam.span_length, g.beam.n_modes) if g.flexible else None}
+            "clock_every": p["clock_every"], "beam": (g.beam.span_length, g.beam.n_modes) if g.flexible else None,
+            "pitch": c.pitch}
 
 
 def build_loop(setup: PlantSetup, on_event: Callable[[Event], None] | None = None,

@@ -43,7 +43,7 @@ from .recording import DISK_CHECK_PERIOD, SafeBagWriter, free_disk_mb
 from .ros_common import declare, message_class, qos_for, run_node, start_diagnostics
 from .exit_codes import ExitCode
 
-STAMPED_TYPES = {t for t in topics.TOPIC_TYPES.values() if t.startswith(("maglev_msgs/", "rosgraph_msgs/"))}
+STAMPED_TYPES = {t for t in topics.run_topic_types(pitch=True).values() if t.startswith(("maglev_msgs/", "rosgraph_msgs/"))}
 LAST_COMMAND_WAIT = 1.0   # [s] after run_finished, for the commands of the last step (another writer than the plant's)
 
 
@@ -64,6 +64,8 @@ class RecorderNode(Node):
             ("joins_late", False, "started mid-run (a recorder_restart fault): it cannot have every message "
                                   "the plant published; close 1 s after run_finished"),
             ("executor", "events", "events | single"),
+            ("pitch", False, "the run's car bodies pitch: record the pitch topics too (maglev_sim.topics."
+                             "PITCH_TOPIC_TYPES)"),
             ("bag_layout", topics.DEFAULT_BAG_LAYOUT, "per_step: the state / loop-status batches written as one "
                                                       "message per step; batched: as they arrive"),
             ("max_bag_size", 0, "split: a file ends once it holds this many bytes [B] (0: one file; run parameter "
@@ -97,12 +99,13 @@ class RecorderNode(Node):
         self.executor_kind = p["executor"]
         self.p = p
         store = maglev_typestore()
-        self.writer = SafeBagWriter(p["bag_path"], topics.recorded_topic_types(p["bag_layout"]), store,
+        self.writer = SafeBagWriter(p["bag_path"], topics.recorded_topic_types(p["bag_layout"], p["pitch"]), store,
                                     p["flush_period"], max_bytes=p["max_bag_size"],
                                     max_duration=p["max_bag_duration"])
         self._messages = LoopMessages(store) if p["bag_layout"] == "per_step" else None
         #: messages received per topic (what the drain after run_finished counts)
-        self.received = {topic: 0 for topic in topics.TOPIC_TYPES}
+        run_topics = topics.run_topic_types(p["pitch"])
+        self.received = {topic: 0 for topic in run_topics}
         self._last_stamp = 0
         self._expected: dict[str, int] | None = None
         self._drain_deadline = 0.0
@@ -111,7 +114,7 @@ class RecorderNode(Node):
         self._command_deadline = 0.0
         self.done = Future()
         self._subs = []
-        for topic, typename in topics.TOPIC_TYPES.items():
+        for topic, typename in run_topics.items():
             stamped = typename in STAMPED_TYPES
             self._subs.append(self.create_subscription(
                 message_class(typename), topic, self._make_callback(topic, stamped), qos_for(topic), raw=True))

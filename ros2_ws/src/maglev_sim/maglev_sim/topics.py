@@ -23,6 +23,11 @@ CLOCK = "/clock"
 DIAGNOSTICS = "/diagnostics"   # each node's health, diagnostic_msgs/DiagnosticArray (maglev_sim.diagnostics)
 DIAGNOSTICS_PERIOD = 1.0       # [s] between two reports of a node on DIAGNOSTICS
 GUIDEWAY = "/maglev/guideway"
+#: car bodies that pitch (issue 24; run parameter ``pitch``): the pitch-rate gyro and the body's end
+#: accelerometers of each sample, and the pitch's ground truth of each step; published, recorded and
+#: subscribed only in a run with pitch (a heave-only run's topics and bag are as before)
+PITCH_SENSORS = "/maglev/pitch_sensors"
+PITCH_STATE = "/maglev/pitch_state"
 
 #: the command topic of each actuator channel (maglev_sim.loop.CHANNELS)
 COMMAND_TOPICS: dict[str, str] = {"primary": PRIMARY_COMMAND, "secondary": SECONDARY_COMMAND}
@@ -51,12 +56,22 @@ TOPIC_TYPES: dict[str, str] = {
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
 }
 
+#: the topics a run with pitch adds to TOPIC_TYPES (``run_topic_types``), both one message per step: the
+#: gyro's, because the secondary controller reads it each step; the pitch state's, not batched (unlike
+#: PlantState), so the batch machinery (maglev_sim.step_batch, the bags' per_step expansion, the readers'
+#: unbatching) stays as it is and every bag layout holds the message as it travels; a pitch run pays one
+#: publication per step for it (docs/viewing-bags.md)
+PITCH_TOPIC_TYPES: dict[str, str] = {
+    PITCH_SENSORS: "maglev_msgs/msg/BodyPitchSensors",
+    PITCH_STATE: "maglev_msgs/msg/PitchState",
+}
+
 #: batch topic -> the per-step topic whose rows it carries
 BATCHED: dict[str, str] = {STATE_BATCH: STATE, LOOP_STATUS_BATCH: LOOP_STATUS}
 #: per-step types of those topics (bags of the per-step format still read)
 PER_STEP_TOPIC_TYPES: dict[str, str] = {STATE: "maglev_msgs/msg/PlantState", LOOP_STATUS: "maglev_msgs/msg/LoopStatus"}
 #: every topic a bag of this project may have
-READABLE_TOPIC_TYPES: dict[str, str] = {**TOPIC_TYPES, **PER_STEP_TOPIC_TYPES}
+READABLE_TOPIC_TYPES: dict[str, str] = {**TOPIC_TYPES, **PITCH_TOPIC_TYPES, **PER_STEP_TOPIC_TYPES}
 #: the topics whose messages the project encodes itself (maglev_sim.cdr_encode): all but the
 #: nodes' /diagnostics, which rclpy serialises (nested statuses)
 ENCODED_TOPIC_TYPES: dict[str, str] = {t: v for t, v in READABLE_TOPIC_TYPES.items() if t != DIAGNOSTICS}
@@ -68,15 +83,20 @@ BAG_LAYOUTS = ("per_step", "batched")
 DEFAULT_BAG_LAYOUT = "per_step"   # the default run's (run parameter bag_layout, the recorder node)
 
 
-def recorded_topic_types(bag_layout: str) -> dict[str, str]:
-    """Topic -> type of every topic a bag of ``bag_layout`` holds (TOPIC_TYPES in their order,
-    with "per_step" each batch topic replaced by the per-step topic of its rows)."""
+def run_topic_types(pitch: bool = False) -> dict[str, str]:
+    """Topic -> type of every topic a run publishes: TOPIC_TYPES, and with ``pitch`` PITCH_TOPIC_TYPES."""
+    return {**TOPIC_TYPES, **PITCH_TOPIC_TYPES} if pitch else dict(TOPIC_TYPES)
+
+
+def recorded_topic_types(bag_layout: str, pitch: bool = False) -> dict[str, str]:
+    """Topic -> type of every topic a bag of ``bag_layout`` holds (``run_topic_types(pitch)`` in
+    their order, with "per_step" each batch topic replaced by the per-step topic of its rows)."""
     if bag_layout not in BAG_LAYOUTS:
         raise ValueError(f"bag_layout = {bag_layout!r}: expected one of {list(BAG_LAYOUTS)}")
     if bag_layout == "batched":
-        return dict(TOPIC_TYPES)
+        return run_topic_types(pitch)
     out: dict[str, str] = {}
-    for topic, typename in TOPIC_TYPES.items():
+    for topic, typename in run_topic_types(pitch).items():
         per_step = BATCHED.get(topic)
         if per_step is None:
             out[topic] = typename

@@ -53,7 +53,7 @@ def test_the_topic_table_is_the_code_s() -> None:
     assert {code(r[0]) for r in rows} >= {topics.SENSORS, *topics.COMMAND_TOPICS.values(), topics.RUN_CONFIG}
     for topic_cell, type_cell, _, qos_cell in rows:
         topic = code(topic_cell)
-        assert code(type_cell) == topics.TOPIC_TYPES[topic], topic
+        assert code(type_cell) == topics.run_topic_types(pitch=True)[topic], topic
         q = qos_for(topic)
         words = [w.strip() for w in qos_cell.split(",")]
         assert words[0] == q.reliability.name.lower().replace("_", " "), topic
@@ -73,7 +73,8 @@ def _type_text(detail) -> str:
 
 
 @pytest.mark.parametrize("typename", ["maglev_msgs/msg/SuspensionSensors", "maglev_msgs/msg/ActuatorCommand",
-                                      "maglev_msgs/msg/RunEvent", "std_msgs/msg/String"])
+                                      "maglev_msgs/msg/RunEvent", "std_msgs/msg/String",
+                                      "maglev_msgs/msg/BodyPitchSensors"])
 def test_each_field_table_is_the_message_definition(typename: str) -> None:
     rows = table_after(f"\n`{typename}` ")
     got = [(code(r[0]), code(r[1])) for r in rows]

@@ -17,9 +17,10 @@ import numpy as np
 import pytest
 
 from maglev_analysis import read_bag
-from maglev_analysis.body_points import bag_pitch_arrays, body_point_comfort
+from maglev_analysis.body_points import bag_pitch_arrays, body_point_comfort, write_body_points
 from maglev_bringup.graph_config import RunConfig, node_parameters
 from maglev_bringup.graph_runner import run_graph
+from maglev_bringup.scenario_runs import write_graph_body_points
 from maglev_numeric.simulate import simulate
 from maglev_sim import topics
 from state_compare import assert_state_identical
@@ -68,6 +69,10 @@ def test_graph_runs_the_pitch_skyhooks_as_the_numeric_path(skyhook: str, single_
     assert_state_identical(graph.bag_path, numeric)
     _assert_pitch_topics_equal(graph.bag_path, numeric)
     _assert_the_pitch_skyhook_acted(numeric)
+    # run_graph.py's body_points.json (from the bag) is the numeric run's (from its arrays)
+    write_graph_body_points(tmp_path / "graph.json", cfg, graph.bag_path)
+    write_body_points(tmp_path / "numeric.json", cfg, numeric.state)
+    assert (tmp_path / "graph.json").read_text() == (tmp_path / "numeric.json").read_text()
 
 
 @pytest.mark.parametrize("bag_layout", ["per_step", "batched"])

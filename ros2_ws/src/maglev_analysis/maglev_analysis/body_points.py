@@ -72,3 +72,20 @@ def bag_pitch_arrays(bag: Any) -> dict[str, np.ndarray]:
                                               period).items():
         out[f"body_acceleration_{name}"] = acc
     return out
+
+
+def write_body_points(path: Any, cfg: Any, state: dict[str, np.ndarray]) -> None:
+    """``body_points.json`` of a run with pitch: per car and body point (centre, front, rear) the
+    r.m.s., ISO 2631-1 a_w and Sperling W_z of the acceleration (:func:`body_point_comfort`) from
+    the stationary part (a roughness run: after start_time + fade_in); ``state``: the numeric path's
+    arrays or a bag's (:func:`bag_pitch_arrays`); ``cfg`` the run's RunConfig. Nothing with fewer
+    than 16 steps to analyse."""
+    import json
+    from pathlib import Path
+
+    start = cfg.start_time + cfg.fade_in if cfg.scenario == "roughness" else 0.0
+    if int(np.sum(state["time"] > start)) < 16:
+        return
+    doc = {"format": "maglev_body_points/1", "from_s": start,
+           "points": body_point_comfort(state, 1.0 / cfg.control_rate, start)}
+    Path(path).write_text(json.dumps(doc, indent=1), encoding="utf-8")

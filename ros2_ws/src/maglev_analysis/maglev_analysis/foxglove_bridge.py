@@ -39,9 +39,10 @@ DEFAULT_BACKLOG = 1024
 SERVER_NAME = "maglev-sim"
 #: topics whose messages carry a step index that goes up by one per message (gaps = lost)
 STEPPED_TOPICS = (topics.SENSORS, topics.PRIMARY_COMMAND, topics.SECONDARY_COMMAND, topics.GUIDEWAY)
-#: the channels a client sees: every topic of a run, and the rows of the batch topics as the
-#: per-step /maglev/state and /maglev/loop_status (one message per step: what a plot needs)
-VIEW_TOPIC_TYPES = {**topics.TOPIC_TYPES, **topics.PER_STEP_TOPIC_TYPES}
+#: the channels a client sees: every topic of a run (the pitch topics too: a run without pitch
+#: sends nothing on them), and the rows of the batch topics as the per-step /maglev/state and
+#: /maglev/loop_status (one message per step: what a plot needs)
+VIEW_TOPIC_TYPES = {**topics.run_topic_types(pitch=True), **topics.PER_STEP_TOPIC_TYPES}
 
 
 class BridgeError(RuntimeError):

@@ -78,7 +78,7 @@ class FoxgloveBridgeNode(Node):
         self._subs = [self.create_subscription(message_class(typename), topic,
                                                self._make_callback(topic, typename in STAMPED_TYPES),
                                                bridge_qos(topic), raw=True)
-                      for topic, typename in topics.TOPIC_TYPES.items()]
+                      for topic, typename in topics.run_topic_types(pitch=True).items()]   # (no pitch: silent)
         self._timer = self.create_timer(1.0, self._report)
         self._lost_diagnosed = self._slow_diagnosed = 0
         self._diagnostics = start_diagnostics(self, self._diagnostic_status)

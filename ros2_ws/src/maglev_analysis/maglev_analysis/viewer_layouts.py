@@ -20,6 +20,9 @@ link force) have M*N elements, per-car arrays (body acceleration, y_s) M
   second tab "guideway" with ``[0]`` and ``[K-1]`` / ``[M*N-1]`` and an XY plot. A run's
   own layout has the tab only when the run has a flexible guideway; the shipped 1 x 1
   layout has it with ``[0]`` (a rigid run: PlotJuggler drops those curves with a warning).
+- Car bodies that pitch (``/maglev/pitch_state`` pitch, ``/maglev/pitch_sensors`` gyro and end
+  accelerometers, per car): two Foxglove panels, empty in a run without pitch; the PlotJuggler
+  layouts have no pitch tab yet.
 
     python -m maglev_analysis.viewer_layouts plotjuggler --cars 2 --magnets-per-car 4 --spans 8 -o pj.xml
     python -m maglev_analysis.viewer_layouts foxglove -o foxglove_layout.json
@@ -33,8 +36,8 @@ from pathlib import Path
 from typing import Any
 from xml.sax.saxutils import quoteattr
 
-from maglev_sim.topics import (EVENTS, GUIDEWAY, LOOP_STATUS, PRIMARY_COMMAND, RUN_CONFIG, SECONDARY_COMMAND,
-                               SENSORS, STATE)
+from maglev_sim.topics import (EVENTS, GUIDEWAY, LOOP_STATUS, PITCH_SENSORS, PITCH_STATE, PRIMARY_COMMAND,
+                               RUN_CONFIG, SECONDARY_COMMAND, SENSORS, STATE)
 
 #: (panel id, title, [(topic, field, per "magnet"/"car"/None, label)])
 PANELS: list[tuple[str, str, list[tuple[str, str, str | None, str]]]] = [
@@ -63,6 +66,15 @@ GUIDEWAY_PANELS: list[tuple[str, str, list[tuple[str, str, str | None, str]]]] =
     ("guideway", "Guideway deflection [m]",
      [(GUIDEWAY, "midspan_deflection", "span", "midspan"),
       (STATE, "beam_deflection", "magnet", "under magnet")]),
+]
+#: car bodies that pitch (runs with pitch: true; docs/conventions.md "Pitch"): the Foxglove layout
+#: has these panels (empty in a run without pitch, as the guideway's on a rigid guideway)
+PITCH_PANELS: list[tuple[str, str, list[tuple[str, str, str | None, str]]]] = [
+    ("pitch", "Car-body pitch [rad] and pitch rate [rad/s] (nose up +)",
+     [(PITCH_STATE, "pitch", "car", "theta"), (PITCH_SENSORS, "pitch_rate", "car", "gyro")]),
+    ("accel_body_ends", "Car-body acceleration at the ends [m/s²]",
+     [(PITCH_SENSORS, "body_acceleration_front", "car", "front end"),
+      (PITCH_SENSORS, "body_acceleration_rear", "car", "rear end")]),
 ]
 #: the guideway's midspan deflection against the front magnet's position (x axis)
 GUIDEWAY_X = (GUIDEWAY, "front_position")
@@ -100,7 +112,7 @@ def foxglove_layout() -> dict[str, Any]:
     guideway's first and last span and the deflection under the first and last magnet,
     over time and against the front magnet's position; empty for a rigid guideway)."""
     config: dict[str, Any] = {}
-    for pid, title, series in PANELS + GUIDEWAY_PANELS:
+    for pid, title, series in PANELS + GUIDEWAY_PANELS + PITCH_PANELS:
         paths = []
         for topic, fld, per, label in series:
             for idx, which in _elements(per, None, None):
@@ -121,7 +133,8 @@ def foxglove_layout() -> dict[str, Any]:
     config["RawMessages!config"] = {"topicPath": f"{RUN_CONFIG}.data", "diffEnabled": False,
                                     "expansion": "all"}
     config["RawMessages!events"] = {"topicPath": EVENTS, "diffEnabled": False, "expansion": "all"}
-    ids = [f"Plot!{pid}" for pid, _, _ in PANELS + GUIDEWAY_PANELS] + ["Plot!guideway_position"]
+    ids = [f"Plot!{pid}" for pid, _, _ in PANELS + GUIDEWAY_PANELS] + ["Plot!guideway_position"] \
+        + [f"Plot!{pid}" for pid, _, _ in PITCH_PANELS]
     half = (len(ids) + 1) // 2
     layout = {"direction": "row",
               "first": {"direction": "row", "first": _column(ids[:half]), "second": _column(ids[half:]),

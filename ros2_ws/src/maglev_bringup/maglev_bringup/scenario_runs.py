@@ -199,6 +199,20 @@ def claim_run_root(out: Path, name: str) -> Path:
     return root
 
 
+def write_graph_body_points(path: Path, cfg: Any, bag: Path) -> None:
+    """A graph run's ``body_points.json`` from its bag (maglev_analysis.body_points: the numeric
+    path's numbers for the same run); a bag that cannot give it (cut short) is named on stderr."""
+    import sys
+
+    from maglev_analysis import read_bag
+    from maglev_analysis.errors import BagError
+    from maglev_analysis.body_points import bag_pitch_arrays, write_body_points
+    try:
+        write_body_points(path, cfg, bag_pitch_arrays(read_bag(bag)))
+    except (BagError, ValueError, KeyError) as err:
+        print(f"[graph] no body_points.json: {err}", file=sys.stderr)
+
+
 def run_graph_one(cfg: RunConfig, run_dir: Path, args: argparse.Namespace) -> tuple[Path, Path | None]:
     """One run of the node graph (run_graph.py): (summary path, bag path or None). Raises RuntimeError."""
     import sys
@@ -210,6 +224,8 @@ def run_graph_one(cfg: RunConfig, run_dir: Path, args: argparse.Namespace) -> tu
               f"ws://{host}:{cfg.foxglove_port or 'PORT (the port the bridge names below)'} "
               f"(layout: viewers/foxglove_layout.json)", file=sys.stderr)
     result = run_graph(cfg, run_dir, single_process=args.single_process, domain_id=args.domain_id)
+    if cfg.pitch and result.bag_path is not None:   # ride comfort at each car's centre and ends, from the bag
+        write_graph_body_points(run_dir / "body_points.json", cfg, result.bag_path)
     fx = result.foxglove
     if fx:
         print(f"[graph] foxglove bridge: {fx['received_total']} message(s) received, {fx['forwarded_total']} "

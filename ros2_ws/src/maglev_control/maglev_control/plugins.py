@@ -89,6 +89,8 @@ class LawSample(NamedTuple):
     magnet_acceleration: np.ndarray    # [m/s^2] per magnet
     body_acceleration: np.ndarray      # [m/s^2] per car
     guideway_deflection: np.ndarray    # [m] per magnet
+    pitch_rate: np.ndarray | None = None   # [rad/s] per car, nose up +: the gyro (a secondary law of a run
+                                           # with pitch; else None)
 
 
 @dataclass(frozen=True)
@@ -331,6 +333,14 @@ class PluginController:
         self.law = build_law(cls, text, context, params)
         self._n, self._cars, self._period = context.n_magnets, context.n_cars, context.control_period
 
+    def _pitch_rate(self, sample: Any) -> np.ndarray | None:
+        """The sample's gyro (a copy) for a secondary law, else None: the graph's secondary node pairs
+        it with the sample (maglev_control.controller_node_base), the primary has no gyro."""
+        rate = getattr(sample, "pitch_rate", None)
+        if rate is None or self.context.channel != "secondary":
+            return None
+        return check_channel("pitch_rate", rate, self._cars).copy()
+
     def answer(self, sample: Any) -> list[float]:
         """Forces [N] for a sample with the SuspensionSensors fields. Raises SensorSampleError
         (a sample it cannot be given) or LawError (the law failed on it)."""
@@ -338,7 +348,8 @@ class PluginController:
         s = LawSample(step, step * self._period, check_channel("air_gap", sample.air_gap, n).copy(),
                       check_channel("magnet_acceleration", sample.magnet_acceleration, n).copy(),
                       check_channel("body_acceleration", sample.body_acceleration, self._cars).copy(),
-                      check_channel("guideway_deflection", sample.guideway_deflection, n).copy())
+                      check_channel("guideway_deflection", sample.guideway_deflection, n).copy(),
+                      self._pitch_rate(sample))
         try:
             out = self.law.update(s)
         except Exception as err:  # noqa: BLE001 - the user's code: a counted event, not a traceback

@@ -210,26 +210,10 @@ def simulate_run(cfg: RunConfig, run_dir: Path, progress: Callable[[int, int], N
             write_summary(summary_path, err.result.summary)
         raise
     write_summary(summary_path, result.summary)
-    if cfg.pitch:   # ride comfort at each car body's centre and ends (the bag has no pitch yet)
-        write_body_points(run_dir / "body_points.json", cfg, result)
+    if cfg.pitch:   # ride comfort at each car body's centre and ends (a graph run's from its bag: the same)
+        from maglev_analysis.body_points import write_body_points
+        write_body_points(run_dir / "body_points.json", cfg, result.state)
     return result
-
-
-def write_body_points(path: Path, cfg: RunConfig, result: SimulationResult) -> None:
-    """``body_points.json``: per car and body point (centre, front, rear) the r.m.s., ISO 2631-1
-    a_w and Sperling W_z of the acceleration (maglev_analysis.body_points), from the stationary
-    part (a roughness run: after start_time + fade_in)."""
-    import json
-
-    from maglev_analysis.body_points import body_point_comfort
-
-    start = cfg.start_time + cfg.fade_in if cfg.scenario == "roughness" else 0.0
-    state = result.state
-    if int(np.sum(state["time"] > start)) < 16:
-        return
-    doc = {"format": "maglev_body_points/1", "from_s": start,
-           "points": body_point_comfort(state, 1.0 / cfg.control_rate, start)}
-    path.write_text(json.dumps(doc, indent=1), encoding="utf-8")
 
 
 def run_one(cfg: RunConfig, run_dir: Path, args: Any = None) -> tuple[Path, Path | None]:

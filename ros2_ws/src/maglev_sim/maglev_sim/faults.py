@@ -6,7 +6,8 @@ mappings, each with a ``kind``, a window ``start``..``end`` in steps (or ``start
 applies them where the hardware would fail:
 
 sensors (``ControlLoop.read``; ``channel`` one of air_gap, magnet_acceleration,
-body_acceleration, guideway_deflection; ``index`` a magnet/car, default every one):
+body_acceleration, guideway_deflection, and with pitch pitch_rate, body_acceleration_front,
+body_acceleration_rear (per car); ``index`` a magnet/car, default every one):
     sensor_stuck       the channel holds its value at the fault's start (or ``value``)
     sensor_bias        + ``value`` [channel unit]
     sensor_drift       + ``rate`` [unit/s] x time since the start
@@ -51,7 +52,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .parameters import ParameterError, did_you_mean, short_repr
-from .sensors import CHANNELS
+from .sensors import ALL_CHANNELS, CHANNELS, PITCH_CHANNELS
 
 
 SENSOR_KINDS = ("sensor_stuck", "sensor_bias", "sensor_drift", "sensor_dropout", "sensor_noise",
@@ -116,8 +117,9 @@ def _nearest(value: str, options: Sequence[str]) -> str:
 
 
 def parse_faults(raw: Any, control_period: float, n_steps: int, n_magnets: int, n_cars: int,
-                 where: str = "faults") -> list[Fault]:
-    """Validate a fault schedule (a list of mappings). Raises ParameterError naming the entry."""
+                 where: str = "faults", pitch: bool = False) -> list[Fault]:
+    """Validate a fault schedule (a list of mappings; ``pitch``: the run has the pitch sensors,
+    maglev_sim.sensors.PITCH_CHANNELS). Raises ParameterError naming the entry."""
     if raw is None:
         return []
     if not isinstance(raw, (list, tuple)):
@@ -148,7 +150,7 @@ def parse_faults(raw: Any, control_period: float, n_steps: int, n_magnets: int, 
         for key in _REQUIRED & set(allowed):
             if params[key] is None:
                 raise ParameterError(f"{at} ({kind}): '{key}' is required")
-        _check_params(kind, params, at, n_magnets, n_cars)
+        _check_params(kind, params, at, n_magnets, n_cars, pitch)
         faults.append(Fault(kind, start, end, params))
     return faults
 
@@ -169,17 +171,21 @@ def _step(entry: Mapping[str, Any], key: str, time_key: str, period: float, at: 
     return default
 
 
-def _check_params(kind: str, p: dict[str, Any], at: str, n_magnets: int, n_cars: int) -> None:
+def _check_params(kind: str, p: dict[str, Any], at: str, n_magnets: int, n_cars: int, pitch: bool = False) -> None:
     if "channel" in p:
-        if p["channel"] not in CHANNELS:
-            raise ParameterError(f"{at} ({kind}): channel = {short_repr(p['channel'])}: expected one of {list(CHANNELS)}"
-                                 + _nearest(str(p["channel"]), CHANNELS))
+        if p["channel"] in PITCH_CHANNELS and not pitch:
+            raise ParameterError(f"{at} ({kind}): channel = {short_repr(p['channel'])} in a run without pitch: expected "
+                                 f"one of {list(CHANNELS)} (the pitch sensors need pitch: true)")
+        if p["channel"] not in ALL_CHANNELS:
+            raise ParameterError(f"{at} ({kind}): channel = {short_repr(p['channel'])}: expected one of "
+                                 f"{list(ALL_CHANNELS if pitch else CHANNELS)}"
+                                 + _nearest(str(p["channel"]), ALL_CHANNELS if pitch else CHANNELS))
     if "actuator" in p and p["actuator"] not in ("primary", "secondary"):
         raise ParameterError(f"{at} ({kind}): actuator = {short_repr(p['actuator'])}: expected 'primary' or 'secondary'")
     if "controller" in p and p["controller"] not in ("primary", "secondary"):
         raise ParameterError(f"{at} ({kind}): controller = {short_repr(p['controller'])}: expected 'primary' or 'secondary'")
     if p.get("index") is not None:
-        width = n_cars if p.get("channel") == "body_acceleration" else n_magnets
+        width = n_cars if p.get("channel") in ("body_acceleration", *PITCH_CHANNELS) else n_magnets
         idx = p["index"]
         if isinstance(idx, bool) or not isinstance(idx, int) or not 0 <= idx < width:
             raise ParameterError(f"{at} ({kind}): index = {short_repr(idx)}: expected an integer in [0, {width - 1}]")

@@ -236,8 +236,8 @@ class ControlLoop:
                 return None
         self._sent = True
         return SensorSample(k, plant.time, measured["air_gap"], measured["magnet_acceleration"],
-                            measured["body_acceleration"], measured["guideway_deflection"], true.pitch_rate,
-                            true.body_acceleration_front, true.body_acceleration_rear)
+                            measured["body_acceleration"], measured["guideway_deflection"], measured.get("pitch_rate"),
+                            measured.get("body_acceleration_front"), measured.get("body_acceleration_rear"))
 
     # ------------------------------------------------------------------ update
     def offer(self, channel: str, step: int, forces, arrival: float | None = None) -> str | None:

@@ -50,9 +50,14 @@ class SensorSample(NamedTuple):
     body_acceleration_rear: np.ndarray | None = None    # [m/s^2] per car at x = -l_b/2 (pitch only)
 
     def as_dict(self) -> dict[str, np.ndarray]:
-        """The four channels by name (maglev_sim.sensors.CHANNELS)."""
-        return {"air_gap": self.air_gap, "magnet_acceleration": self.magnet_acceleration,
-                "body_acceleration": self.body_acceleration, "guideway_deflection": self.guideway_deflection}
+        """The four channels by name (maglev_sim.sensors.CHANNELS), with pitch also the three
+        pitch channels (maglev_sim.sensors.PITCH_CHANNELS)."""
+        out = {"air_gap": self.air_gap, "magnet_acceleration": self.magnet_acceleration,
+               "body_acceleration": self.body_acceleration, "guideway_deflection": self.guideway_deflection}
+        if self.pitch_rate is not None:
+            out.update(pitch_rate=self.pitch_rate, body_acceleration_front=self.body_acceleration_front,
+                       body_acceleration_rear=self.body_acceleration_rear)
+        return out
 
 
 class PlantTruth(NamedTuple):

@@ -176,7 +176,8 @@ def make_setup(values: dict[str, Any]) -> PlantSetup:
         raw_faults = json.loads(p["faults"]) if isinstance(p["faults"], str) else p["faults"]
     except json.JSONDecodeError as err:
         raise ParameterError(f"parameter 'faults': not valid JSON ({err.msg} at {err.pos})") from None
-    faults = parse_faults(raw_faults, p["control_period"], n_steps, consist.n_magnets, consist.n_cars)
+    faults = parse_faults(raw_faults, p["control_period"], n_steps, consist.n_magnets, consist.n_cars,
+                          pitch=consist.pitch)
     return PlantSetup(p, consist, vehicle, scenario, primary, secondary, sensors, n_steps, guideway, faults)
 
 

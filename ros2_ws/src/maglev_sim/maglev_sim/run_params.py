@@ -357,7 +357,7 @@ class PlantRun:
             c = self.consist()
             steps = self.duration * self.control_rate
             parse_faults(self.faults, self.control_period, int(round(steps)) if math.isfinite(steps) else 0,
-                         c.n_magnets, c.n_cars)
+                         c.n_magnets, c.n_cars, pitch=c.pitch)
         for key, cls in (("primary_actuator", PrimaryActuatorConfig), ("secondary_actuator", SecondaryActuatorConfig),
                          ("sensors", SensorConfig)):
             check_section(key, getattr(self, key), cls)

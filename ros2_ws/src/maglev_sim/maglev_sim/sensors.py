@@ -1,7 +1,8 @@
 """Sensor models: what the gap sensor and the accelerometers report.
 
 Accelerometers report the mean acceleration over the control period by default (see
-maglev_sim.plant.Plant.sense). Each channel has an optional white-noise standard deviation and a constant bias, and all
+maglev_sim.plant.Plant.sense). With pitch the pitch-rate gyro and the accelerometers at the
+body's ends (PITCH_CHANNELS) have the same model; a run without pitch has none of them. Each channel has an optional white-noise standard deviation and a constant bias, and all
 channels share an optional transport delay of ``delay_steps`` control steps. Defaults are
 ideal. Noise is drawn from a generator seeded with ``seed``: runs are reproducible.
 """
@@ -16,6 +17,10 @@ import numpy as np
 from .parameters import ParameterError, short_repr
 
 CHANNELS = ("air_gap", "magnet_acceleration", "body_acceleration", "guideway_deflection")
+#: the pitch sensors of a run with pitch (BodyPitchSensors, per car): the gyro and the body's end
+#: accelerometers (the centre's is ``body_acceleration``); noise, bias, delay and faults as above
+PITCH_CHANNELS = ("pitch_rate", "body_acceleration_front", "body_acceleration_rear")
+ALL_CHANNELS = CHANNELS + PITCH_CHANNELS
 
 
 @dataclass(frozen=True)
@@ -30,12 +35,18 @@ class SensorConfig:
     body_acceleration_bias: float = 0.0        # [m/s^2]
     guideway_deflection_noise: float = 0.0     # [m]
     guideway_deflection_bias: float = 0.0      # [m]
+    pitch_rate_noise: float = 0.0              # [rad/s] (pitch only)
+    pitch_rate_bias: float = 0.0               # [rad/s]
+    body_acceleration_front_noise: float = 0.0   # [m/s^2] (pitch only)
+    body_acceleration_front_bias: float = 0.0    # [m/s^2]
+    body_acceleration_rear_noise: float = 0.0    # [m/s^2] (pitch only)
+    body_acceleration_rear_bias: float = 0.0     # [m/s^2]
     delay_steps: int = 0
     seed: int = 1
     accelerometer: str = "mean"                # mean (boxcar anti-aliased) | instantaneous
 
     def __post_init__(self) -> None:
-        for ch in CHANNELS:
+        for ch in ALL_CHANNELS:
             for kind in ("noise", "bias"):
                 name = f"{ch}_{kind}"
                 v = getattr(self, name)
@@ -53,7 +64,7 @@ class SensorConfig:
     @property
     def ideal(self) -> bool:
         return self.delay_steps == 0 and all(
-            getattr(self, f"{ch}_{k}") == 0.0 for ch in CHANNELS for k in ("noise", "bias"))
+            getattr(self, f"{ch}_{k}") == 0.0 for ch in ALL_CHANNELS for k in ("noise", "bias"))
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -73,7 +84,9 @@ class SensorModel:
         if self._ideal:
             return truth
         out = {}
-        for ch in CHANNELS:
+        for ch in ALL_CHANNELS:
+            if ch not in truth:   # the pitch channels: a run with pitch only
+                continue
             noise, bias = getattr(c, f"{ch}_noise"), getattr(c, f"{ch}_bias")
             v = truth[ch] + bias
             if noise > 0.0:

@@ -103,3 +103,24 @@ def test_a_secondary_plugin_gets_the_gyro_in_the_graph_as_in_the_numeric_path(ro
     assert_state_identical(graph.bag_path, numeric)
     np.testing.assert_array_equal(read_bag(graph.bag_path).topic(topics.PITCH_SENSORS)["pitch_rate"],
                                   numeric.sensors["pitch_rate"])
+
+
+def test_the_pitch_channels_are_the_message_s_and_read_from_their_bytes() -> None:
+    from maglev_sim.cdr_wire import WireFormatError, read_pitch_sensors
+    from maglev_sim.loop_messages import PITCH_SENSORS_TYPE, LoopMessages
+    from maglev_sim.plant import SensorSample
+    from maglev_sim.sensors import PITCH_CHANNELS
+
+    messages = LoopMessages()
+    fields = [name for name, _ in messages.typestore.fielddefs[PITCH_SENSORS_TYPE][1]]
+    assert fields == ["header", "step", "pitch_rate", "body_acceleration_centre", *PITCH_CHANNELS[1:]]
+    sample = SensorSample(7, 0.007, np.zeros(4), np.zeros(4), np.array([0.5, -0.25]), np.zeros(4),
+                          pitch_rate=np.array([1e-3, -2e-3]), body_acceleration_front=np.array([1.0, 2.0]),
+                          body_acceleration_rear=np.array([-1.0, -3.0]))
+    data = messages.pitch_sensors(sample)
+    wire = read_pitch_sensors(data)
+    assert (wire.step, wire.sec, wire.nanosec) == (7, 0, 7_000_000)
+    assert wire.pitch_rate.tolist() == [1e-3, -2e-3] and wire.body_acceleration_centre.tolist() == [0.5, -0.25]
+    assert wire.body_acceleration_front.tolist() == [1.0, 2.0] and wire.body_acceleration_rear.tolist() == [-1.0, -3.0]
+    with pytest.raises(WireFormatError, match="BodyPitchSensors"):
+        read_pitch_sensors(data[:40])

@@ -214,14 +214,17 @@ def secondary_node_parameters(run: Any, law: SecondaryControlParameters, consist
 
 
 def _pitch_skyhook(run: Any, law: SecondaryControlParameters, consist: Consist) -> dict[str, Any]:
-    """The pitch skyhook's settings (local / modal, the links' levers x_n [m], c_theta [N m s/rad]);
-    none for the heave skyhook (so a heave-only run's parameters are as before)."""
+    """With pitch, ``pitch`` (the node reads the pitch sensors) and the pitch skyhook's settings (local /
+    modal, the links' levers x_n [m], c_theta [N m s/rad]); none without pitch (so a heave-only run's
+    parameters are as before)."""
     kind = run.resolved_skyhook() if hasattr(run, "resolved_skyhook") else "heave"
+    pitch = {"pitch": True} if getattr(run, "pitch", False) else {}   # the node pairs the pitch sensors
     if kind == "heave":
-        return {}
+        return pitch
     levers = consist.link_levers[:consist.magnets_per_car]
     c_theta = pitch_skyhook_damping(law.skyhook_damping, levers, run.pitch_skyhook_damping)
-    return {"skyhook": kind, "link_levers": [float(x) for x in levers], "pitch_skyhook_damping": float(c_theta)}
+    return {**pitch, "skyhook": kind, "link_levers": [float(x) for x in levers],
+            "pitch_skyhook_damping": float(c_theta)}
 
 
 def resolve_skyhook(skyhook: str | None, pitch: bool) -> str:

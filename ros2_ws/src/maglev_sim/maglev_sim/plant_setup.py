@@ -176,7 +176,8 @@ def make_setup(values: dict[str, Any]) -> PlantSetup:
         raw_faults = json.loads(p["faults"]) if isinstance(p["faults"], str) else p["faults"]
     except json.JSONDecodeError as err:
         raise ParameterError(f"parameter 'faults': not valid JSON ({err.msg} at {err.pos})") from None
-    faults = parse_faults(raw_faults, p["control_period"], n_steps, consist.n_magnets, consist.n_cars)
+    faults = parse_faults(raw_faults, p["control_period"], n_steps, consist.n_magnets, consist.n_cars,
+                          pitch=consist.pitch)
     return PlantSetup(p, consist, vehicle, scenario, primary, secondary, sensors, n_steps, guideway, faults)
 
 
@@ -188,10 +189,12 @@ def build_output(setup: PlantSetup, send: Send, messages: LoopMessages, source: 
 
 def output_settings(setup: PlantSetup) -> dict[str, Any]:
     """What a run's output is made of: its StepBatcher (batches of ``batch_steps``), /clock
-    every ``clock_every`` steps, the beam (span length, modes) of a flexible guideway or None."""
+    every ``clock_every`` steps, the beam (span length, modes) of a flexible guideway or None, the
+    pitch topics or not (the consist's ``pitch``)."""
     p, c, g = setup.values, setup.consist, setup.guideway
     return {"batcher": StepBatcher(p["batch_steps"], p["control_period"], c.n_magnets, c.n_cars, g.flexible),
-            "clock_every": p["clock_every"], "beam": (g.beam.span_length, g.beam.n_modes) if g.flexible else None}
+            "clock_every": p["clock_every"], "beam": (g.beam.span_length, g.beam.n_modes) if g.flexible else None,
+            "pitch": c.pitch}
 
 
 def build_loop(setup: PlantSetup, on_event: Callable[[Event], None] | None = None,

@@ -32,8 +32,10 @@ def write_report(result: RunAnalysis, out_dir: str | Path) -> Path:
     lay = result.layout
     n_spans = result.guideway.n_spans if result.guideway is not None else None
     if lay is not None:
+        pitched = bool(((result.bag.run_config or {}).get("consist") or {}).get("pitch"))
         (out / "plotjuggler_layout.xml").write_text(plotjuggler_layout(lay.n_cars, lay.magnets_per_car,
-                                                                       spans=n_spans), encoding="utf-8")
+                                                                       spans=n_spans, pitch=pitched),
+                                                    encoding="utf-8")
     n = result.numbers
     md = _header_md(result)
     if result.step:

@@ -21,8 +21,9 @@ link force) have M*N elements, per-car arrays (body acceleration, y_s) M
   own layout has the tab only when the run has a flexible guideway; the shipped 1 x 1
   layout has it with ``[0]`` (a rigid run: PlotJuggler drops those curves with a warning).
 - Car bodies that pitch (``/maglev/pitch_state`` pitch, ``/maglev/pitch_sensors`` gyro and end
-  accelerometers, per car): two Foxglove panels, empty in a run without pitch; the PlotJuggler
-  layouts have no pitch tab yet.
+  accelerometers, per car): two Foxglove panels, empty in a run without pitch; a PlotJuggler
+  layout made for a run with pitch (``pitch=True``, ``--pitch``; a run's own when it pitched)
+  has a third tab "pitch" with the first and last car's.
 
     python -m maglev_analysis.viewer_layouts plotjuggler --cars 2 --magnets-per-car 4 --spans 8 -o pj.xml
     python -m maglev_analysis.viewer_layouts foxglove -o foxglove_layout.json
@@ -167,12 +168,14 @@ def _sizes(n: int) -> str:
     return ";".join(f"{p:g}" for p in parts)
 
 
-def plotjuggler_layout(n_cars: int = 1, magnets_per_car: int = 1, spans: int | None = 1) -> str:
+def plotjuggler_layout(n_cars: int = 1, magnets_per_car: int = 1, spans: int | None = 1, pitch: bool = False) -> str:
     """PlotJuggler layout XML for an M x N consist: first and last magnet/link and car; with
     ``spans`` = K (a flexible guideway of K spans) a second tab "guideway" with the first and
     last span's midspan deflection and the deflection under the first and last magnet over
     time, and the midspan deflections against the front magnet's position (XY plot).
-    ``spans=None`` leaves the guideway tab out (a rigid guideway records none of it)."""
+    ``spans=None`` leaves the guideway tab out (a rigid guideway records none of it); ``pitch``
+    adds a tab "pitch": the first and last car's pitch, gyro and end accelerations (a run with
+    pitch: true; without it none of these topics is recorded)."""
     if n_cars < 1 or magnets_per_car < 1:
         raise ValueError(f"plotjuggler_layout: need n_cars, magnets_per_car >= 1, got {n_cars}, {magnets_per_car}")
     if spans is not None and (isinstance(spans, bool) or not isinstance(spans, int) or spans < 1):
@@ -212,6 +215,17 @@ def plotjuggler_layout(n_cars: int = 1, magnets_per_car: int = 1, spans: int | N
             "    </DockSplitter>",
             "   </Container>",
             "  </Tab>"]
+    pitch_tab: list[str] = []
+    if pitch:
+        p_areas = [_dock_area(title, curves_of(series)) for _, title, series in PITCH_PANELS]
+        pitch_tab = [
+            '  <Tab containers="1" tab_name="pitch">',
+            "   <Container>",
+            f'    <DockSplitter orientation="-" sizes="{_sizes(len(p_areas))}" count="{len(p_areas)}">',
+            *p_areas,
+            "    </DockSplitter>",
+            "   </Container>",
+            "  </Tab>"]
     gw_note = "" if spans is None else (
         f"; tab 'guideway': first and last span ([0], [{spans - 1}]) of a {spans}-span flexible guideway and the"
         f" deflection under the first and last magnet (a rigid run has none: PlotJuggler drops those curves with"
@@ -232,6 +246,7 @@ def plotjuggler_layout(n_cars: int = 1, magnets_per_car: int = 1, spans: int | N
         "   </Container>",
         "  </Tab>",
         *guideway_tab,
+        *pitch_tab,
         '  <currentTabIndex index="0"/>',
         " </tabbed_widget>",
         ' <use_relative_time_offset enabled="1"/>',
@@ -287,12 +302,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--spans", type=int, default=1,
                     help="K spans of a flexible guideway (PlotJuggler only; its tab 'guideway' shows [0] and [K-1])")
     ap.add_argument("--rigid", action="store_true", help="no guideway tab (PlotJuggler only; a rigid guideway)")
+    ap.add_argument("--pitch", action="store_true", help="a tab 'pitch' (PlotJuggler only; a run with pitch: true)")
     ap.add_argument("-o", "--out", type=Path, default=None, help="output file (default: stdout)")
     args = ap.parse_args(argv)
     if args.cars < 1 or args.magnets_per_car < 1 or args.spans < 1:
         ap.error("--cars, --magnets-per-car and --spans must be >= 1")
     text = foxglove_layout_json() if args.viewer == "foxglove" else \
-        plotjuggler_layout(args.cars, args.magnets_per_car, spans=None if args.rigid else args.spans)
+        plotjuggler_layout(args.cars, args.magnets_per_car, spans=None if args.rigid else args.spans, pitch=args.pitch)
     if args.out is None:
         sys.stdout.write(text)
     else:

@@ -136,3 +136,26 @@ def test_a_bag_without_pitch_is_refused_by_name(tmp_path) -> None:
     simulate(RunConfig(scenario="step", duration=0.05), bag=tmp_path / "bag")
     with pytest.raises(ValueError, match="no /maglev/pitch_state in the bag: expected a run with pitch"):
         bag_pitch_arrays(read_bag(tmp_path / "bag"))
+
+
+@pytest.mark.parametrize("skyhook", ["local", "modal"])
+def test_replay_reruns_the_pitch_skyhook_on_the_recorded_gyro(skyhook: str, ros_domain: int, tmp_path) -> None:
+    """replay_bag --rerun secondary on a pitch run: the controller gets each step's recorded
+    BodyPitchSensors beside its sample and answers every step with the recorded forces exactly;
+    with a different pitch damping (modal) or without the gyro's effect the forces differ."""
+    from maglev_bringup.replay import rerun_controller
+
+    cfg = RunConfig(**PITCH_RUN, skyhook=skyhook)
+    numeric = simulate(cfg, bag=tmp_path / "bag")
+    _assert_the_pitch_skyhook_acted(numeric)
+    same = rerun_controller(tmp_path / "bag", "secondary")
+    assert same.steps == same.answered == numeric.summary["steps"]
+    assert max(same.recorded_rms) > 0.0 and max(same.max_abs_difference) == 0.0
+    if skyhook == "local":   # the primary of the 1 x 4 car too: the per-magnet gain K/N, as the graph gave it
+        prim = rerun_controller(tmp_path / "bag", "primary")
+        assert prim.parameters["gain"] == pytest.approx(cfg.node_laws()[0].gain / 4, rel=1e-15)
+        assert max(prim.recorded_rms) > 0.0 and max(prim.max_abs_difference) == 0.0
+    if skyhook == "modal":
+        c_theta = same.parameters["pitch_skyhook_damping"]
+        other = rerun_controller(tmp_path / "bag", "secondary", {"pitch_skyhook_damping": str(3.0 * c_theta)})
+        assert max(other.max_abs_difference) > 1e-3 * max(other.recorded_rms)

@@ -8,7 +8,9 @@ loop if asked.
 parameters, optionally changed, feed it the recorded /maglev/sensors one sample at a time
 (lockstep on the step index), collect its commands and compare them with the recorded
 commands: max and r.m.s. difference per actuator. With unchanged parameters the
-difference is zero: the controller is deterministic and sees the same bytes.
+difference is zero: the controller is deterministic and sees the same bytes. The secondary
+of a run with pitch also gets each step's recorded /maglev/pitch_sensors (its gyro and end
+accelerometers), published before the step's sample, as the plant does.
 """
 from __future__ import annotations
 
@@ -114,6 +116,9 @@ def recorded_controller_parameters(run_config: dict[str, Any], which: str) -> di
         return {**common, "law": entry["law"], "law_path": entry.get("law_path", ""),
                 "n_magnets": int(cfg.get("n_magnets", 1)), "n_cars": int(cfg.get("n_cars", 1)),
                 **{f"law_params.{k}": v for k, v in (entry.get("parameters") or {}).items()}}
+    if isinstance(cfg.get("run"), dict):   # the run's own settings: the node's parameters exactly as the graph gave them
+        return _node_parameters_of_run(cfg["run"], which)
+    # (a bag recorded before the run config carried the run's settings: the 1 x 1 laws' parameters)
     if which == "primary":
         law = cfg.get("primary_control") or {"gain": 0.0, "zero": 5.0, "pole": 120.0}
         return {**common, "gain": float(law["gain"]), "zero": float(law["zero"]), "pole": float(law["pole"]),
@@ -123,6 +128,24 @@ def recorded_controller_parameters(run_config: dict[str, Any], which: str) -> di
     return {**common, "skyhook_damping": float(law["skyhook_damping"]),
             "semi_active": bool(cfg.get("semi_active", False)),
             "integrator": cfg.get("integrator", "rectangular")}
+
+
+def _node_parameters_of_run(run: dict[str, Any], which: str) -> dict[str, Any]:
+    """The ``which`` controller node's parameters of the recorded run (``/maglev/run_config``'s
+    ``run``: its RunConfig), from the mapping the graph runner uses (graph_config.node_parameters):
+    every consist's per-magnet gains, links, pitch skyhook and levers as the node had them."""
+    from maglev_sim.parameters import ParameterError
+    from maglev_sim.topics import NODE_NAMES
+
+    from .graph_config import RunConfig, node_parameters
+
+    try:
+        cfg = RunConfig.from_mapping(dict(run), where="the bag's /maglev/run_config")
+    except ParameterError as err:
+        raise ReplayError(f"the recorded run's settings cannot be read back: {err}") from None
+    params = dict(node_parameters(cfg, expect_recorder=False)[NODE_NAMES[which]]["ros__parameters"])
+    params["required_command_subscribers"] = 1   # the replay's feeder reads the commands
+    return params
 
 
 def _coerce(value: str, like: Any) -> Any:
@@ -160,6 +183,16 @@ def rerun_controller(bag: str | Path, which: str, overrides: dict[str, str] | No
             raise ReplayError(f"--set {key}: not a {which} controller parameter; expected one of {sorted(params)}")
         params[key] = _coerce(value, params[key])
     sensors_raw, _ = raw_messages(bag, [topics.SENSORS])
+    # a secondary that pairs the gyro and the end accelerometers (a run with pitch) gets the recorded
+    # BodyPitchSensors of each step too, before its SuspensionSensors (it pairs them by step)
+    pitch_raw: dict[int, bytes] = {}
+    if which == "secondary" and params.get("pitch"):
+        pitch_msgs, _ = raw_messages(bag, [topics.PITCH_SENSORS])
+        if not pitch_msgs:
+            raise ReplayError(f"{bag}: the secondary controller of this run pairs {topics.PITCH_SENSORS} (pitch: "
+                              f"true), but the bag has none of it to replay")
+        from maglev_msgs.msg import BodyPitchSensors
+        pitch_raw = {int(deserialize_message(m.data, BodyPitchSensors).step): m.data for m in pitch_msgs}
 
     ensure_localhost_discovery()
     context = Context()
@@ -179,6 +212,10 @@ def rerun_controller(bag: str | Path, which: str, overrides: dict[str, str] | No
 
     feeder.create_subscription(ActuatorCommand, cmd_topic, on_command, qos_for(cmd_topic))
     pub = feeder.create_publisher(SuspensionSensors, topics.SENSORS, qos_for(topics.SENSORS))
+    pitch_pub = None
+    if pitch_raw:
+        from maglev_msgs.msg import BodyPitchSensors
+        pitch_pub = feeder.create_publisher(BodyPitchSensors, topics.PITCH_SENSORS, qos_for(topics.PITCH_SENSORS))
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(controller)
     executor.add_node(feeder)
@@ -186,13 +223,16 @@ def rerun_controller(bag: str | Path, which: str, overrides: dict[str, str] | No
     spinner.start()
     try:
         deadline = time.monotonic() + 10.0
-        while pub.get_subscription_count() < 1 or feeder.count_publishers(cmd_topic) < 1:
+        while pub.get_subscription_count() < 1 or feeder.count_publishers(cmd_topic) < 1 \
+                or (pitch_pub is not None and pitch_pub.get_subscription_count() < 1):
             if time.monotonic() > deadline:
                 raise ReplayError("the controller under test did not connect within 10 s")
             time.sleep(0.02)
         for i, m in enumerate(sensors_raw):
             step = int(deserialize_message(m.data, SuspensionSensors).step)
             arrived.clear()
+            if pitch_pub is not None and step in pitch_raw:
+                pitch_pub.publish(pitch_raw[step])
             pub.publish(m.data)
             t_end = time.monotonic() + timeout_per_step
             while step not in answers and time.monotonic() < t_end:

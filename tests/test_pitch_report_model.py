@@ -178,10 +178,17 @@ def test_a_pitch_roughness_report_has_the_model_beside_the_recording(pitch_rough
     for point, rec in bp["recorded_m_s2"].items():
         assert rec / bp["model_m_s2"][point] == pytest.approx(1.0, abs=0.1), point   # measured 1.02-1.05
     assert abs(bp["model_m_s2"]["front"] / bp["model_m_s2"]["rear"] - 1) > 0.05
+    # the bag's own pitch topics: the recorded r.m.s. at each point (the same run as body_points.json's,
+    # its PSD over the analysis' stationary part and band) beside the model's, and the model inside the
+    # recorded PSD's 95 % band in most bins of the roughness band
+    for point, rec in bp["recorded_bag_m_s2"].items():
+        assert rec / bp["model_m_s2"][point] == pytest.approx(1.0, abs=0.12), point
+        assert bp["model_inside_band_fraction"][point] >= 0.8, point
     md = write_report(result, run / "analysis").read_text(encoding="utf-8")
     assert "the car bodies' pitch" not in md and "heave-only" not in md
     for point in ("centre", "front end", "rear end"):
         assert f"| r.m.s. acceleration at the body's {point} |" in md
+    assert "fig_body_points_psd.png" in md and (run / "analysis" / "fig_body_points_psd.png").stat().st_size > 10_000
 
 
 def test_a_two_car_pitch_report_lists_each_cars_body_points(tmp_path) -> None:

@@ -43,6 +43,8 @@ def draw_figures(result: RunAnalysis, out: Path) -> list[tuple[str, str]]:
         figs.append(("Step metrics per channel", "fig_step_metrics_per_channel.png"))
     if _psd_figure(result, out, plt):
         figs.append(("Body-acceleration PSD", "fig_body_acceleration_psd.png"))
+    if _body_points_psd_figure(result, out, plt):
+        figs.append(("Acceleration PSD at each car body's centre and ends", "fig_body_points_psd.png"))
     if _h1_figure(result, out, plt):
         figs.append(("Frequency response (H1)", "fig_frequency_response.png"))
     if _faults_figure(result, out, plt):
@@ -175,6 +177,36 @@ def psd_title(result: RunAnalysis) -> str:
     return (f"{cfg.get('design', 'unknown design')}" + (f", {speed:g} m/s" if speed else "")
             + (f": body-acceleration PSD, {shown[0]:.3g}–{shown[-1]:.3g} Hz shown" if shown.size else "")
             + f"\n{band}Δf = {p0.fs_hz / p0.nperseg:.3g} Hz ({p0.n_segments} segments of {p0.nperseg} samples)")
+
+
+def _body_points_psd_figure(result: RunAnalysis, out: Path, plt) -> bool:
+    """A pitch run: the recorded acceleration PSD at the centre, front and rear end of the first
+    and last car (from the bag's pitch topics) beside the model's (dashed)."""
+    psds = result.body_point_psds
+    if not psds:
+        return False
+    cars = sorted({car for car, _ in psds})
+    cars = cars if len(cars) <= 2 else [cars[0], cars[-1]]
+    fig, axes = plt.subplots(len(cars), 1, figsize=(8, 3.6 * len(cars)), squeeze=False)
+    colors = {"centre": "tab:blue", "front": "tab:red", "rear": "tab:green"}
+    for ax, car in zip(axes[:, 0], cars):
+        for point in ("centre", "front", "rear"):
+            if (car, point) not in psds:
+                continue
+            psd, pm = psds[(car, point)]
+            lo, hi = result.psd_band_hz or (0.0, np.inf)   # the band the roughness covers (the model's input)
+            m = (psd.f_hz > 0) & (psd.f_hz >= lo) & (psd.f_hz <= hi)
+            ax.loglog(psd.f_hz[m], psd.psd[m], color=colors[point], lw=1.0, label=f"{point}, recorded (Welch)")
+            ax.loglog(psd.f_hz[m], pm[m], color=colors[point], ls="--", lw=0.9, label=f"{point}, model")
+        ax.set_title(f"car {car + 1}: vertical acceleration at the body's centre and ends", fontsize=9)
+        ax.set_ylabel("PSD [(m/s²)²/Hz]")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(loc="best", fontsize=7, framealpha=0.85, ncol=2)
+    axes[-1, 0].set_xlabel("frequency [Hz]")
+    fig.tight_layout()
+    fig.savefig(out / "fig_body_points_psd.png", dpi=110)
+    plt.close(fig)
+    return True
 
 
 def _psd_figure(result: RunAnalysis, out: Path, plt) -> bool:

@@ -92,6 +92,10 @@ class RunAnalysis:
     guideway: Any = None
     #: the run's LTI model (.model.LoopModel), None without a vehicle in the run config
     model: Any = None
+    #: a pitch run's bag: (car, point) -> (recorded Welch Psd [(m/s^2)^2/Hz], the model's PSD on its bins)
+    body_point_psds: dict[tuple[int, str], tuple[Any, np.ndarray]] = field(default_factory=dict)
+    #: the same recorded PSDs alone, computed once from the bag's pitch topics (None: not yet)
+    bag_body_spectra: dict[tuple[int, str], Any] | None = None
 
 
 def _sampling(t: np.ndarray, notes: list[str], what: str) -> float | None:
@@ -410,6 +414,19 @@ def _body_points(result: RunAnalysis, rough, f_hz: np.ndarray, band: tuple[float
     for point in ("centre", "front", "rear"):
         pm = model.body_point_psd(result.model, rough, f_hz, _delays(result.layout), point)[:, car]
         out["model_m_s2"][point] = _band_rms(f_hz, pm, lo, hi)
+    recorded = _bag_body_point_spectra(result)   # the bag's own pitch topics (graph and numeric bags alike)
+    if recorded:
+        out["recorded_bag_m_s2"] = {}
+        for point in ("centre", "front", "rear"):
+            psd = recorded.get((car, point))
+            if psd is None:
+                continue
+            pm = model.body_point_psd(result.model, rough, psd.f_hz, _delays(result.layout), point)[:, car]
+            result.body_point_psds[(car, point)] = (psd, pm)
+            out["recorded_bag_m_s2"][point] = _band_rms(psd.f_hz, psd.psd, lo, hi)
+            inside = (psd.f_hz >= lo) & (psd.f_hz <= hi)
+            cover = (pm[inside] >= psd.lower[inside]) & (pm[inside] <= psd.upper[inside])
+            out.setdefault("model_inside_band_fraction", {})[point] = float(np.mean(cover)) if cover.size else None
     path = Path(result.bag.path).parent / "body_points.json"
     try:
         doc = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
@@ -420,6 +437,30 @@ def _body_points(result: RunAnalysis, rough, f_hz: np.ndarray, band: tuple[float
         if row.get("car") == car and row.get("point") in out["model_m_s2"]:
             out["recorded_m_s2"][row["point"]] = row.get("rms_m_s2")
     return out
+
+
+def _bag_body_point_spectra(result: RunAnalysis) -> dict[tuple[int, str], Any]:
+    """(car, point) -> the Welch PSD of the acceleration at each body point from the bag's pitch
+    topics (maglev_analysis.body_points), over the spectra's stationary part; {} when the bag has
+    none (a bag recorded before the pitch topics, or a window without them). Computed once."""
+    if result.bag_body_spectra is not None:
+        return result.bag_body_spectra
+    from maglev_sim import topics as _topics
+
+    from .body_points import bag_pitch_arrays, body_point_spectra
+
+    spectra: dict[tuple[int, str], Any] = {}
+    if _topics.PITCH_STATE in result.bag.topics:
+        try:
+            arrays = bag_pitch_arrays(result.bag)
+            period = float((result.bag.run_config or {})["control_period"])
+            start = float(result.numbers.get("stationary_from_s") or 0.0)
+            if int(np.sum(arrays["time"] > start)) >= 16:
+                spectra = body_point_spectra(arrays, period, start)
+        except (ValueError, KeyError) as exc:
+            result.notes.append(f"the body points' PSD from the bag's pitch topics: not computed ({exc})")
+    result.bag_body_spectra = spectra
+    return spectra
 
 
 def _frequency_responses(result: RunAnalysis, config: dict[str, Any], state: TopicData, fs: float) -> None:

@@ -106,6 +106,9 @@ def test_a_heave_only_run_has_no_pitch_topic_or_parameter(tmp_path) -> None:
     assert set(bag.topics) >= {topics.SENSORS, topics.STATE}
     assert not set(bag.topics) & set(topics.PITCH_TOPIC_TYPES)
     assert topics.recorded_topic_types("per_step") == topics.recorded_topic_types("per_step", pitch=False)
+    # the run config lists the sensors a heave-only run has, as before the pitch sensors existed
+    assert not any(k.startswith(("pitch_rate", "body_acceleration_front", "body_acceleration_rear"))
+                   for k in bag.run_config["sensors"]), bag.run_config["sensors"]
     params = node_parameters(cfg)
     for node, values in params.items():
         assert not {"pitch", "required_pitch_subscribers"} & set(values["ros__parameters"]), node

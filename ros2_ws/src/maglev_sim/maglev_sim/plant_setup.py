@@ -92,7 +92,7 @@ class PlantSetup:
             "magnet_offsets": self.consist.magnet_offsets.tolist(),
             "vehicle": self.vehicle.as_dict(), "scenario": self.scenario.as_dict(),
             "primary_actuator": self.primary.as_dict(), "secondary_actuator": self.secondary.as_dict(),
-            "sensors": self.sensors.as_dict(),
+            "sensors": self.sensors.as_dict(pitch=self.consist.pitch),
             "guideway": {"kind": self.guideway.kind, "coupling": self.guideway.coupling,
                          "spans": self.guideway.n_spans, "entry_time": self.guideway.entry_time,
                          "beam": self.guideway.beam.as_dict()},

@@ -66,8 +66,14 @@ class SensorConfig:
         return self.delay_steps == 0 and all(
             getattr(self, f"{ch}_{k}") == 0.0 for ch in ALL_CHANNELS for k in ("noise", "bias"))
 
-    def as_dict(self) -> dict:
-        return asdict(self)
+    def as_dict(self, pitch: bool = True) -> dict:
+        """Every setting; ``pitch=False`` leaves out the pitch channels' (a heave-only run's run
+        config lists only the channels it has, as before the pitch sensors existed)."""
+        d = asdict(self)
+        if not pitch:
+            for ch in PITCH_CHANNELS:
+                d.pop(f"{ch}_noise"), d.pop(f"{ch}_bias")
+        return d
 
 
 class SensorModel:

@@ -46,7 +46,22 @@ def test_runs_that_cannot_fit_in_memory_are_refused_before_anything_is_written(
         script: str, argv: list[str], words: list[str], capsys, tmp_path: Path) -> None:
     if "--scenario" not in argv:
         argv = [*argv, "--scenario", "step"]
+    if script == "run_graph" and "the roughness profile" not in words and "inf steps" not in words:
+        # the graph keeps nothing per step in memory (bounded histograms): what cannot fit is its bag
+        words = ["would write about", "to its bag", "free on the disk of"]
     refused(script, argv, capsys, tmp_path, *words)
+
+
+def test_the_bag_estimate_grows_with_the_steps_and_the_consist() -> None:
+    from maglev_bringup.run_checks import check_disk, estimate_recording
+    one = estimate_recording(RunConfig(scenario="step", duration=10.0))
+    assert one == pytest.approx(10_000 * (8.0 * 20 + 300.0))       # 1 x 1: 20 values a step
+    assert estimate_recording(RunConfig(scenario="step", duration=10.0, record=False)) == 0.0
+    big = estimate_recording(RunConfig(scenario="step", duration=10.0, cars=2, magnets_per_car=4))
+    assert big == pytest.approx(10_000 * (8.0 * (13 * 8 + 6 + 4) + 300.0))
+    check_disk(RunConfig(scenario="step", duration=10.0), Path("."), free=1e9)
+    with pytest.raises(ParameterError, match="would write about"):
+        check_disk(RunConfig(scenario="step", duration=3600.0), Path("."), free=1e9)
 
 
 def test_the_estimate_grows_with_the_steps_and_a_long_bounded_run_is_not_refused() -> None:

@@ -144,8 +144,50 @@ def check_realtime_fits(cfg: Any) -> None:
             "(--allow-overrun) to run it and count the missed deadlines")
 
 
+#: bytes a recorded step takes on disk, about: the float64 values of the state and sensor
+#: messages (the numeric path's array width) and the commands, plus the five messages' CDR
+#: headers and MCAP records (tests/test_run_input.py)
+RECORD_OVERHEAD_B = 300.0
+
+
+def estimate_recording(cfg: Any) -> float:
+    """Bytes the run's bag takes on disk, about (0 without a recording)."""
+    if not getattr(cfg, "record", True):
+        return 0.0
+    c = cfg.consist()
+    width = 13 * c.n_magnets + 3 * c.n_cars + 4 + (c.n_magnets + cfg.spans + 1 if cfg.guideway != "rigid" else 0)
+    return float(cfg.duration) * float(cfg.control_rate) * (8.0 * width + RECORD_OVERHEAD_B)
+
+
+def check_disk(cfg: Any, out_dir: Path, free: float | None = None) -> None:
+    """Refuse a recorded run whose bag cannot fit the disk of ``out_dir`` (above the disk
+    guard's threshold), naming the estimate and what is free; the disk guard would stop it
+    part-way (exit 7), so it is refused before it starts. With the guard off
+    (``min_free_disk_mb: 0``) nothing is refused: the run records until the disk fills; with the
+    disk already below the threshold the guard stops the run at its start (exit 7)."""
+    import shutil
+
+    need = estimate_recording(cfg)
+    if need <= 0.0 or not getattr(cfg, "min_free_disk_mb", 0.0):   # the guard off: run until the disk fills
+        return
+    if free is None:
+        probe = Path(out_dir).resolve()
+        while not probe.exists() and probe != probe.parent:
+            probe = probe.parent
+        free = float(shutil.disk_usage(probe).free)
+    room = free - float(getattr(cfg, "min_free_disk_mb", 0.0)) * 1e6
+    if room <= 0.0:   # already below the guard's threshold: the guard stops it at once (exit 7, tests/test_disk_guard.py)
+        return
+    if need > room:
+        raise ParameterError(
+            f"the {cfg.scenario} run of {cfg.duration:g} s at {cfg.control_rate:g} Hz would write about "
+            f"{_size(need)} to its bag, but {_size(max(room, 0.0))} is free on the disk of {out_dir} (above the "
+            f"disk guard's {getattr(cfg, 'min_free_disk_mb', 0.0):g} MB): expected a shorter duration, a lower "
+            "control_rate, --max-bag-size with room for it, or record: false")
+
+
 def check_runs(configs: list[Any], runner: str, single_process: bool = False,
-               limit_curve: Path | None = None) -> None:
+               limit_curve: Path | None = None, out_dir: Path | None = None) -> None:
     """Everything refused before a set of runs writes or starts anything. Raises ParameterError."""
     for cfg in configs:
         if runner == "simulate":
@@ -153,6 +195,8 @@ def check_runs(configs: list[Any], runner: str, single_process: bool = False,
         else:
             check_graph_run(cfg, single_process)
         check_memory(cfg, runner)
+        if runner == "graph" and out_dir is not None:
+            check_disk(cfg, out_dir)
     if runner == "graph":
         from .realtime_priority import fifo_prefix
         for cfg in configs:

@@ -38,7 +38,7 @@ def run_and_report(args: argparse.Namespace, runner: str, run_one: RunOne) -> in
         try:
             configs = configs_from_args(args)
             check_runs(configs, runner, single_process=bool(getattr(args, "single_process", False)),
-                       limit_curve=args.limit_curve)
+                       limit_curve=args.limit_curve, out_dir=getattr(args, "out", None))
         except ParameterError as err:
             print(f"{runner}: invalid run settings: {err}", file=sys.stderr)
             return ExitCode.BAD_INPUT

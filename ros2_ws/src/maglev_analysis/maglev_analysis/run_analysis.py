@@ -142,7 +142,10 @@ def _cols(a: np.ndarray) -> np.ndarray:
 def default_window(path: str | Path) -> tuple[tuple[float, float] | None, str]:
     """The window [s] a run is analysed in when none is given, and why: the whole bag (None)
     up to LONG_BAG_S of log time, else its first DEFAULT_WINDOW_S."""
-    first, last = bag_time_span(path)
+    try:
+        first, last = bag_time_span(path)
+    except BagError:   # no message, or not a bag at all: reading it whole says exactly what is wrong
+        return None, "the whole bag"
     if last - first <= LONG_BAG_S:
         return None, "the whole bag"
     return (first, first + DEFAULT_WINDOW_S), (

@@ -2,7 +2,8 @@
 """Benchmark: the numeric path and the plant's step on the flexible guideway (issue 20).
 
     python3 scripts/dev.py exec python scripts/bench_guideway.py [--repeat 3] [--plant-steps 2000]
-        [--only 2dof_coupled,...] [--no-floor] [--floor-steps 2000] [--realtime] [--rt-seconds 5]
+        [--only 2dof_coupled,...] [--no-floor] [--floor-steps 2000] [--realtime | --rt-only]
+        [--rt-seconds 5] [--rt-repeat 3] [--rt-consists 2x4,4x8]
         [--domain-id 160] [--out out/bench/guideway.json]
 
 Cases (scenario ``crossing``, 4 spans, 100 m/s, default design, 1 kHz, 10 substeps):
@@ -15,9 +16,12 @@ wall-clock rate, and a CPU rate from ``time.process_time`` of two run lengths, w
 loaded machine disturbs less), and the plant's step alone (sense, advance, truth and the
 guideway snapshot, what the loop asks of it per step) with zero forces: wall-clock p50 /
 p99 / max, and the thread's CPU time per step p50 / p99 and mean (on a shared machine the
-wall-clock p99 is mostly preemption; the CPU p99 is the step's own). ``--realtime`` also runs the 4 x 8 coupled crossing
-through the graph in real time at 1 kHz (5 processes + recorder) and reports its missed
-deadlines. Each repeat also runs the one-process rclpy floor (maglev_bench.floor_loop, the
+wall-clock p99 is mostly preemption; the CPU p99 is the step's own). ``--realtime`` also runs two-span coupled crossings
+(``--rt-consists``: 2x4, 4x8, ...) through the graph in real time at 1 kHz (5 processes +
+recorder), with SCHED_FIFO 50 when this user may and without, ``--rt-repeat`` times
+interleaved, and reports per run the missed deadlines, fallback steps, late commands and the
+plant's step inside the node (``plant_step_s``); a run that fails is a row that says why;
+``--rt-only`` runs only these. Each repeat also runs the one-process rclpy floor (maglev_bench.floor_loop, the
 row the issue's targets scale by; ``--no-floor`` leaves it out) on ROS domain ``--domain-id``.
 Repeats are interleaved (every case, then the next repeat); the JSON keeps every repeat,
 the medians and the load average.

@@ -23,22 +23,10 @@ from maglev_studies.guideway import QUICK, Study, nondimensional_vehicle, study_
 from maglev_studies.guideway.configs import START_TIME, two_dof_config
 from maglev_studies.guideway.refine import StudyCurve, refinement_section
 from maglev_sweeps.refine import MAX_ADDED
+from fryba import fryba, fryba_peak   # tests/helpers/fryba.py: the closed-form reference
 
-THETA = np.linspace(0.0, math.pi, 200001)
 COARSE = (0.5, 0.6, 0.7, 0.8)
 RATE = 4000.0
-
-
-def fryba(alpha: float) -> float:
-    """max over the crossing of one undamped mode's midspan deflection / (P L^3/48EI)."""
-    q = (np.sin(THETA) - alpha * np.sin(THETA / alpha)) / (1.0 - alpha ** 2)
-    return float(np.abs(q).max() * 96.0 / math.pi ** 4)
-
-
-def fryba_peak() -> tuple[float, float]:
-    a = np.linspace(0.60, 0.64, 401)
-    v = np.array([fryba(x) for x in a])
-    return float(a[v.argmax()]), float(v.max())
 
 
 def moving_force(alpha: float):

@@ -21,23 +21,11 @@ import maglev_sweeps as sw
 from maglev_sweeps.axes import Axis
 from maglev_sweeps.points import build_points
 from maglev_sweeps.refine import parse_refine, run_refinement
+from fryba import fryba, fryba_peak   # tests/helpers/fryba.py: the closed-form reference
 
 L, EI, MASS = 25.0, 7.16e9, 1.82e3
 V_C = 2.0 * (math.pi / L) ** 2 * math.sqrt(EI / MASS) / (2.0 * math.pi) * L      # 249.2 m/s
 LIGHT = {"primary_mass": 500.0, "secondary_mass": 1500.0, "secondary_stiffness": 1.0e4, "secondary_damping": 1.0e3}
-THETA = np.linspace(0.0, math.pi, 200001)
-
-
-def fryba(alpha: float) -> float:
-    """max over the crossing of one undamped mode's midspan deflection / (P L^3/48EI)."""
-    q = (np.sin(THETA) - alpha * np.sin(THETA / alpha)) / (1.0 - alpha ** 2)
-    return float(np.abs(q).max() * 96.0 / math.pi ** 4)
-
-
-def fryba_peak() -> tuple[float, float]:
-    a = np.linspace(0.60, 0.64, 401)
-    v = np.array([fryba(x) for x in a])
-    return float(a[v.argmax()]), float(v.max())
 
 
 def test_the_closed_form_is_the_known_one() -> None:

@@ -43,7 +43,6 @@ import json
 import os
 import random
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -53,6 +52,7 @@ import _checkout  # noqa: E402  (environment defaults, ros2_ws/src on sys.path: 
 
 ROOT = _checkout.ROOT
 
+from maglev_bench.node_memory import RssSampler, run_pids, shm_files  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 SENSOR_FAULTS = [
@@ -96,80 +96,6 @@ def random_faults(rng: random.Random, n_steps: int) -> list[dict]:
         faults.append({"kind": "controller_restart", "controller": rng.choice(["primary", "secondary"]),
                        "start": start, "end": start + 20})
     return faults
-
-
-def _shm_files() -> set[str]:
-    try:
-        return {p.name for p in Path("/dev/shm").iterdir() if "fastrtps" in p.name or "fastdds" in p.name}
-    except OSError:
-        return set()
-
-
-def _run_pids(marker: str) -> list[int]:
-    pids = []
-    for proc in Path("/proc").iterdir():
-        if not proc.name.isdigit():
-            continue
-        try:
-            cmd = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-        except OSError:
-            continue
-        if marker in cmd:
-            pids.append(int(proc.name))
-    return pids
-
-
-def _rss_kb(pid: int) -> int | None:
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1])
-    except OSError:
-        return None
-    return None
-
-
-class RssSampler(threading.Thread):
-    """Samples the RSS of the processes of one run (found by their params.yaml path)."""
-
-    def __init__(self, marker: str, period: float = 0.5) -> None:
-        super().__init__(daemon=True)
-        self.marker, self.period = marker, period
-        self.samples: list[tuple[float, int, int]] = []   # (t, pid, rss kB)
-        self.shm_held: set[str] = set()                      # /dev/shm files the run's processes opened
-        self.names: dict[int, str | None] = {}               # pid -> node, seen while it ran (_node_of)
-        self._halt = threading.Event()
-
-    def run(self) -> None:
-        t0 = time.monotonic()
-        while not self._halt.is_set():
-            for pid in _run_pids(self.marker):
-                if pid not in self.names:
-                    self.names[pid] = _node_of(pid)
-                rss = _rss_kb(pid)
-                if rss:
-                    self.samples.append((time.monotonic() - t0, pid, rss))
-                try:
-                    for fd in Path(f"/proc/{pid}/fd").iterdir():
-                        target = os.readlink(fd)
-                        if target.startswith("/dev/shm/"):
-                            name = target[len("/dev/shm/"):]
-                            self.shm_held.update({name, name[:-3] if name.endswith("_el") else name})
-                except OSError:
-                    pass
-            self._halt.wait(self.period)
-
-    def stop(self) -> None:
-        self._halt.set()
-        self.join(timeout=2.0)
-
-    def growth_kb(self) -> dict[int, int]:
-        """Per process: its last RSS sample minus the one at half its life (start-up, the
-        imports and DDS discovery, is over by then), kB."""
-        by_pid: dict[int, list[int]] = {}
-        for _, pid, rss in self.samples:
-            by_pid.setdefault(pid, []).append(rss)
-        return {pid: v[-1] - v[len(v) // 2] for pid, v in by_pid.items() if len(v) >= 6}
 
 
 class SoakProgress:
@@ -220,7 +146,7 @@ def check_run(result, cfg, marker: str, shm_held: set[str], shm_before: set[str]
     if not bag.complete:
         problems.append("the bag is not complete (an MCAP file cut short)")
     time.sleep(0.5)
-    stray = [pid for pid in _run_pids(marker) if pid != os.getpid()]
+    stray = [pid for pid in run_pids(marker) if pid != os.getpid()]
     if stray:
         problems.append(f"processes left running: {stray}")
     from maglev_bringup.shm_cleanup import _open_shm_files
@@ -325,7 +251,7 @@ def _soak_runs(args, rng, runs_dir, deadline, progress, runs, RunConfig, GraphRu
                         seed=rng.randrange(1000), faults=faults, command_timeout=0.5, touchdown="continue")
         run_dir = runs_dir / f"run_{k:04d}"
         marker = str(run_dir / "params.yaml")
-        shm_before = _shm_files()
+        shm_before = shm_files()
         sampler = RssSampler(marker)
         sampler.start()
         t0 = time.monotonic()
@@ -354,18 +280,6 @@ def _soak_runs(args, rng, runs_dir, deadline, progress, runs, RunConfig, GraphRu
         import shutil
         if not entry["problems"]:
             shutil.rmtree(run_dir, ignore_errors=True)   # keep only the runs that show a problem
-
-
-NODE_OF_MODULE = {"maglev_sim.plant_node": "plant", "maglev_control.primary_controller_node": "primary",
-                  "maglev_control.secondary_controller_node": "secondary", "maglev_sim.recorder_node": "recorder"}
-
-
-def _node_of(pid: int) -> str | None:
-    try:
-        cmd = (Path(f"/proc/{pid}/cmdline").read_bytes()).decode(errors="replace").split("\0")
-    except OSError:
-        return None
-    return next((node for module, node in NODE_OF_MODULE.items() if module in cmd), None)
 
 
 def misses_per_minute(bag_path: Path) -> list[tuple[float, int]]:
@@ -432,7 +346,7 @@ def soak_realtime(args: argparse.Namespace) -> int:
                     seed=rng.randrange(1000), faults=faults, touchdown="continue", allow_overrun=True,
                     realtime_priority=priority, max_bag_duration=60.0)
     marker = str(run_dir / "params.yaml")
-    shm_before = _shm_files()
+    shm_before = shm_files()
     sampler = RssSampler(marker, period=args.sample_seconds)
     sampler.start()
     print(f"[soak] one real-time run of {args.minutes:g} min at 1 kHz ({n_steps} steps), SCHED_FIFO "
@@ -473,10 +387,7 @@ def soak_realtime(args: argparse.Namespace) -> int:
             entry["bag_files"] = [{"path": f["path"], "messages": f["message_count"]} for f in meta["files"]]
         entry["misses_per_minute"] = misses_per_minute(run_dir / "bag")
     entry["wall_s"] = time.monotonic() - t0
-    rss: dict[str, list[tuple[float, int]]] = {}
-    nodes = sampler.names
-    for t, pid, r in sampler.samples:
-        rss.setdefault(nodes.get(pid) or f"pid {pid}", []).append((round(t, 1), r))
+    rss = sampler.per_node()
     entry["rss_kb"] = rss
     entry["rss_growth_kb"] = {}
     for node, samples in rss.items():   # after the first minute (start-up, imports, discovery)

@@ -41,8 +41,10 @@ By case: --figures 5,7 runs only those figures' points (Fig. 5: the 2-DOF maxima
 v/v_c, single and two-span, coupled and uncoupled; Fig. 7: one car's max sag over speed)
 and writes the same JSON sections (no statements judged, no PNGs), with --alphas (v/v_c of
 Fig. 5), --rate (control rate, Hz), --modes (modes per beam), --steady exact (Fig. 5: also
-the fixed point of the one-span map, single span, beside the plant's lead-in, its residual)
-or --steady lead-in SECONDS (the lead-in before the span that counts):
+each case in the plant's exact repetitive state, `steady: exact` through simulate, the fixed
+point of the loop's one-span map, beside its lead-in and, single span, the independent
+model's exact state as the cross-check, with their differences and residuals) or --steady
+lead-in SECONDS (the lead-in before the span that counts):
     python scripts/guideway_study.py --figures 5 --alphas 0.25,0.28,0.3 --rate 1000 --steady exact
     python scripts/guideway_study.py --figures 7 --rate 250 --modes 10
 
@@ -78,7 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     cases.add_argument("--rate", type=float, help="control rate [Hz] of the Fig. 5 and Fig. 7 runs (default 250)")
     cases.add_argument("--modes", type=int, help="modes per beam (default: 5 per span, 10 per two-span beam)")
     cases.add_argument("--steady", nargs="+", metavar="exact | lead-in SECONDS",
-                       help="Fig. 5's repetitive state: 'exact' (also the fixed point of the one-span map) or "
+                       help="Fig. 5's repetitive state: 'exact' (also each case run in the plant's exact state, "
+                            "the fixed point of its one-span map, beside the independent model's) or "
                             "'lead-in SECONDS' (the last span starts that long after the entry; default 2.5, "
                             "--quick 1)")
     return parser

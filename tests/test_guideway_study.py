@@ -201,24 +201,39 @@ def _cli():
 
 def test_study_by_case_writes_the_same_json_sections(tmp_path):
     """--figures 5,7 with --alphas, --rate, --modes, --steady exact: only those runs (2 layouts x
-    2 couplings x 1 alpha + the quick grid's 2 magnet counts x 2 speeds = 8), the full study's
-    JSON sections for them, and the exact repetitive state beside the plant's lead-in."""
+    2 couplings x 1 alpha, each with its lead-in and its exact run, + the quick grid's 2 magnet
+    counts x 2 speeds = 12), the full study's JSON sections for them, and the plant's exact
+    repetitive state (steady: exact) beside its lead-in and the independent model's."""
     out = tmp_path / "cases"
     assert _cli().main(["--quick", "--figures", "5,7", "--alphas", "0.28", "--rate", "250", "--modes", "5",
-                        "--steady", "exact", "--out", str(out), "--workers", "0", "--quiet"]) == 0
+                        "--steady", "exact", "--no-refine", "--out", str(out), "--workers", "0", "--quiet"]) == 0
     data = json.loads((out / "guideway_study.json").read_text())
-    assert data["meta"]["points"] == 8
+    assert data["meta"]["points"] == 12
     assert data["cases"] == {"figures": [5, 7], "alphas": [0.28], "rate_hz": 250.0, "modes": 5, "steady": "exact",
                              "lead_in_s": 1.0}
     sw = data["two_dof"]["sweeps"]
     assert sw["alphas"] == [0.28] and all(len(sw[k]) == 1 for k in sw if k != "alphas")
-    for coupling in ("uncoupled", "coupled"):
-        (row,) = data["two_dof"]["steady_exact"]["rows"][coupling]
-        assert row["residual"] < 1e-8
+    rows = data["two_dof"]["steady_exact"]["rows"]
+    assert sorted(rows) == ["single_span/coupled", "single_span/uncoupled", "two_span/coupled", "two_span/uncoupled"]
+    for case, (row,) in rows.items():
+        plant = row["plant"]
+        assert plant["steady"]["method"] == "linear solve" and row["residual"] < 1e-10, case
+        assert plant["steady"]["measured_unit"] == 0, case          # the first span / beam: no lead-in run
         # the quick lead-in (1 s: 4 spans) is not the repetitive state, but near it
-        assert abs(row["lead_in_relative_difference"]) < 0.1
+        assert abs(row["lead_in_relative_difference"]) < 0.1, case
+        if case.startswith("two_span"):
+            assert "model" not in row and plant["max_yg"] == max(plant["max_yg_xi0.5"], plant["max_yg_xi1.5"])
+            continue
+        # the plant's exact state against the independent moving-oscillator model (DOP853, continuous
+        # time): the 250 Hz plant's discretisation (order 2) and its peak sampled once a period
+        # (measured: -1.3e-4 uncoupled, -2.1e-4 coupled)
+        assert abs(row["plant_minus_model"]["max_yg"]) < 1e-3, case
+        assert abs(row["plant_minus_model"]["max_yg_on_span"]) < 1e-3, case
+        assert abs(row["plant_minus_model"]["xi_v_at_max"]) < 0.01, case
+    # uncoupled the beam carries the weight only: lead-in and exact differ by the peak's sampling phase
+    assert abs(rows["single_span/uncoupled"][0]["lead_in_relative_difference"]) < 1e-3
     # coupled, near the resonance: the exact state is about 2.02 (the refined peak, docs/guideway.md)
-    assert 1.9 < data["two_dof"]["steady_exact"]["rows"]["coupled"][0]["max_yg_exact"] < 2.1
+    assert 1.9 < rows["single_span/coupled"][0]["max_yg_exact"] < 2.1
     mag = data["magnets"]
     assert sorted(mag["sweep"]) == ["1", "8"] and mag["speeds"] == [50.0, 150.0]
     for n, rows in mag["sweep"].items():      # above the quasi-static sag of the same car, below twice it

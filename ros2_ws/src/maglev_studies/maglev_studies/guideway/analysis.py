@@ -16,9 +16,9 @@ from maglev_sim.parameters import load_study_parameters
 from maglev_sweeps.progress import progress_bar
 
 from .checks import frozen_eigen, library_moving_force, ode_two_dof_single_span, vehicle_body_modes
-from .configs import StudyGrid, alpha_index
+from .configs import EXACT_SPANS, StudyGrid, alpha_index
 from .judging import judge
-from .plan import Study, history_key, sweep_key
+from .plan import Study, exact_key, history_key, sweep_key
 from .references import (nondimensional_vehicle, omega_1, quasi_static_max_midspan, reference_deflection,
                          table1_beam, table1_car_weight, two_dof_beam)
 
@@ -43,8 +43,8 @@ def analyse(st: Study, progress: bool = False, stream: TextIO | None = None) -> 
 def analyse_cases(st: Study) -> dict[str, Any]:
     """The numbers of a study run by case (``StudyGrid.figures``): the same JSON sections as
     the whole study's for the figures chosen (Fig. 5: ``two_dof.sweeps``, and with ``steady:
-    exact`` ``two_dof.steady_exact``: the fixed point of the one-span map per v/v_c, single
-    span, beside the plant's lead-in; Fig. 7: ``magnets.sweep``); no statements are judged
+    exact`` ``two_dof.steady_exact``: the plant's exact repetitive state per layout, coupling
+    and v/v_c beside its lead-in and, single span, the independent model's; Fig. 7: ``magnets.sweep``); no statements are judged
     (they need the whole study)."""
     g = st.grid
     out: dict[str, Any] = {"_plot": {}, "cases": {"figures": list(g.figures), "alphas": list(g.alphas),
@@ -61,7 +61,7 @@ def analyse_cases(st: Study) -> dict[str, Any]:
                   for layout in ("single_span", "two_span") for coupling in ("uncoupled", "coupled")}
         two["sweeps"] = {"alphas": list(g.alphas), **sweeps}
         if g.steady == "exact":
-            two["steady_exact"] = _steady_exact(g, vehicle, beam1, y_m, sweeps)
+            two["steady_exact"] = _steady_exact(st, g, vehicle, beam1, y_m, sweeps)
         out["two_dof"] = two
     if g.wants(7):
         beam = table1_beam() if g.modes is None else table1_beam().replace(n_modes=g.modes)
@@ -75,25 +75,43 @@ def analyse_cases(st: Study) -> dict[str, Any]:
     return out
 
 
-def _steady_exact(g: StudyGrid, vehicle: dict[str, float], beam1, y_m: float,
+def _steady_exact(st: Study, g: StudyGrid, vehicle: dict[str, float], beam1, y_m: float,
                   sweeps: dict[str, Any]) -> dict[str, Any]:
-    """Fig. 5, single span: the exact repetitive state (maglev_studies.guideway.steady) per
-    v/v_c and coupling, its max Y_g (with the free vibration after the span) and residual,
-    beside the plant's lead-in (its last span) and their difference."""
+    """Fig. 5 in the exact repetitive state, per layout, coupling and v/v_c: the plant's
+    (``steady: exact`` runs, maglev_numeric.steady: the fixed point of the loop's own
+    one-span map) max Y_g on the measured span and with the free vibration after it, its
+    residual, beside the plant's lead-in (the sweep's last span / beam) and, single span, the
+    independent model's exact state (maglev_studies.guideway.steady: DOP853 on the
+    moving-oscillator equations, continuous time) and the plant's difference from it."""
     from .steady import exact_state
 
-    out: dict[str, Any] = {"method": "fixed point of the one-span map of the moving-oscillator equations "
-                                     "(maglev_studies.guideway.steady: linear, one solve)", "rows": {}}
-    for coupling in ("uncoupled", "coupled"):
-        rows = []
-        for a, plant in zip(g.alphas, sweeps[f"single_span/{coupling}"]):
-            e = exact_state(vehicle, beam1, a * beam1.critical_speed, coupled=coupling == "coupled")
-            yg = e["max_sag_with_free_vibration_m"] / abs(y_m)
-            lead = plant["steady"]["max_yg"]
-            rows.append({"alpha": a, "max_yg_exact": yg, "xi_v_at_max": e["xi_v_at_max"],
-                         "residual": e["residual"], "spectral_radius": e["spectral_radius"],
-                         "max_yg_plant_lead_in": lead, "lead_in_relative_difference": (lead - yg) / yg})
-        out["rows"][coupling] = rows
+    out: dict[str, Any] = {
+        "method": "the plant's own loop: steady exact (maglev_numeric.steady, the fixed point of the one-span map "
+                  "of the numeric path's loop, set at the measured span's entry, the first of "
+                  f"{EXACT_SPANS['single_span']} spans / beam of {EXACT_SPANS['two_span']})",
+        "cross_check": "single span: the independent moving-oscillator model (maglev_studies.guideway.steady: "
+                       "DOP853, rtol 1e-10, continuous time; linear, one solve); two-span: none",
+        "rate_hz": g.sweep_rate, "rows": {}}
+    for layout in ("single_span", "two_span"):
+        for coupling in ("uncoupled", "coupled"):
+            rows = []
+            for a, lead_in in zip(g.alphas, sweeps[f"{layout}/{coupling}"]):
+                p = st.rec(exact_key(layout, coupling, a))["two_dof_exact"]
+                row: dict[str, Any] = {"alpha": a, "max_yg_exact": p["max_yg"], "plant": p,
+                                       "residual": p["steady"]["residual"],
+                                       "max_yg_plant_lead_in": lead_in["steady"]["max_yg"],
+                                       "lead_in_relative_difference":
+                                           (lead_in["steady"]["max_yg"] - p["max_yg"]) / p["max_yg"]}
+                if layout == "single_span":
+                    e = exact_state(vehicle, beam1, a * beam1.critical_speed, coupled=coupling == "coupled")
+                    model = {"max_yg": e["max_sag_with_free_vibration_m"] / abs(y_m),
+                             "max_yg_on_span": e["max_sag_on_span_m"] / abs(y_m), "xi_v_at_max": e["xi_v_at_max"],
+                             "residual": e["residual"], "spectral_radius": e["spectral_radius"]}
+                    row["model"] = model
+                    row["plant_minus_model"] = {k: (p[k] - model[k]) / model[k] for k in ("max_yg", "max_yg_on_span")}
+                    row["plant_minus_model"]["xi_v_at_max"] = p["xi_v_at_max"] - model["xi_v_at_max"]
+                rows.append(row)
+            out["rows"][f"{layout}/{coupling}"] = rows
     return out
 
 

@@ -95,6 +95,22 @@ def two_dof_config(layout: str, coupling: str, alpha: float, rate: float, settle
                      control_rate=rate, record=False, touchdown="continue")
 
 
+EXACT_SPANS = {"single_span": 2, "two_span": 4}   # the measured span / beam (the last but one) is the first
+
+
+def two_dof_exact_config(layout: str, coupling: str, alpha: float, rate: float, modes: int | None = None
+                         ) -> RunConfig:
+    """Fig. 5 in the repetitive state, exactly, in the plant: ``two_dof_config`` with ``steady:
+    exact`` (maglev_numeric.steady: the fixed point of the loop's one-span map, set at the
+    measured span's entry) on EXACT_SPANS, so the measured span (two_span: beam) is the first
+    and no lead-in is run; ``SETTLE_AFTER_EXIT`` after the line (the free vibration after the
+    measured span: its whole last span's time more) and one period for the entry's placement."""
+    cfg = two_dof_config(layout, coupling, alpha, rate, 0.0, modes=modes)
+    spans = EXACT_SPANS[layout]
+    duration = START_TIME + spans * cfg.beam().span_length / cfg.vehicle_speed() + SETTLE_AFTER_EXIT + 1.0 / rate
+    return cfg.replace(steady="exact", spans=spans, duration=duration)
+
+
 def table1_config(cars: int, magnets: int, speed: float, rate: float, *, spans: int | None = None,
                   settle: float = 0.0, record: float = 0.0, intercar: float | None = None,
                   coupling: str = "coupled", modes: int | None = None

@@ -51,6 +51,36 @@ def two_dof_metrics(run: Run, y_m: float, a_ref: float, layout: str) -> dict[str
             "min_air_gap": run.min_air_gap, "touchdown_steps": run.touchdown_steps}
 
 
+STEADY_KEPT = ("method", "law", "residual", "iterations", "map_runs", "contraction", "spectral_radius",
+               "conserved_quantities", "measured_unit", "entry_time_s", "span_steps", "partial_period_s",
+               "lead_in_vehicle_distance")
+
+
+def two_dof_exact_metrics(run: Run, y_m: float, layout: str, steady: dict[str, Any]) -> dict[str, Any]:
+    """The measured span (two_span: each span of the measured beam) of a ``steady: exact`` run
+    (maglev_numeric.steady; ``steady`` is summary.json's ``steady``): max Y_g while the magnet
+    is on the span (``max_yg_on_span``, and xi_v = x / L there) and over the whole run, the free
+    vibration after it included (``max_yg``, the lead-in sweeps' and the model's measure), and
+    the fixed point's method and residual (STEADY_KEPT)."""
+    length = run.span_length
+    per = 1 if layout == "single_span" else 2
+    u = int(steady["measured_unit"])
+    out: dict[str, Any] = {"steady": {k: steady.get(k) for k in STEADY_KEPT}}
+    for j in range(per):
+        span = u * per + j
+        sag = run.midspan[:, span] / y_m
+        x = (run.front - span * length) / length          # xi_v of the (front = only) magnet on the span
+        on = (x >= 0.0) & (x <= 1.0)
+        i = int(np.argmax(np.where(on, sag, -np.inf)))
+        tag = "" if per == 1 else f"_xi{0.5 + j:.1f}"
+        out["max_yg" + tag] = float(sag.max())
+        out["max_yg_on_span" + tag] = float(sag[i])
+        out["xi_v_at_max" + tag] = float(x[i])
+    if per == 2:
+        out["max_yg"] = max(out["max_yg_xi0.5"], out["max_yg_xi1.5"])
+    return out
+
+
 def two_dof_history(run: Run, y_m: float, a_ref: float, xi_range=(-0.25, 1.5)) -> dict[str, Any]:
     """Figs. 3-4: the last span's Y_g and the accelerations against xi_v = x / L - (K - 1)."""
     length = run.span_length

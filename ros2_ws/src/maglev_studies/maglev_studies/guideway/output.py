@@ -84,13 +84,20 @@ def write_cases_summary(path: Path, result: dict[str, Any], meta: dict[str, Any]
                                                      "two_span/uncoupled", "two_span/coupled")) + " |")
         ex = two.get("steady_exact")
         if ex:
-            lines += ["", f"Exact repetitive state, single span ({ex['method']}):", "",
-                      "| coupling | v/v_c | max Y_g exact | residual | plant lead-in | lead-in − exact (rel.) |",
-                      "|---|---|---|---|---|---|"]
-            for coupling, rows in ex["rows"].items():
+            lines += ["", f"Exact repetitive state ({ex['method']}, {ex['rate_hz']:g} Hz); cross-check: "
+                      f"{ex['cross_check']}. Max Y_g with the free vibration after the span (the lead-in "
+                      "sweeps' measure) and on the span:", "",
+                      "| case | v/v_c | plant exact | residual | plant lead-in | lead-in − exact (rel.) "
+                      "| model exact | plant − model (rel.) | on the span: plant / model |",
+                      "|---|---|---|---|---|---|---|---|---|"]
+            for case, rows in ex["rows"].items():
                 for r in rows:
-                    lines.append(f"| {coupling} | {r['alpha']:g} | {r['max_yg_exact']:.5f} | {r['residual']:.1e} | "
-                                 f"{r['max_yg_plant_lead_in']:.5f} | {r['lead_in_relative_difference']:+.2e} |")
+                    m, d = r.get("model"), r.get("plant_minus_model")
+                    lines.append(f"| {case} | {r['alpha']:g} | {r['max_yg_exact']:.5f} | {r['residual']:.1e} | "
+                                 f"{r['max_yg_plant_lead_in']:.5f} | {r['lead_in_relative_difference']:+.2e} | "
+                                 + (f"{m['max_yg']:.5f} | {d['max_yg']:+.2e} | "
+                                    f"{r['plant']['max_yg_on_span']:.5f} / {m['max_yg_on_span']:.5f} |" if m else
+                                    "n/a | n/a | n/a |"))
     mag = result.get("magnets")
     if mag:
         lines += ["", "## Fig. 7: max midspan sag [mm] over speed, one car", "",

@@ -18,7 +18,7 @@ from maglev_sweeps.execution import run_sweep
 from maglev_sweeps.points import config_point
 from maglev_sweeps.store import load_arrays
 
-from .configs import StudyGrid, table1_config, two_dof_config
+from .configs import StudyGrid, table1_config, two_dof_config, two_dof_exact_config
 from .references import study_references, table1_static_sag
 from .runs import Run, run_from_arrays
 from .worker import SPECTRA, STUDY_POINT_FN
@@ -169,6 +169,11 @@ def sweep_key(layout: str, coupling: str, alpha: float) -> str:
     return f"2dof/sweep/{layout}/{coupling}/{alpha:.2f}"
 
 
+def exact_key(layout: str, coupling: str, alpha: float) -> str:
+    """A Fig. 5 point in the plant's exact repetitive state (``steady: exact``)."""
+    return f"2dof/exact/{layout}/{coupling}/{alpha:.9g}"
+
+
 def plan_study(grid: StudyGrid) -> Study:
     """Every run of the study, in the order they will run."""
     st = Study(grid)
@@ -190,6 +195,11 @@ def plan_study(grid: StudyGrid) -> Study:
                     st.add(sweep_key(layout, coupling, alpha),
                            two_dof_config(layout, coupling, alpha, g.sweep_rate, g.settle_time, modes=m),
                            f"Fig. 5: 2-DOF {layout} {coupling} v/v_c={alpha:.2f}", history=False, **two)
+                    if g.steady == "exact":
+                        st.add(exact_key(layout, coupling, alpha),
+                               two_dof_exact_config(layout, coupling, alpha, g.sweep_rate, modes=m),
+                               f"Fig. 5: 2-DOF {layout} {coupling} v/v_c={alpha:.2f}, exact repetitive state",
+                               history=False, **two)
     if g.rate_check and not g.partial:
         st.add("check/rate/2dof", two_dof_config("single_span", "coupled", 0.3, 1000.0, g.settle_time),
                "rate check: 2-DOF single span coupled v/v_c=0.30 at 1 kHz", history=False, **two)

@@ -10,7 +10,7 @@ import numpy as np
 
 from maglev_bringup.graph_config import RunConfig
 
-from .metrics import PSD_F_MAX, psd_metrics, table1_metrics, two_dof_history, two_dof_metrics
+from .metrics import PSD_F_MAX, psd_metrics, table1_metrics, two_dof_exact_metrics, two_dof_history, two_dof_metrics
 from .runs import RUN_ARRAYS, run_from_result
 
 
@@ -36,7 +36,8 @@ SPECTRA = ("f", "psd_g2", "f_whole", "psd_whole_g2")
 def study_point(cfg: RunConfig, result, args: dict[str, Any]) -> dict[str, Any]:
     """What the study keeps of one point, computed on the sweep worker from its arrays
     (maglev_sweeps' per-point ``extra``): the 2-DOF maxima (two_dof_metrics), the
-    per-span extreme midspan deflection (the ODE check), the Figs. 3-4 histories; the Table 1
+    per-span extreme midspan deflection (the ODE check), the Figs. 3-4 histories, and of a
+    ``steady: exact`` run the measured span's maxima and the fixed point (two_dof_exact_metrics); the Table 1
     metrics (table1_metrics) and PSDs (psd_metrics, spectra up to PSD_F_MAX as the JSON and
     figures use them); with ``arrays`` the run's arrays for the time-history figures (stored
     by the client as OUT/sweep/arrays/<key>.npz). ``args``: kind ('2dof' / 'table1'), y_m,
@@ -47,6 +48,9 @@ def study_point(cfg: RunConfig, result, args: dict[str, Any]) -> dict[str, Any]:
     if args["kind"] == "2dof":
         out["two_dof"] = two_dof_metrics(run, args["y_m"], args["a_ref"], cfg.guideway)
         out["span_min_midspan"] = run.midspan.min(axis=0)
+        steady = result.summary.get("steady") or {}
+        if steady.get("mode") == "exact":
+            out["two_dof_exact"] = two_dof_exact_metrics(run, args["y_m"], cfg.guideway, steady)
         if args.get("history"):
             out["history"] = two_dof_history(run, args["y_m"], args["a_ref"])
     else:

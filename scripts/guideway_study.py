@@ -26,12 +26,13 @@ and named (--retry-failed runs it again). Writes into --out:
                                    time histories the figures draw), results.parquet/csv
                                    (the sweep metrics per point), summary.md
 
---quick runs a small grid (a smoke test of every figure).
+--quick runs a small grid (a smoke test of every figure) and refines its Fig. 5 / 7 curves
+with a small budget (8 added points a curve, to 0.005 in v/v_c and 2 m/s).
 
 After the grid, every Fig. 5 curve (layout x coupling: max Y_g over v/v_c) and every Fig. 7
 curve (max midspan sag over speed, per magnet count) has its maximum refined: bounded Brent
 (maglev_sweeps.refine.refine_curve) inside the coarse best's bracket, to 0.002 in v/v_c
-(Fig. 5) and 0.5 m/s (Fig. 7), at most 20 added points a curve (--quick: none), the added
+(Fig. 5) and 0.5 m/s (Fig. 7), at most 20 added points a curve (--quick: 8, to 0.005 and 2 m/s), the added
 points study points like the grid's (same Dask workers, recorded, reused on a rerun). The
 JSON's "refinement" section and summary.md give per curve the refined position and value,
 the bracket, the points added and whether the tolerance was met; the Fig. 5 / 7 PNGs mark
@@ -69,7 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_execution_arguments(parser, Path("out/guideway_study"))   # --out, --workers, --scheduler, --retry-failed
-    parser.add_argument("--quick", action="store_true", help="few points per sweep (a smoke test, ~1 min)")
+    parser.add_argument("--quick", action="store_true", help="few points per sweep (a smoke test of every figure, a few minutes on a loaded 2-core "
+                        "machine), the Fig. 5 / 7 maxima refined with a small budget")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNGs (JSON and summary only)")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
     parser.add_argument("--no-refine", action="store_true",

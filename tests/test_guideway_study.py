@@ -163,10 +163,20 @@ def test_quick_script_writes_its_files(tmp_path):
     summary = (out / "summary.md").read_text()
     assert "| figure statement (study) | ours | verdict | why |" in summary
     assert len(data["statements"]) >= 15 and "UTACV" in summary
-    # the points went through the sweep (a LocalCluster by default): one record per distinct point
-    assert data["meta"]["backend"].startswith("LocalCluster") and data["meta"]["ran"] == data["meta"]["points"]
+    # --quick refines too (a small budget): the coupled single-span peak near v/v_c 0.28 (the
+    # independent model's exact peak 0.2813, docs/guideway.md) to the quick tolerance
+    ref = data["refinement"]
+    assert ref["enabled"] and ref["max_points_per_curve"] == gs.QUICK.refine_points
+    coupled = ref["fig5"]["curves"]["single_span/coupled"]
+    assert coupled["tolerance_met"] and abs(coupled["position"] - 0.2813) < 2 * gs.QUICK.refine_tol_alpha
+    assert all(0 < r["points_added"] <= gs.QUICK.refine_points for f in ("fig5", "fig7")
+               for r in ref[f]["curves"].values())
+    # the points went through the sweep (a LocalCluster by default): one record per distinct point,
+    # the grid's and the refinement's
+    added = data["meta"]["refine_points"]
+    assert data["meta"]["backend"].startswith("LocalCluster") and data["meta"]["ran"] == data["meta"]["points"] + added
     records = [ln for ln in (out / "sweep" / "points.jsonl").read_text().splitlines() if ln.strip()]
-    assert len(records) == data["meta"]["points"]
+    assert len(records) == data["meta"]["points"] + added
     # the time-history figures' runs: magnets/1, magnets/8 = cars/1 at 100 m/s, cars/2 = intercar 2.26e5, intercar 2.26e7
     assert len(list((out / "sweep" / "arrays").glob("*.npz"))) == 4
     # the same study again (in process, no Dask): every point is reused, the numbers are the same
@@ -202,13 +212,13 @@ def _cli():
 def test_study_by_case_writes_the_same_json_sections(tmp_path):
     """--figures 5,7 with --alphas, --rate, --modes, --steady exact: only those runs (2 layouts x
     2 couplings x 1 alpha, each with its lead-in and its exact run, + the quick grid's 2 magnet
-    counts x 2 speeds = 12), the full study's JSON sections for them, and the plant's exact
+    counts x 3 speeds = 14), the full study's JSON sections for them, and the plant's exact
     repetitive state (steady: exact) beside its lead-in and the independent model's."""
     out = tmp_path / "cases"
     assert _cli().main(["--quick", "--figures", "5,7", "--alphas", "0.28", "--rate", "250", "--modes", "5",
                         "--steady", "exact", "--no-refine", "--out", str(out), "--workers", "0", "--quiet"]) == 0
     data = json.loads((out / "guideway_study.json").read_text())
-    assert data["meta"]["points"] == 12
+    assert data["meta"]["points"] == 14
     assert data["cases"] == {"figures": [5, 7], "alphas": [0.28], "rate_hz": 250.0, "modes": 5, "steady": "exact",
                              "lead_in_s": 1.0}
     sw = data["two_dof"]["sweeps"]
@@ -235,7 +245,7 @@ def test_study_by_case_writes_the_same_json_sections(tmp_path):
     # coupled, near the resonance: the exact state is about 2.02 (the refined peak, docs/guideway.md)
     assert 1.9 < rows["single_span/coupled"][0]["max_yg_exact"] < 2.1
     mag = data["magnets"]
-    assert sorted(mag["sweep"]) == ["1", "8"] and mag["speeds"] == [50.0, 150.0]
+    assert sorted(mag["sweep"]) == ["1", "8"] and mag["speeds"] == [60.0, 120.0, 180.0]
     for n, rows in mag["sweep"].items():      # above the quasi-static sag of the same car, below twice it
         assert all(mag["quasi_static"][n] < r["max_sag_m"] < 2 * mag["quasi_static"][n] for r in rows), n
     assert "Exact repetitive state" in (out / "summary.md").read_text()

@@ -123,3 +123,31 @@ def test_the_study_curves_plan_the_grid_points_at_the_grid_values() -> None:
                                              MAX_ADDED)
             for x, planned in (c.coarse_keys[0], c.coarse_keys[-1]):
                 assert study_point_of(*c.plan(x)).key == by_key[planned], (grid.name, c.name, x)
+
+
+def test_quick_refines_the_coupled_single_span_peak(tmp_path) -> None:
+    """--quick refines too, with its small budget: its Fig. 5 coupled single-span curve (the
+    quick grid's points 0.25, 0.3, 0.35, 0.5, 0.6, its 1 s lead-in) has its maximum found to
+    the quick tolerance near the independent model's exact peak, v/v_c 0.2813
+    (maglev_studies.guideway.steady, bounded Brent over v/v_c: docs/guideway.md), within the
+    quick budget; the refined value is above every grid point's."""
+    from maglev_studies.guideway.plan import sweep_key
+    from maglev_studies.guideway.refine import study_curves
+
+    g = QUICK
+    assert g.refine_points > 0
+    y_m, a_ref = study_references()
+    two = {"kind": "2dof", "y_m": y_m, "a_ref": a_ref}
+    st = Study(g)
+    for a in g.alphas:
+        st.add(sweep_key("single_span", "coupled", a),
+               two_dof_config("single_span", "coupled", a, g.sweep_rate, g.settle_time, modes=g.modes),
+               f"coupled v/v_c={a:g}", history=False, **two)
+    st.curves = [c for c in study_curves(g, two, {"kind": "table1"}, sweep_key) if c.name == "single_span/coupled"]
+    st.execute(tmp_path / "sweep", workers=0, progress=False)
+    (r,) = st.refined
+    assert r["status"] == "refined" and r["tolerance_met"] and 0 < r["points_added"] <= g.refine_points
+    assert r["bracket"] == [0.25, 0.35]
+    assert abs(r["position"] - 0.2813) < 2 * g.refine_tol_alpha
+    assert r["value"] > max(y for _, y in [(a, st.rec(sweep_key("single_span", "coupled", a))["two_dof"]["steady"]
+                                             ["max_yg"]) for a in g.alphas])

@@ -282,22 +282,28 @@ def _soak_runs(args, rng, runs_dir, deadline, progress, runs, RunConfig, GraphRu
             shutil.rmtree(run_dir, ignore_errors=True)   # keep only the runs that show a problem
 
 
-def misses_per_minute(bag_path: Path) -> list[tuple[float, int]]:
+def misses_per_minute(bag_path: Path, rate_hz: float = 1000.0) -> list[tuple[float, int]]:
     """(minute of the run, deadlines missed in it) from the plant's /diagnostics reports in
-    the bag (deadline_misses_total at each report; the report's bag time is simulated time)."""
+    the bag: each report's ``deadline_misses_total`` at its ``step`` (the run's time is step /
+    rate_hz; the bag time a recorder gives a diagnostics message is the latest it had when it
+    took it, which lags when the recorder does)."""
     from maglev_analysis.bag_reader import raw_messages
     from maglev_sim.msg_types import maglev_typestore
     from maglev_sim.topics import DIAGNOSTICS, NODE_NAMES
 
     store = maglev_typestore()
     msgs, _ = raw_messages(bag_path, topics=[DIAGNOSTICS])
-    totals: dict[int, int] = {}
+    reports: list[tuple[int, int]] = []    # (step, deadline misses so far)
     for m in msgs:
         for st in store.deserialize_cdr(m.data, m.msgtype).status:
             if st.name.startswith(NODE_NAMES["plant"] + ":"):
                 values = {kv.key: kv.value for kv in st.values}
-                minute = int(m.log_time // 60_000_000_000)
-                totals[minute] = max(totals.get(minute, 0), int(values.get("deadline_misses_total", 0)))
+                if "step" in values and "deadline_misses_total" in values:
+                    reports.append((int(values["step"]), int(values["deadline_misses_total"])))
+    totals: dict[int, int] = {}
+    for step, misses in sorted(reports):
+        minute = int(step // (60 * rate_hz))
+        totals[minute] = max(totals.get(minute, 0), misses)
     out, before = [], 0
     for minute in sorted(totals):
         out.append((float(minute), totals[minute] - before))

@@ -63,11 +63,13 @@ def event_msg(k: int, code: str, detail: str) -> RunEvent:
     return m
 
 
-def start_probe(s: RosSession, n_recorders: int = 1, timeout: float = 40.0) -> Probe:
+def start_probe(s: RosSession, n_recorders: int = 1, timeout: float = 40.0, depth: int | None = None) -> Probe:
+    """Publishers of sensors, state batches and events (``depth``: the data topics' history, as
+    qos_for's), matched with ``n_recorders``."""
     probe = s.add(Probe())
     for topic, typ in ((topics.SENSORS, SuspensionSensors), (topics.STATE_BATCH, PlantStateBatch),
                        (topics.EVENTS, RunEvent)):
-        probe.publisher(topic, typ)
+        probe.publisher(topic, typ, depth)
     assert s.spin_until(lambda: probe.matched(pubs=[topics.SENSORS, topics.STATE_BATCH, topics.EVENTS],
                                               n=n_recorders), timeout=timeout), \
         "recorder did not subscribe to the test topics"
@@ -377,9 +379,40 @@ def test_a_stop_takes_what_the_subscriptions_hold_before_closing(ros_domain: int
     assert state["primary_force"].tolist() == [state_row(k)["primary_force"] for k in range(n_b * rows)]
 
 
+def test_a_recorder_lagging_10_000_behind_the_plants_publishers_loses_nothing(ros_domain: int,
+                                                                                 tmp_path: Path) -> None:
+    """The plant's and the controllers' publishers of the data topics and the recorder's
+    subscriptions keep RECORDER_DEPTH (20,000) samples: a recorder stopped (SIGSTOP) while
+    10,000 are published (10 s of a 1 kHz run: what a real-time loop that runs flat out after
+    an overrun can leave it behind) takes every one once it runs again, in order, and exits 0.
+    The same with the 1000-deep history loses most of them (the test below)."""
+    from maglev_sim.ros_common import RECORDER_DEPTH
+
+    assert RECORDER_DEPTH >= 10_000
+    bag = tmp_path / "bag"
+    n = 10_000
+    finished = event_msg(n, "run_finished", json.dumps(
+        {"steps": n, "exit_code": 0, "published": {topics.SENSORS: n, topics.STATE_BATCH: 0,
+                                                   topics.LOOP_STATUS_BATCH: 0}}))
+    with NodeProcess(MODULE, {"bag_path": str(bag), "drain_timeout": 30.0}, tmp_path) as rec, RosSession() as s:
+        probe = start_probe(s, depth=RECORDER_DEPTH)
+        rec.send_signal(signal.SIGSTOP)
+        try:
+            for k in range(n):
+                probe.pubs[topics.SENSORS].publish(sensor_msg(k))
+        finally:
+            rec.send_signal(signal.SIGCONT)
+        wait_acked(probe, topics.SENSORS)
+        probe.pubs[topics.EVENTS].publish(finished)
+        assert s.spin_until(lambda: rec.poll() is not None, timeout=120.0), \
+            "waited 120 s for the recorder to exit after run_finished: " + rec.stderr()
+        assert rec.poll() == 0, rec.stderr()
+    assert read_bag(bag).topics[topics.SENSORS]["step"].tolist() == list(range(n))
+
+
 def test_a_lagging_recorder_loses_what_keep_last_drops_and_exits_5_counting_it(ros_domain: int,
                                                                                      tmp_path: Path) -> None:
-    """The data topics keep the last 1000 samples (DDS memory bounded): a recorder stopped
+    """A writer that keeps the last 1000 samples (DDS memory bounded): a recorder stopped
     (SIGSTOP) while 10,000 are published gets at most what the transport's buffers and the
     writer's 1000-deep history still hold (in the runs seen, none of them before its 1 s drain
     timeout), and after run_finished counts the rest as missing (its log names the topic and

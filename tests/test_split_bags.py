@@ -306,3 +306,49 @@ def test_write_many_writes_the_bytes_rosbags_writes_message_by_message(tmp_path:
     assert [f.name for f in one] == [f.name for f in many] and len(one) >= 4     # 3 s splits of 10 s, metadata
     for a, b in zip(one, many):
         assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_a_topic_written_late_does_not_split_the_bag_at_every_message(tmp_path: Path) -> None:
+    """A recorder that lags on one topic writes its messages long after newer ones of the
+    others (the soak's starved recorder: 100 s of bag time behind). The bag's time is the
+    latest log time written, so the late messages go into the open file: a file per 60 s of
+    it (5 for 300 s), not a file at each late message as when a file's age was measured from
+    its oldest message (the old rule: hundreds of files here); every message once, and the
+    same files through write and write_many."""
+    from maglev_sim.recording import SafeBagWriter
+
+    store = maglev_typestore()
+    names, times = [], []
+    for i in range(3000):                      # sensors at 10 Hz over 0-300 s ...
+        names.append(topics.SENSORS)
+        times.append(i * 100_000_000)
+        if i >= 1000:                          # ... events 100 s behind them
+            names.append(topics.EVENTS)
+            times.append((i - 1000) * 100_000_000)
+    data = [bytes([k % 251]) * 48 for k in range(len(times))]
+    for how in ("one", "many"):
+        (tmp_path / how).mkdir()
+        with SafeBagWriter(tmp_path / how / "bag", topics.TOPIC_TYPES, store, flush_period=1e9,
+                           max_duration=60.0) as w:
+            if how == "one":
+                for topic, t, d in zip(names, times, data):
+                    w.write(topic, t, d)
+            else:
+                w.write_many(names, times, data)
+    bag = tmp_path / "one" / "bag"
+    meta = meta_of(bag)
+    assert [f["path"] for f in meta["files"]] == [split_file_name(bag, k) for k in range(5)]
+    assert sum(f["message_count"] for f in meta["files"]) == len(data)
+    def raw(file: Path) -> list[tuple[str, int]]:
+        with open(file, "rb") as fh:
+            return [(ch.topic, m.log_time) for _, ch, m in make_reader(fh).iter_messages(log_time_order=False)]
+
+    per_file = [raw(bag / f["path"]) for f in meta["files"]]
+    assert sorted(x for f in per_file for x in f) == sorted(zip(names, times))
+    # each file opened at a bag time 60 s after the previous one: its first sensor sample
+    sensor_first = [min(t for topic, t in f if topic == topics.SENSORS) for f in per_file]
+    assert sensor_first == [k * 60_000_000_000 for k in range(5)]
+    one, many = sorted(bag.iterdir()), sorted((tmp_path / "many" / "bag").iterdir())
+    assert [f.name for f in one] == [f.name for f in many]
+    for a, b in zip(one, many):
+        assert a.read_bytes() == b.read_bytes(), a.name

@@ -180,8 +180,8 @@ class Probe(Node):
         self.subs[per_step_topic] = self.create_subscription(msg_type, batch, on_message, qos_for(batch))
         return box
 
-    def publisher(self, topic: str, msg_type: Any):
-        pub = self.create_publisher(msg_type, topic, qos_for(topic))
+    def publisher(self, topic: str, msg_type: Any, depth: int | None = None):
+        pub = self.create_publisher(msg_type, topic, qos_for(topic, depth))
         self.pubs[topic] = pub
         return pub
 

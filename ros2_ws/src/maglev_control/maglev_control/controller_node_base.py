@@ -28,7 +28,7 @@ from maglev_sim import topics
 from maglev_sim.cdr_wire import WireFormatError, WirePitchSensors, WireSensors, read_pitch_sensors, read_sensors
 from maglev_sim.loop_messages import LoopMessages
 from maglev_sim.diagnostics import OK, WARN, Status
-from maglev_sim.ros_common import declare, qos_for, refuse_undeclared, start_diagnostics
+from maglev_sim.ros_common import RECORDER_DEPTH, declare, qos_for, refuse_undeclared, start_diagnostics
 
 from .controllers import SensorSampleError
 
@@ -54,7 +54,7 @@ class ControllerNode(Node):
         refuse_undeclared(self)
         self.executor_kind = self.p["executor"]
         self.controller = self.make_controller()
-        self.pub = self.create_publisher(ActuatorCommand, self.p["command_topic"], qos_for(topics.PRIMARY_COMMAND))
+        self.pub = self.create_publisher(ActuatorCommand, self.p["command_topic"], qos_for(topics.PRIMARY_COMMAND, RECORDER_DEPTH))
         self.pub_events = self.create_publisher(RunEvent, topics.EVENTS, qos_for(topics.EVENTS))
         # raw: the sample is read from its CDR bytes (maglev_sim.cdr_wire), no message objects
         self.sub = self.create_subscription(SuspensionSensors, topics.SENSORS, self._on_sensor_bytes,

@@ -38,7 +38,7 @@ from .parameters import ParameterError
 from .plant_setup import build_loop, build_output, make_setup
 from .plant_setup import parameter_spec as physics_spec
 from .diagnostics import LoopHealth
-from .ros_common import declare, message_class, qos_for, run_node, start_diagnostics
+from .ros_common import RECORDER_DEPTH, declare, message_class, qos_for, run_node, start_diagnostics
 from .runner import LoopRunner
 
 #: the nodes whose RunEvents the runner acts on, and which of its names each is
@@ -92,7 +92,7 @@ class PlantNode(Node):
         # every run has every publisher (the recorder waits for one on every topic); the
         # guideway's publishes only with a flexible guideway
         # (with pitch the pitch topics too: maglev_sim.topics.run_topic_types)
-        self._pubs = {t: self.create_publisher(message_class(typename), t, qos_for(t))
+        self._pubs = {t: self.create_publisher(message_class(typename), t, qos_for(t, RECORDER_DEPTH))
                       for t, typename in topics.run_topic_types(self.setup.consist.pitch).items()
                       if t not in topics.COMMAND_TOPICS.values()}
         self._command_subs = {

@@ -11,9 +11,11 @@ still hold (samples DDS has acknowledged but the executor had not yet taken: eac
 until none is left, for at most ``STOP_DRAIN_MAX``); SIGKILL loses at most the last
 ``flush_period`` seconds (maglev_sim.recording).
 
-The data topics are reliable, keep last 1000 (maglev_sim.ros_common.qos_for): a recorder
-that lags more than 1000 messages behind on a topic loses the oldest (DDS memory stays
-bounded); the drain after ``run_finished`` counts them against the plant's publish counts,
+The data topics are reliable, keep last 1000 (maglev_sim.ros_common.qos_for); the
+recorder's subscriptions keep ``history_depth`` (default ros_common.RECORDER_DEPTH, 20,000:
+20 s of a 1 kHz topic), so a recorder below a real-time loop that runs flat out to catch up
+after an overrun takes the backlog afterwards. One that lags more than that behind on a topic
+loses the oldest (DDS memory stays bounded); the drain after ``run_finished`` counts them against the plant's publish counts,
 names them in the log and exits 5 (RECORDING_INCOMPLETE).
 
 When the plant announces ``run_finished`` with its publish counts, the recorder waits
@@ -47,7 +49,7 @@ from .loop_messages import LoopMessages
 from .msg_types import maglev_typestore
 from .diagnostics import ERROR, OK, Status, text
 from .recording import DISK_CHECK_PERIOD, SafeBagWriter, free_disk_mb
-from .ros_common import declare, message_class, qos_for, run_node, start_diagnostics
+from .ros_common import RECORDER_DEPTH, declare, message_class, qos_for, run_node, start_diagnostics
 from .exit_codes import ExitCode
 
 STAMPED_TYPES = {t for t in topics.run_topic_types(pitch=True).values() if t.startswith(("maglev_msgs/", "rosgraph_msgs/"))}
@@ -84,6 +86,8 @@ class RecorderNode(Node):
                                       "(0: one file; run parameter max_bag_duration)"),
             ("min_free_disk_mb", 200.0, "disk guard: below this much free space [MB] ask the plant to stop the run "
                                         "(event disk_low; 0: no guard; run parameter min_free_disk_mb)"),
+            ("history_depth", RECORDER_DEPTH, "messages each data topic's subscription holds before the oldest "
+                                              "is lost: how far the recorder may lag behind [messages]"),
             ("disk_check_period", DISK_CHECK_PERIOD, "how often the disk guard checks the free space during a run [s]"),
         ])
         from .parameters import ParameterError
@@ -103,6 +107,9 @@ class RecorderNode(Node):
         if not (math.isfinite(p["max_bag_duration"]) and p["max_bag_duration"] >= 0):
             raise ParameterError(f"parameter 'max_bag_duration' = {p['max_bag_duration']!r}: expected a finite value "
                                  ">= 0 s (0: one file)")
+        if p["history_depth"] < 1:
+            raise ParameterError(f"parameter 'history_depth' = {p['history_depth']!r}: expected an integer >= 1 "
+                                 "(messages)")
         if p["bag_layout"] not in topics.BAG_LAYOUTS:
             raise ParameterError(f"parameter 'bag_layout' = {p['bag_layout']!r}: expected one of "
                                  f"{list(topics.BAG_LAYOUTS)}")
@@ -127,7 +134,8 @@ class RecorderNode(Node):
         for topic, typename in run_topics.items():
             stamped = typename in STAMPED_TYPES
             self._subs.append(self.create_subscription(
-                message_class(typename), topic, self._make_callback(topic, stamped), qos_for(topic), raw=True))
+                message_class(typename), topic, self._make_callback(topic, stamped), qos_for(topic, p["history_depth"]),
+                raw=True))
         self._timer = self.create_timer(0.1, self._check_drained)
         self.pub_events = self.create_publisher(RunEvent, topics.EVENTS, qos_for(topics.EVENTS))
         self._ready_timer = self.create_timer(0.05, self._announce_ready)

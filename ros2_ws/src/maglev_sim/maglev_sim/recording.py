@@ -6,8 +6,11 @@ written through rosbags' MCAP storage writer, so rosbags, the mcap CLI, Foxglove
 ``ros2 bag`` all read it. With ``max_bytes`` / ``max_duration`` the bag is split as
 ``ros2 bag record --max-bag-size / --max-bag-duration`` splits it: a file ends at the first
 message at which its size (as written, message index included) has reached ``max_bytes``
-or that lies ``max_duration`` or more after the file's first message (bag time: the
-simulation's), and that message starts the next file; every file is a complete MCAP file
+or at which the bag's time has reached ``max_duration`` or more after the file's first
+message (bag time: the simulation's; the bag's time is the latest log time written so far,
+so a message that arrives late, older than ones already written, goes into the open file and
+never ends it: a recorder that lags on one topic does not split the bag at every message of
+the others), and that message starts the next file; every file is a complete MCAP file
 (schemas, channels, summary) on its own. metadata.yaml, written on close, lists the files
 (``relative_file_paths``, per file its time range and message count) and the message
 count per topic of the whole bag.
@@ -135,6 +138,8 @@ class _Split:
     max_bytes: int = 0
     max_duration_ns: int = 0
     files: list[BagFile] = field(default_factory=list)
+    latest_ns: int = -(2**63)    # the bag's time: the latest log time written so far [ns]
+    opened_ns: int = 0           # the bag's time at the open file's first message [ns]
 
 
 class SafeBagWriter:
@@ -244,13 +249,14 @@ class SafeBagWriter:
             return len(data)
         f = self.files[-1]
         n, size = f.messages, self._open_size()
-        t0 = f.start_ns if n else None
+        latest, t0 = sp.latest_ns, sp.opened_ns
         for i in range(start, len(data)):
+            latest = max(latest, times[i])
             if n and ((sp.max_bytes and size >= sp.max_bytes)
-                      or (sp.max_duration_ns and times[i] - t0 >= sp.max_duration_ns)):
+                      or (sp.max_duration_ns and latest - t0 >= sp.max_duration_ns)):
                 return i
-            if t0 is None:
-                t0 = times[i]
+            if not n:
+                t0 = latest
             n += 1
             size += len(data[i]) + MESSAGE_OVERHEAD
         return len(data)
@@ -262,11 +268,16 @@ class SafeBagWriter:
             raise RecordingError(f"topic {topic!r} was not registered; known: {sorted(self._conns)}")
         t = int(timestamp_ns)
         sp, f = self._split, self.files[-1]
-        if (sp.max_bytes or sp.max_duration_ns) and f.messages and (
-                (sp.max_duration_ns and t - f.start_ns >= sp.max_duration_ns)
+        if t > sp.latest_ns:
+            sp.latest_ns = t
+        if not f.messages:
+            sp.opened_ns = sp.latest_ns
+        elif (sp.max_bytes or sp.max_duration_ns) and (
+                (sp.max_duration_ns and sp.latest_ns - sp.opened_ns >= sp.max_duration_ns)
                 or (sp.max_bytes and self._may_be_full() and self._open_size() >= sp.max_bytes)):   # _room, one message
             self._next_file()
             f = self.files[-1]
+            sp.opened_ns = sp.latest_ns
         self._storage.write(conn, t, data)   # what Writer.write does around it, for one message
         w = self._writer
         w.counts[conn.id] += 1
@@ -317,13 +328,17 @@ class SafeBagWriter:
             if end == start:
                 self._next_file()
                 continue
+            sp, f = self._split, self.files[-1]
+            if not f.messages:
+                sp.opened_ns = max(sp.latest_ns, times[start])
             _store_messages(self._storage, conns, times, data, start, end)
-            w, f = self._writer, self.files[-1]
+            w = self._writer
             per_channel = Counter(c.id for c in conns[start:end])
             for conn_id, k in per_channel.items():
                 w.counts[conn_id] += k
             f.per_channel.update(per_channel)
             lo, hi = min(times[start:end]), max(times[start:end])
+            sp.latest_ns = max(sp.latest_ns, hi)
             w.min_timestamp, w.max_timestamp = min(w.min_timestamp, lo), max(w.max_timestamp, hi)
             f.start_ns, f.end_ns, f.messages = min(f.start_ns, lo), max(f.end_ns, hi), f.messages + end - start
             start = end

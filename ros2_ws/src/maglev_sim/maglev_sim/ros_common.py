@@ -26,6 +26,12 @@ from .parameters import ParameterError, did_you_mean
 from .exit_codes import ExitCode
 
 DATA_DEPTH = 1000
+#: how far the recorder may fall behind on a reliable data topic: the history of its subscriptions
+#: (node parameter ``history_depth``) and of the data topics' publishers (a reliable keep-last writer
+#: drops its oldest sample once its history is full, acknowledged or not): 20 s of a 1 kHz topic, so
+#: a recorder below a real-time loop that runs flat out to catch up after an overrun takes the backlog
+#: later instead of losing it. DDS memory stays bounded by it, and is used only while a reader lags
+RECORDER_DEPTH = 20_000
 
 
 def message_class(typename: str):
@@ -41,15 +47,16 @@ def ensure_localhost_discovery() -> None:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 
-def qos_for(topic: str) -> QoSProfile:
-    """QoS profile of a project topic."""
+def qos_for(topic: str, depth: int | None = None) -> QoSProfile:
+    """QoS profile of a project topic (``depth``: another history depth of a reliable data topic,
+    the recorder's)."""
     if topic in topics.BEST_EFFORT_TOPICS:
         return QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
                           history=HistoryPolicy.KEEP_LAST)
     if topic in topics.LATCHED_TOPICS:
         return QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                           history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    return QoSProfile(depth=DATA_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+    return QoSProfile(depth=depth or DATA_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST)
 
 

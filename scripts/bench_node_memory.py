@@ -79,12 +79,16 @@ def measure(tree: Path, minutes: float, priority: int, sample_s: float, domain_i
     summary = json.loads(summaries[0].read_text(encoding="utf-8")) if summaries else {}
     if not keep:
         shutil.rmtree(run_root, ignore_errors=True)
-    if proc.returncode != 0 or not samples:
-        raise SystemExit(f"[bench_node_memory] the run of {tree} failed (exit {proc.returncode}); its output ends:\n"
-                         f"{(proc.stdout + proc.stderr)[-2000:]}")
+    if not samples:
+        raise SystemExit(f"[bench_node_memory] no node of the run of {tree} was seen (exit {proc.returncode}); "
+                         f"its output ends:\n{(proc.stdout + proc.stderr)[-2000:]}")
+    if proc.returncode != 0:   # the memory was measured all the same: say how the run ended
+        print(f"[bench_node_memory] the run exited {proc.returncode}; its output ends:\n"
+              f"{(proc.stdout + proc.stderr)[-800:]}", file=sys.stderr)
     commit = subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"], capture_output=True,
                             text=True).stdout.strip()
-    return {"tree": str(tree), "commit": commit, "minutes": minutes, "priority": priority, "wall_s": wall,
+    return {"tree": str(tree), "commit": commit, "exit_code": proc.returncode, "minutes": minutes,
+            "priority": priority, "wall_s": wall,
             "steps": summary.get("steps"), "deadline_miss_fraction": summary.get("deadline_miss_fraction"),
             "nodes": node_figures(samples), "rss_kb": samples, "run_dir": str(run_root) if keep else None}
 

@@ -159,8 +159,10 @@ def test_malformed_commands_are_rejected_counted_and_the_run_goes_on(ros_domain:
             return [(P, k, [inf]), (S, k, [0.0])]                        # Inf and nothing else
         return zero_answer(msg)
 
-    n = 80
-    probe, summary = run_plant(plant_params(tmp_path, duration=n * 1e-3, command_timeout=0.2), answer)
+    # command_timeout: step 40 waits it out; any other step must never reach it, even when a loaded
+    # machine (a CI run) holds this process's answer for a while: 0.2 s once saw one more fallback
+    n, timeout = 80, 2.0
+    probe, summary = run_plant(plant_params(tmp_path, duration=n * 1e-3, command_timeout=timeout), answer)
 
     assert summary["steps"] == n and summary["exit_code"] == 0          # it kept running
     prim, sec = summary["commands"]["primary"], summary["commands"]["secondary"]
@@ -183,7 +185,7 @@ def test_malformed_commands_are_rejected_counted_and_the_run_goes_on(ros_domain:
     assert all(status[j].secondary_status == OK for j in range(n))
     # one command_timeout, at step 40 (its Inf is no answer: the plant waited it out), not more:
     # the only late command is step 40's (above), and the plant's own record of that cycle
-    assert status[40].step_wall_time > 0.2, status[40].step_wall_time
+    assert status[40].step_wall_time > timeout, status[40].step_wall_time
 
 
 def test_silent_controller_falls_back_to_passive_and_the_run_completes(ros_domain: int, tmp_path: Path) -> None:

@@ -65,19 +65,25 @@ def available_memory() -> float:
     return math.inf
 
 
+def values_per_step(cfg: Any) -> int:
+    """float64 values a step of ``cfg`` keeps: the state and sensor arrays of the numeric path
+    (maglev_numeric.run_arrays), per magnet, per car and per span of a flexible guideway."""
+    c = cfg.consist()
+    m = c.n_magnets
+    return 11 * m + 3 * c.n_cars + 4 + (m + cfg.spans + 1 if cfg.guideway != "rigid" else 0)
+
+
 def estimate_memory(cfg: Any, runner: str) -> MemoryEstimate:
     """The memory one run of ``cfg`` holds (``runner``: 'graph' or 'simulate')."""
     steps = float(cfg.duration) * float(cfg.control_rate)
     c = cfg.consist()
-    m, n_cars = c.n_magnets, c.n_cars
     parts: dict[str, float] = {}
     if cfg.scenario == "roughness":   # the profile (maglev_sim.roughness): t, y, dy and the FFT's work arrays
         dt = min(1.0e-4, cfg.control_period / 2)
         delays = float(c.magnet_offsets.max()) / cfg.vehicle_speed()
         parts["the roughness profile"] = 72.0 * (cfg.duration + cfg.control_period + delays) / dt
     if runner == "simulate":          # maglev_numeric.run_arrays: the state and sensor arrays per step
-        width = 11 * m + 3 * n_cars + 4 + (m + cfg.spans + 1 if cfg.guideway != "rigid" else 0)
-        parts["the numeric path's arrays"] = 8.0 * width * steps
+        parts["the numeric path's arrays"] = 8.0 * values_per_step(cfg) * steps
     # (the graph keeps no per-step data: its statistics are bounded histograms, maglev_sim.stats)
     return MemoryEstimate(parts)
 
@@ -154,8 +160,7 @@ def estimate_recording(cfg: Any) -> float:
     """Bytes the run's bag takes on disk, about (0 without a recording)."""
     if not getattr(cfg, "record", True):
         return 0.0
-    c = cfg.consist()
-    width = 13 * c.n_magnets + 3 * c.n_cars + 4 + (c.n_magnets + cfg.spans + 1 if cfg.guideway != "rigid" else 0)
+    width = values_per_step(cfg) + 2 * cfg.consist().n_magnets    # and the two commands per magnet
     return float(cfg.duration) * float(cfg.control_rate) * (8.0 * width + RECORD_OVERHEAD_B)
 
 

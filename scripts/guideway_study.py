@@ -27,12 +27,16 @@ and named (--retry-failed runs it again). Writes into --out:
                                    (the sweep metrics per point), summary.md
 
 --quick runs a small grid (a smoke test of every figure) and refines its Fig. 5 / 7 curves
-with a small budget (8 added points a curve, to 0.005 in v/v_c and 2 m/s).
+with a small budget (14 added points a curve, the steps beyond the grid's edge among them, to
+0.005 in v/v_c and 2 m/s).
 
 After the grid, every Fig. 5 curve (layout x coupling: max Y_g over v/v_c) and every Fig. 7
-curve (max midspan sag over speed, per magnet count) has its maximum refined: bounded Brent
-(maglev_sweeps.refine.refine_curve) inside the coarse best's bracket, to 0.002 in v/v_c
-(Fig. 5) and 0.5 m/s (Fig. 7), at most 20 added points a curve (--quick: 8, to 0.005 and 2 m/s), the added
+curve (max midspan sag over speed, per magnet count) has its maximum refined: a best point at
+the grid's edge is first followed beyond it in grid steps (Fig. 5 up to the full grid's
+v/v_c 0.05-1, Fig. 7 up to --max-speed, default v_c = 249.25 m/s) until it is bracketed, then
+bounded Brent (maglev_sweeps.refine.refine_curve) inside the best's bracket, to 0.002 in v/v_c
+(Fig. 5) and 0.5 m/s (Fig. 7), at most 20 added points a curve, the extension's among
+them (--quick: 14, to 0.005 and 2 m/s), the added
 points study points like the grid's (same Dask workers, recorded, reused on a rerun). The
 JSON's "refinement" section and summary.md give per curve the refined position and value,
 the bracket, the points added and whether the tolerance was met; the Fig. 5 / 7 PNGs mark
@@ -55,6 +59,7 @@ Run inside the project environment:
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -76,6 +81,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
     parser.add_argument("--no-refine", action="store_true",
                         help="the grid only: do not refine the Fig. 5 / Fig. 7 curves' maxima after it")
+    parser.add_argument("--max-speed", type=float, metavar="M/S",
+                        help="Fig. 7: a maximum at the grid's last speed is followed beyond it in grid steps up to "
+                             "this speed [m/s] (default: the critical speed v_c = 2 f_1 L of Table 1's span, "
+                             "249.25 m/s)")
     cases = parser.add_argument_group("by case (with --figures)")
     cases.add_argument("--figures", help="comma list of the figures to run by case: 5, 7")
     cases.add_argument("--alphas", help="Fig. 5's v/v_c, comma list (default: the grid's)")
@@ -156,6 +165,9 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.monotonic()
     try:
         cases = _cases(args)
+        if args.max_speed is not None and not (math.isfinite(args.max_speed) and args.max_speed > 0):
+            raise ValueError(f"--max-speed {args.max_speed!r}: expected a speed > 0 m/s (how far a Fig. 7 maximum "
+                             "at the grid's edge is followed)")
     except ValueError as exc:
         print(f"guideway_study.py: error: {exc}", file=sys.stderr)
         return 2
@@ -163,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
         with stop_on_signals():   # SIGINT / SIGTERM: the sweeps keep what is recorded (130 / 143)
             _, paths = run_study(args.out, quick=args.quick, figures=not args.no_figures, progress=not args.quiet,
                                  workers=args.workers, scheduler=args.scheduler, retry_failed=args.retry_failed,
-                                 cases=cases, refine=not args.no_refine)
+                                 cases=cases, refine=not args.no_refine, max_speed=args.max_speed)
     except (ParameterError, ValueError, RuntimeError, SweepError) as exc:
         print(f"guideway_study.py: error: {exc}", file=sys.stderr)
         return 2

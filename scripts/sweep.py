@@ -27,9 +27,10 @@ points that are missing. A point that raises or diverges is recorded as failed.
 Writes under --out (default out/sweep): results.parquet and results.csv (one row per
 point: every axis, status, error, every metric), fig_<metric>.png, summary.md,
 sweep.json, points.jsonl; runs/<key>/ with --keep-bags; verify/ and verify.json with
---verify N. --refine METRIC:max|min --along AXIS [--tol X] then finds the metric's
-extremum on every curve of the other axes (bounded Brent, scipy.optimize, inside the coarse
-best's bracket, at most 20 added points a curve, run on the same Dask cluster as they come
+--verify N. --refine METRIC:max|min --along AXIS [--tol X] [--limits LOW:HIGH] then finds
+the metric's extremum on every curve of the other axes (bounded Brent, scipy.optimize, inside
+the coarse best's bracket; a best at the grid's edge first followed beyond it in grid steps up
+to --limits; at most 20 added points a curve, run on the same Dask cluster as they come
 back; refine.json and a summary.md section). Ctrl-C (SIGINT) or SIGTERM stops the sweep: nothing more is submitted, the
 points in flight are cancelled, the table, figures and summary.md of the points done so
 far are written (marked interrupted; the same command runs the rest), the cluster is shut
@@ -95,6 +96,10 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--along", metavar="AXIS", help="the --grid axis --refine searches along")
     g.add_argument("--tol", type=float, metavar="X",
                    help="--refine: the extremum's position to X in AXIS's unit (default 1e-3 of the grid's span)")
+    g.add_argument("--limits", metavar="LOW:HIGH",
+                   help="--refine: an extremum at the grid's edge is first followed beyond it in grid steps up to "
+                        "this range of AXIS (either side may be empty: the grid's edge; default: the grid's range "
+                        "only, the edge flagged); the extension's points count in the 20")
     g.add_argument("--list", action="store_true", help="print the points and their keys, run nothing")
     g.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
@@ -149,9 +154,10 @@ def main(argv: list[str] | None = None) -> int:
             if rows:
                 raise sw.SweepError("--refine with --points: expected --grid axes only (a curve is the --grid "
                                     "values along --along)")
-            refine = sw.parse_refine(args.refine, args.along, args.tol, axes)
-        elif args.along or args.tol is not None:
-            raise sw.SweepError("--along / --tol without --refine: expected --refine METRIC:max|min with them")
+            refine = sw.parse_refine(args.refine, args.along, args.tol, axes, limits=args.limits)
+        elif args.along or args.tol is not None or args.limits is not None:
+            raise sw.SweepError("--along / --tol / --limits without --refine: expected --refine METRIC:max|min with "
+                                "them")
         points = sw.build_points(base, axes, rows)
         if any(p.config and p.config.get("foxglove") for p in points):
             raise sw.SweepError("axis foxglove = true: a sweep has no live graph for the Foxglove bridge to serve (its "

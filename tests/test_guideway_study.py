@@ -171,6 +171,16 @@ def test_quick_script_writes_its_files(tmp_path):
     assert coupled["tolerance_met"] and abs(coupled["position"] - 0.2813) < 2 * gs.QUICK.refine_tol_alpha
     assert all(0 < r["points_added"] <= gs.QUICK.refine_points for f in ("fig5", "fig7")
                for r in ref[f]["curves"].values())
+    # Fig. 7's sags still grow at the quick grid's last speed, 180 m/s, for N = 8: the axis is
+    # extended beyond it (240 m/s, then the critical speed 2 f_1 L = 249.2 m/s of Table 1's
+    # span, computed here) until the maximum is bracketed or the limit says so
+    f1 = (math.pi / L) ** 2 * math.sqrt(EI / MASS) / (2 * math.pi)
+    assert ref["fig7"]["limits"] == pytest.approx([20.0, 2 * f1 * L], rel=1e-12)
+    for r in ref["fig7"]["curves"].values():
+        assert r["extension"]["stopped"] in ("bracketed", "limit reached"), r
+        assert r["bracket_at_grid_edge"] == (r["extension"]["stopped"] == "limit reached")
+        assert r["value"] >= r["coarse_best"] and r["bracket"][1] <= 2 * f1 * L + 1e-9
+    assert ref["fig7"]["curves"]["8"]["extension"]["extended"][0] == 240.0
     # the points went through the sweep (a LocalCluster by default): one record per distinct point,
     # the grid's and the refinement's
     added = data["meta"]["refine_points"]
@@ -258,6 +268,8 @@ def test_study_by_case_writes_the_same_json_sections(tmp_path):
     (["--figures", "5", "--steady", "lead-in", "x"], "--steady lead-in 'x': expected SECONDS >= 0"),
     (["--figures", "5", "--steady", "exactly"], "expected 'exact' or 'lead-in SECONDS'"),
     (["--figures", "5", "--alphas", "0.3,-1"], "expected a comma list of v/v_c values > 0"),
+    (["--figures", "7", "--max-speed", "-5"], "--max-speed -5.0: expected a speed > 0 m/s"),
+    (["--figures", "7", "--max-speed", "150"], "--max-speed 150: below the grid's last Fig. 7 speed 200 m/s"),
 ])
 def test_bad_case_flags_exit_2(argv, words, tmp_path, capsys):
     assert _cli().main([*argv, "--out", str(tmp_path / "x"), "--workers", "0", "--quiet"]) == 2

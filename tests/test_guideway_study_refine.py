@@ -118,11 +118,24 @@ def test_the_study_curves_plan_the_grid_points_at_the_grid_values() -> None:
         curves = study_curves(grid, two, t1, sweep_key)
         assert [c.name for c in curves] == ["single_span/uncoupled", "single_span/coupled", "two_span/uncoupled",
                                             "two_span/coupled"] + [str(n) for n in grid.magnets]
+        f1 = (math.pi / 25.0) ** 2 * math.sqrt(7.16e9 / 1.82e3) / (2 * math.pi)     # Table 1's span
         for c in curves:
             assert (c.tol, c.max_points) == ((grid.refine_tol_alpha if c.figure == 5 else grid.refine_tol_speed),
                                              MAX_ADDED)
+            # an edge maximum is followed to: Fig. 5 the full grid's v/v_c 0.05 ... 1, Fig. 7 20 m/s
+            # ... the critical speed v_c = 2 f_1 L (249.2 m/s)
+            assert c.limits == ((0.05, 1.0) if c.figure == 5 else pytest.approx((20.0, 2 * f1 * 25.0), rel=1e-12))
             for x, planned in (c.coarse_keys[0], c.coarse_keys[-1]):
                 assert study_point_of(*c.plan(x)).key == by_key[planned], (grid.name, c.name, x)
+
+
+def test_max_speed_sets_fig7s_limit() -> None:
+    import dataclasses
+
+    from maglev_studies.guideway import FULL
+    from maglev_studies.guideway.refine import fig7_limits
+
+    assert fig7_limits(dataclasses.replace(FULL, max_speed=300.0)) == (20.0, 300.0)
 
 
 def test_quick_refines_the_coupled_single_span_peak(tmp_path) -> None:

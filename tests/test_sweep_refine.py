@@ -1,4 +1,4 @@
-"""``sweep.py --refine METRIC:max|min --along AXIS [--tol X]`` (maglev_sweeps.refine).
+"""``sweep.py --refine METRIC:max|min --along AXIS [--tol X] [--limits LOW:HIGH]`` (maglev_sweeps.refine).
 
 The known answer: the moving-force amplification of a simply supported span, one mode,
 undamped, normalised by P L^3/48EI (Fryba), peaks at 1.7429 at v/v_c = 0.617. Its closed
@@ -101,3 +101,117 @@ def test_bad_refine_settings_are_named(spec, along, tol, words) -> None:
     axes = [Axis("speed", (50.0, 100.0)), Axis("cars", (1, 2))]
     with pytest.raises(sw.SweepError, match=__import__("re").escape(words)):
         parse_refine(spec, along, tol, axes)
+
+
+def test_an_edge_maximum_is_followed_beyond_the_grid_then_refined() -> None:
+    """Fryba's closed form (peak 1.7429 at v/v_c 0.617) on a grid that stops before it
+    (0.2 ... 0.5, the best at the last point): with limits the axis is extended in the grid's
+    step (0.6, 0.7: bracketed), then refined to the known peak; without limits the edge is only
+    flagged (the search stays in [0.4, 0.5] and ends on its bound: not bracketed); with a limit
+    before the peak (0.55) the extension stops there and says so ("limit reached"), the maximum
+    not bracketed."""
+    from maglev_sweeps.refine import Curve, Refine, refine_curve
+
+    alpha, peak = fryba_peak()
+    coarse = [(a, fryba(a)) for a in (0.2, 0.3, 0.4, 0.5)]
+
+    def run(limits):
+        curve = Curve({"curve": "fryba"}, list(coarse))
+        res = refine_curve(curve, Refine("amplification", "max", "alpha", 5e-4, 20, limits), fryba)
+        return curve, res
+
+    curve, res = run((0.1, 1.0))
+    assert res["extension"]["extended"] == pytest.approx([0.6, 0.7]) and res["extension"]["stopped"] == "bracketed"
+    assert res["bracket"] == pytest.approx([0.5, 0.7]) and not res["bracket_at_grid_edge"]
+    assert res["status"] == "refined" and res["points_added"] <= 20 and "note" not in res
+    assert res["alpha_at_max"] == pytest.approx(alpha, abs=1e-3)
+    assert res["amplification_max"] == pytest.approx(peak, abs=1e-4)
+    assert curve.added[:2] == [(pytest.approx(0.6), fryba(0.6)), (pytest.approx(0.7), fryba(0.7))]
+    # no limits: the grid's range only, the edge flagged
+    _, res = run(None)
+    assert "extension" not in res and res["bracket"] == [0.4, 0.5] and res["bracket_at_grid_edge"]
+    assert res["alpha_at_max"] == 0.5 and "grid's edge" in res["note"] and "not bracketed" in res["status"]
+    # a limit short of the peak: one clipped step to it, then stop; the maximum is at the bound
+    _, res = run((0.1, 0.55))
+    assert res["extension"]["extended"] == pytest.approx([0.55]) and res["extension"]["stopped"] == "limit reached"
+    assert res["bracket_at_grid_edge"] and res["bracket"] == pytest.approx([0.5, 0.55])
+    assert res["alpha_at_max"] == pytest.approx(0.55, abs=5e-4) and "not bracketed" in res["status"]
+    assert res["status"].startswith("limit reached: the max is at the limit 0.55") and "limit reached" in res["note"]
+    assert res["amplification_max"] == pytest.approx(fryba(0.55), abs=1e-12)
+    # the grid's edge already at the limit: nothing added beyond, "limit reached" at once
+    _, res = run((0.2, 0.5))
+    assert res["extension"] == {"extended": [], "stopped": "limit reached", "limits": [0.2, 0.5]}
+    assert res["status"].startswith("limit reached") and res["alpha_at_max"] == 0.5
+
+
+def test_an_edge_maximum_below_the_grid_is_followed_down() -> None:
+    """The same peak from the other side: a grid 0.7 ... 0.9 has its best at its first point;
+    the extension steps down (0.6 is better still, 0.5 is not: bracketed in [0.5, 0.7]) and
+    Brent finds Fryba's peak; a budget of 4 is spent by the 2 extension points and 2 of Brent's."""
+    from maglev_sweeps.refine import Curve, Refine, refine_curve
+
+    alpha, peak = fryba_peak()
+    curve = Curve({}, [(a, fryba(a)) for a in (0.7, 0.8, 0.9)])
+    res = refine_curve(curve, Refine("amplification", "max", "alpha", 5e-4, 20, (0.05, 1.0)), fryba)
+    assert res["extension"]["extended"] == [0.6, 0.5] and res["extension"]["stopped"] == "bracketed"
+    assert res["bracket"] == [0.5, 0.7] and res["status"] == "refined" and res["points_added"] <= 20
+    assert res["alpha_at_max"] == pytest.approx(alpha, abs=1e-3)
+    assert res["amplification_max"] == pytest.approx(peak, abs=1e-4)
+    small = Curve({}, [(a, fryba(a)) for a in (0.7, 0.8, 0.9)])
+    res = refine_curve(small, Refine("amplification", "max", "alpha", 5e-4, 4, (0.05, 1.0)), fryba)
+    assert res["points_added"] == 4 and len(small.added) == 4 and "not converged" in res["status"]
+    assert [x for x, _ in small.added[:2]] == [0.6, 0.5]
+
+
+def test_sweep_limits_follow_an_edge_maximum_on_every_curve() -> None:
+    """The sweep's own path (parse_refine with --limits, run_refinement): the metric Fryba's
+    closed form of v/v_c = speed / 100 on a grid of speeds 20 ... 50 (the peak at 61.7 beyond
+    it), two curves (another axis); with --limits :100 both are extended (60, 70) and refined
+    to the peak; without --limits both stay at the edge, flagged."""
+    axes = [Axis("speed", (20.0, 30.0, 40.0, 50.0)), Axis("control_rate", (500.0, 1000.0))]
+    base = {"design": "tr06_passive"}
+    alpha, peak = fryba_peak()
+
+    def run(p):
+        return {"status": "ok", "metrics": {"guideway_amplification": fryba(p.values["speed"] / 100.0)}}
+    points = build_points(base, axes)
+    for limits in (":100", None):
+        spec = parse_refine("guideway_amplification:max", "speed", 0.05, axes, limits=limits)
+        records = {p.key: run(p) for p in points}
+        added, results = run_refinement(points, records, spec, base, run, True, lambda: False)
+        assert len(results) == 2 and len(added) == sum(r["points_added"] for r in results)
+        for r in results:
+            assert r["points_added"] <= 20
+            if limits is None:
+                assert spec.limits is None and r["bracket_at_grid_edge"] and r["speed_at_max"] == 50.0
+                assert "grid's edge" in r["note"] and "extension" not in r
+            else:
+                assert spec.limits == (20.0, 100.0)
+                assert r["extension"]["extended"] == [60.0, 70.0] and r["status"] == "refined"
+                assert r["speed_at_max"] / 100.0 == pytest.approx(alpha, abs=1e-3)
+                assert r["guideway_amplification_max"] == pytest.approx(peak, abs=1e-4)
+
+
+@pytest.mark.parametrize("limits, words", [
+    ("100", "--limits '100': expected LOW:HIGH"),
+    ("a:100", "--limits 'a:100': expected LOW:HIGH"),
+    ("0:nan", "--limits '0:nan': expected LOW:HIGH"),
+    ("60:200", "does not hold the grid's speed 50 ... 100; expected LOW <= 50 and HIGH >= 100"),
+    (":90", "does not hold the grid's speed 50 ... 100"),
+])
+def test_bad_limits_are_named(limits, words) -> None:
+    axes = [Axis("speed", (50.0, 100.0))]
+    with pytest.raises(sw.SweepError, match=__import__("re").escape(words)):
+        parse_refine("guideway_amplification:max", "speed", None, axes, limits=limits)
+
+
+def test_the_extension_keeps_to_the_budget() -> None:
+    """A best point running away (a metric rising without end) is followed one grid step at a
+    time until the budget is spent: exactly max_points added, nothing more."""
+    from maglev_sweeps.refine import Curve, Refine, refine_curve
+
+    curve = Curve({}, [(1.0, 1.0), (2.0, 2.0)])
+    res = refine_curve(curve, Refine("m", "max", "x", 1e-3, 5, (0.0, 100.0)), lambda x: x)
+    assert [x for x, _ in curve.added] == [3.0, 4.0, 5.0, 6.0, 7.0]
+    assert res["extension"]["stopped"] == "budget spent" and res["points_added"] == 5
+    assert "not converged" in res["status"]

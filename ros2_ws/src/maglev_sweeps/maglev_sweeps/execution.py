@@ -321,8 +321,12 @@ def _run_sweep(points: Sequence[Point], out: Path, stop: StopSignals, *, workers
             if refine is not None:
                 outcome.refine = {"metric": refine.metric, "sense": refine.sense, "axis": refine.axis,
                                   "tolerance": refine.tol, "max_points_per_curve": refine.max_points,
+                                  "limits": list(refine.limits) if refine.limits is not None else None,
                                   "method": "bounded Brent (scipy.optimize.minimize_scalar) inside the coarse "
-                                            "best's bracket", "curves": refined}
+                                            "best's bracket" + ("; a best at the grid's edge first followed beyond "
+                                                                "it in grid steps up to the limits"
+                                                                if refine.limits is not None else ""),
+                                  "curves": refined}
                 (out / "refine.json").write_text(json.dumps(outcome.refine, indent=1, default=str), encoding="utf-8")
             outcome.files = write_outputs(outcome, axes, base, figures, limit_curve)
             if interrupted and progress:

@@ -2,9 +2,12 @@
 
 After the coarse grid, every curve (one per combination of the other axes' values) is
 refined along AXIS: the coarse points' best value and its neighbours bracket the
-extremum, and bounded Brent (``scipy.optimize.minimize_scalar(method="bounded")``:
-golden section with parabolic steps) adds points inside the bracket until the extremum's
-position is known to ``tol`` on that axis or ``max_points`` were added. The curves run at
+extremum (when the best is at the grid's edge and the refinement has ``limits``, --limits
+LOW:HIGH, the axis is first extended beyond that edge in grid steps, clipped at the limit,
+until the best is bracketed or the limit is reached: ``extend_to_bracket``), and bounded
+Brent (``scipy.optimize.minimize_scalar(method="bounded")``: golden section with parabolic
+steps) adds points inside the bracket until the extremum's position is known to ``tol`` on
+that axis or ``max_points`` were added (the extension's points among them). The curves run at
 once, one thread each: a thread's evaluation is one point submitted to the sweep's Dask
 client (or run in this process), recorded in OUT/points.jsonl the moment it comes back, so
 a rerun reuses every point (the searches are deterministic: the same points are asked for
@@ -31,19 +34,24 @@ MAX_ADDED = 20          # points a curve may add (the issue's "about 20")
 @dataclass(frozen=True)
 class Refine:
     """What to refine: ``metric`` to its ``sense`` (max / min) along ``axis`` to ``tol``
-    (the axis's unit), adding at most ``max_points`` a curve."""
+    (the axis's unit), adding at most ``max_points`` a curve (the extension's among them).
+    ``limits``: the (low, high) range of the axis an extremum at the grid's edge is followed
+    into (``extend_to_bracket``); None: the grid's range only (the extremum flagged)."""
 
     metric: str
     sense: str
     axis: str
     tol: float
     max_points: int = MAX_ADDED
+    limits: tuple[float, float] | None = None
 
 
 def parse_refine(spec: str, along: str | None, tol: float | None, axes: Sequence[Axis],
-                 max_points: int = MAX_ADDED) -> Refine:
-    """``METRIC:max|min`` with ``--along AXIS`` (an axis of the grid with numbers) and
-    ``--tol X`` (default: 1e-3 of the axis's coarse span). Raises SweepError naming what is wrong."""
+                 max_points: int = MAX_ADDED, limits: str | None = None) -> Refine:
+    """``METRIC:max|min`` with ``--along AXIS`` (an axis of the grid with numbers),
+    ``--tol X`` (default: 1e-3 of the axis's coarse span) and ``--limits LOW:HIGH`` (the
+    range an extremum at the grid's edge is followed into; None: the grid's range only).
+    Raises SweepError naming what is wrong."""
     from maglev_sim.parameters import did_you_mean
 
     metric, _, sense = spec.partition(":")
@@ -77,7 +85,28 @@ def parse_refine(spec: str, along: str | None, tol: float | None, axes: Sequence
         tol = 1e-3 * span
     if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
         raise SweepError(f"--tol {tol!r}: expected a finite number > 0 in the unit of {name}")
-    return Refine(metric, sense, name, float(tol), max_points)
+    return Refine(metric, sense, name, float(tol), max_points, _parse_limits(limits, name, values))
+
+
+def _parse_limits(text: str | None, axis: str, values: Sequence[float]) -> tuple[float, float] | None:
+    """``LOW:HIGH`` around the grid's values of ``axis`` (either side may be empty: the grid's
+    own edge there), or None."""
+    if text is None:
+        return None
+    low_s, sep, high_s = text.partition(":")
+    try:
+        low = float(low_s) if low_s.strip() else float(min(values))
+        high = float(high_s) if high_s.strip() else float(max(values))
+    except ValueError:
+        low = high = math.nan
+    if not sep or not (math.isfinite(low) and math.isfinite(high)):
+        raise SweepError(f"--limits {text!r}: expected LOW:HIGH, two numbers in the unit of {axis} (either may be "
+                         "empty: the grid's edge)")
+    if low > min(values) or high < max(values):
+        raise SweepError(f"--limits {text!r}: the range {low:g} ... {high:g} does not hold the grid's {axis} "
+                         f"{min(values):g} ... {max(values):g}; expected LOW <= {min(values):g} and "
+                         f"HIGH >= {max(values):g}")
+    return low, high
 
 
 @dataclass
@@ -117,6 +146,48 @@ def bracket(coarse: list[tuple[float, float]], sense: str) -> tuple[float, float
     return pts[lo][0], pts[hi][0], i in (0, len(pts) - 1)
 
 
+def _ok(y: float | None) -> bool:
+    return y is not None and math.isfinite(y)
+
+
+def extend_to_bracket(curve: Curve, spec: Refine, evaluate: Callable[[float], float | None]) -> dict[str, Any]:
+    """While the best of the curve's points (coarse and added) is at an edge of them and short
+    of ``spec.limits`` on that side, add the point one grid step beyond that edge (the step of
+    the edge's last interval; clipped at the limit). Stops when the best is bracketed (a point
+    on each side), at the limit, at the budget (``spec.max_points`` added in all) or when a point
+    beyond fails. Returns what it did: the points it added (x), why it stopped."""
+    low, high = spec.limits
+    added: list[float] = []
+    why = "bracketed"
+    while True:
+        pts = sorted([(x, y) for x, y in curve.coarse + curve.added if _ok(y)])
+        if len(pts) < 2:
+            why = "fewer than two points"
+            break
+        ys = [y for _, y in pts]
+        i = ys.index(max(ys) if spec.sense == "max" else min(ys))
+        if 0 < i < len(pts) - 1:
+            break
+        edge, inner = (pts[-1][0], pts[-2][0]) if i == len(pts) - 1 else (pts[0][0], pts[1][0])
+        limit = high if edge > inner else low
+        direction = 1.0 if edge > inner else -1.0
+        if (limit - edge) * direction <= 1e-12 * max(1.0, abs(limit)):
+            why = "limit reached"
+            break
+        if len(curve.added) >= spec.max_points:
+            why = "budget spent"
+            break
+        x = float(f"{edge + direction * abs(edge - inner):.12g}")   # 0.5 + 0.1 is 0.6, not 0.6000000000000001
+        x = min(x, limit) if direction > 0 else max(x, limit)
+        y = evaluate(float(x))
+        curve.added.append((float(x), y))
+        added.append(float(x))
+        if not _ok(y):
+            why = "a point beyond the edge failed"
+            break
+    return {"extended": added, "stopped": why, "limits": [low, high]}
+
+
 class _Stopped(Exception):
     """The sweep was asked to stop: a curve's search ends."""
 
@@ -130,40 +201,54 @@ def refine_curve(curve: Curve, spec: Refine, evaluate: Callable[[float], float |
     (None: failed, treated as the worst value). The curve's result as a mapping."""
     from scipy.optimize import minimize_scalar
 
-    b = bracket(curve.coarse, spec.sense)
-    if b is None:
+    if bracket(curve.coarse, spec.sense) is None:
         curve.result = {**curve.fixed, "status": "not refined: fewer than two finished coarse points"}
         return curve.result
-    lo, hi, edge = b
+    extension = extend_to_bracket(curve, spec, evaluate) if spec.limits is not None else None
+    lo, hi, edge = bracket([(x, y) for x, y in curve.coarse + curve.added if _ok(y)], spec.sense)
     sign = -1.0 if spec.sense == "max" else 1.0
-    seen: dict[float, float | None] = {}
 
     def f(x: float) -> float:
-        if len(seen) >= spec.max_points:
+        if len(curve.added) >= spec.max_points:
             raise _Budget
         y = evaluate(float(x))
-        seen[float(x)] = y
         curve.added.append((float(x), y))
-        return sign * y if y is not None and math.isfinite(y) else math.inf
+        return sign * y if _ok(y) else math.inf
 
     converged = False
     try:
         r = minimize_scalar(f, bounds=(lo, hi), method="bounded",
-                            options={"xatol": spec.tol, "maxiter": spec.max_points})
+                            options={"xatol": spec.tol, "maxiter": max(1, spec.max_points - len(curve.added))})
         converged = bool(r.success)
     except _Budget:
         pass
-    candidates = [(x, y) for x, y in curve.coarse + curve.added if y is not None and math.isfinite(y)]
+    candidates = [(x, y) for x, y in curve.coarse + curve.added if _ok(y)]
     best = (max if spec.sense == "max" else min)(candidates, key=lambda xy: xy[1])
-    curve.result = {**curve.fixed, "status": "refined" if converged else
-                    f"not converged to {spec.tol:g} in {spec.max_points} added points",
+    at_bound = edge and converged and min(abs(best[0] - lo), abs(best[0] - hi)) <= spec.tol
+    if not converged:
+        status = f"not converged to {spec.tol:g} in {spec.max_points} added points"
+    elif not at_bound:
+        status = "refined"
+    elif extension is not None and extension["stopped"] == "limit reached":
+        status = (f"limit reached: the {spec.sense} is at the limit {best[0]:g} of {spec.axis} (not bracketed: "
+                  "the extremum may lie beyond)")
+    else:
+        status = f"not bracketed: the {spec.sense} is at the bound {best[0]:g}"
+    curve.result = {**curve.fixed, "status": status,
                     f"{spec.axis}_at_{spec.sense}": best[0], f"{spec.metric}_{spec.sense}": best[1],
                     "bracket": [lo, hi], "bracket_at_grid_edge": edge, "points_added": len(curve.added),
                     "tolerance": spec.tol, "coarse_best": (max if spec.sense == "max" else min)(
                         curve.coarse, key=lambda xy: xy[1])[1]}
-    if edge:
+    if extension is not None:
+        curve.result["extension"] = extension
+    if edge and extension is None:
         curve.result["note"] = (f"the coarse {spec.sense} is at the grid's edge: the extremum may lie outside "
                                 f"[{min(x for x, _ in curve.coarse):g}, {max(x for x, _ in curve.coarse):g}]")
+    elif edge:
+        xs = [x for x, y in curve.coarse + curve.added if _ok(y)]
+        curve.result["note"] = (f"the {spec.sense} is at the edge of the points, the axis extended to "
+                                f"[{min(xs):g}, {max(xs):g}] ({extension['stopped']}; limits {spec.limits[0]:g}, "
+                                f"{spec.limits[1]:g}): the extremum may lie outside")
     return curve.result
 
 

@@ -82,13 +82,17 @@ def _refine_lines(ref: dict[str, Any]) -> list[str]:
             lines.append(f"- {fixed}: **{metric} {sense} {c[f'{metric}_{sense}']:.6g} at {axis} = "
                          f"{c[f'{axis}_at_{sense}']:.6g}** (coarse best {c['coarse_best']:.6g}; bracket "
                          f"{c['bracket'][0]:g} … {c['bracket'][1]:g}, {c['points_added']} point(s) added; "
-                         f"{c['status']})" + (f"; {c['note']}" if c.get("note") else ""))
+                         f"{c['status']})"
+                         + (f"; the axis extended beyond the grid to {', '.join(f'{x:g}' for x in ext['extended'])} "
+                            f"({ext['stopped']})" if (ext := c.get("extension") or {}).get("extended") else "")
+                         + (f"; {c['note']}" if c.get("note") else ""))
         else:
             lines.append(f"- {fixed}: {c['status']}")
     return lines
 
 
-_REFINE_KEYS = ("status", "bracket", "bracket_at_grid_edge", "points_added", "tolerance", "coarse_best", "note")
+_REFINE_KEYS = ("status", "bracket", "bracket_at_grid_edge", "points_added", "tolerance", "coarse_best", "note",
+                "extension")
 
 
 def _interrupted_lines(outcome: SweepOutcome) -> list[str]:

@@ -47,6 +47,7 @@ class StudyGrid:
     refine_points: int = 20           # Figs. 5, 7: points a curve's refinement may add (0: no refinement)
     refine_tol_alpha: float = 0.002   # Fig. 5: the refined maximum's position to this in v/v_c
     refine_tol_speed: float = 0.5     # [m/s] Fig. 7: the same in speed (0.002 of Table 1's v_c, 249 m/s)
+    max_speed: float | None = None    # [m/s] Fig. 7: an edge maximum followed up to it (None: Table 1's v_c)
 
     def wants(self, *figures: int) -> bool:
         """Whether this run makes any of ``figures`` (every figure of a whole study)."""
@@ -64,13 +65,15 @@ class StudyGrid:
 FULL = StudyGrid("full", sweep_rate=250.0, history_rate=1000.0, settle_time=2.5, record_time=4.0,
                  alphas=tuple(round(0.05 * k, 2) for k in range(1, 21)))
 #: the smoke test of every figure; its Fig. 5 / 7 curves are refined with a small budget and a
-#: coarser tolerance (0.25, 0.3, 0.35 bracket the narrow coupled single-span peak near 0.28)
+#: coarser tolerance (0.25, 0.3, 0.35 bracket the narrow coupled single-span peak near 0.28;
+#: 14 points, not 8: the edge maxima (two-span uncoupled at 0.6, Fig. 7 at 180 m/s) spend 1-4
+#: of them on steps beyond the grid before Brent)
 QUICK = StudyGrid("quick", sweep_rate=250.0, history_rate=250.0, settle_time=1.0, record_time=1.5,
                   alphas=(0.25, 0.3, 0.35, 0.5, 0.6), magnets=(1, 8), magnet_check=(),
                   magnet_speeds=(60.0, 120.0, 180.0), cars=(1, 2), car_speeds=(100.0, 150.0),
                   long_train_speeds=(100.0,),
                   psd_speeds=(100.0, 150.0), intercar=(2.26e5, 2.26e7), ode_alphas=(0.5,),
-                  ode_spans=3, rate_check=False, diagnostics=False, refine_points=8,
+                  ode_spans=3, rate_check=False, diagnostics=False, refine_points=14,
                   refine_tol_alpha=0.005, refine_tol_speed=2.0)
 
 

@@ -118,9 +118,10 @@ def refine_lines(result: dict[str, Any]) -> list[str]:
         return []
     lines = ["", "## Figs. 5 and 7 refined", "",
              f"Each curve's maximum refined after the grid ({ref['method']}), at most "
-             f"{ref['max_points_per_curve']} added points a curve; Fig. 5 to {ref['fig5']['tolerance']:g} in v/v_c, "
-             f"Fig. 7 to {ref['fig7']['tolerance']:g} m/s; {ref['points_added']} points added in "
-             f"{ref['time_s']:.0f} s.", "",
+             f"{ref['max_points_per_curve']} added points a curve; Fig. 5 to {ref['fig5']['tolerance']:g} in v/v_c "
+             f"(limits {', '.join(f'{x:g}' for x in ref['fig5']['limits'])}), Fig. 7 to "
+             f"{ref['fig7']['tolerance']:g} m/s (limits {', '.join(f'{x:g}' for x in ref['fig7']['limits'])} m/s: "
+             f"{ref['fig7']['limits_why']}); {ref['points_added']} points added in {ref['time_s']:.0f} s.", "",
              "| figure | curve | max | at | coarse best | bracket | points added | tolerance met |",
              "|---|---|---|---|---|---|---|---|"]
     for fig, unit, scale, d in (("fig5", "v/v_c", 1.0, 4), ("fig7", "m/s", 1e3, 2)):
@@ -130,9 +131,13 @@ def refine_lines(result: dict[str, Any]) -> list[str]:
                 lines.append(f"| {fig[3:]} | {label} | {r.get('status')} | | | | {r.get('points_added', 0)} | no |")
                 continue
             lo, hi = r["bracket"]
+            ext = r.get("extension") or {}
             lines.append(f"| {fig[3:]} | {label} | {scale * r['value']:.{d}f} | {unit} {r['position']:.4f} | "
                          f"{scale * r['coarse_best']:.{d}f} | [{lo:g}, {hi:g}]"
-                         + (" (grid edge)" if r.get("bracket_at_grid_edge") else "")
+                         + (f" (the axis extended: {', '.join(f'{x:g}' for x in ext['extended'])}; {ext['stopped']})"
+                            if ext.get("extended") else "")
+                         + ((f" (at the edge: {ext['stopped']})" if ext and not ext.get("extended") else
+                             " (at the edge)") if r.get("bracket_at_grid_edge") else "")
                          + f" | {r['points_added']} | {'yes' if r['tolerance_met'] else 'no: ' + r['status']} |")
     return lines
 

@@ -4,7 +4,12 @@ After the grid, every Fig. 5 curve (layout x coupling: the steady max Y_g over v
 every Fig. 7 curve (one car with N magnets: the max midspan sag over the speed [m/s]) is
 refined with the sweep package's bounded Brent (``maglev_sweeps.refine.refine_curve``,
 inside the coarse best's bracket) to ``StudyGrid.refine_tol_alpha`` in v/v_c (Fig. 5) and
-``refine_tol_speed`` m/s (Fig. 7), adding at most ``refine_points`` a curve. Each added
+``refine_tol_speed`` m/s (Fig. 7), adding at most ``refine_points`` a curve. A best point
+at the grid's edge is first followed beyond it in grid steps (``extend_to_bracket``) up to
+the curve's limits: Fig. 5 the full grid's v/v_c range (FIG5_LIMITS), Fig. 7 from the full
+grid's lowest speed to ``StudyGrid.max_speed`` (default the critical speed v_c = 2 f_1 L of
+Table 1's span, 249.25 m/s, at which a single moving load's passing frequency v / 2L is the
+first mode's: ``fig7_limits``). Each added
 point is a study point like the grid's (``two_dof_config`` / ``table1_config`` with the
 same worker-side analysis), keyed by its config, run on the sweep's own Dask client (or in
 process) as results come back (the curves at once, one thread each), recorded in
@@ -22,11 +27,19 @@ from typing import Any, Callable
 from maglev_sweeps.points import Point, config_point
 from maglev_sweeps.refine import Curve, Refine, refine_curve
 
-from .configs import StudyGrid, table1_config, two_dof_config
+from .configs import FULL, StudyGrid, table1_config, two_dof_config
+from .references import table1_beam
 from .worker import STUDY_POINT_FN
 
 FIG5_METRIC = "max_yg"          # two_dof_metrics' steady max Y_g (the last span; two-span: the larger of xi 0.5/1.5)
 FIG7_METRIC = "max_sag_m"       # table1_metrics' max midspan sag [m]
+FIG5_LIMITS = (FULL.alphas[0], FULL.alphas[-1])   # v/v_c an edge maximum is followed to: the full grid's range
+
+
+def fig7_limits(grid: StudyGrid) -> tuple[float, float]:
+    """[m/s] the speeds an edge maximum of Fig. 7 is followed to: the full grid's lowest speed
+    and ``grid.max_speed`` (default v_c = 2 f_1 L of Table 1's span)."""
+    return FULL.magnet_speeds[0], grid.max_speed or table1_beam().critical_speed
 
 
 class Stopped(Exception):
@@ -46,6 +59,7 @@ class StudyCurve:
     value: Callable[[dict[str, Any]], float | None]     # a point's study numbers -> the curve's value
     tol: float
     max_points: int
+    limits: tuple[float, float] | None = None          # the axis range an edge maximum is followed into
 
 
 def _two_dof_value(extra: dict[str, Any]) -> float | None:
@@ -70,7 +84,7 @@ def study_curves(grid: StudyGrid, two: dict[str, Any], t1: dict[str, Any], sweep
                             {"history": False, **two})
                 out.append(StudyCurve(5, f"{layout}/{coupling}", "alpha",
                                       [(a, sweep_key(layout, coupling, a)) for a in g.alphas], plan5,
-                                      _two_dof_value, g.refine_tol_alpha, g.refine_points))
+                                      _two_dof_value, g.refine_tol_alpha, g.refine_points, FIG5_LIMITS))
     if g.wants(7):
         modes = g.modes if g.partial else None
         for n in g.magnets:
@@ -78,7 +92,7 @@ def study_curves(grid: StudyGrid, two: dict[str, Any], t1: dict[str, Any], sweep
                 return (f"magnets/{n}/refine/{v:.9g}", table1_config(1, n, v, g.sweep_rate, spans=4, modes=modes),
                         {"arrays": False, "psd": False, **t1})
             out.append(StudyCurve(7, str(n), "speed", [(v, f"magnets/{n}/sweep/{v:.0f}") for v in g.magnet_speeds],
-                                  plan7, _table1_value, g.refine_tol_speed, g.refine_points))
+                                  plan7, _table1_value, g.refine_tol_speed, g.refine_points, fig7_limits(g)))
     return out
 
 
@@ -137,7 +151,7 @@ def refine_curves(curves: list[StudyCurve], sweep_keys: dict[str, str], records:
                 coarse.append((float(x), float(y)))
                 extras[float(x)] = rec["extra"]
         curve = Curve({"figure": c.figure, "curve": c.name}, coarse)
-        spec = Refine(FIG5_METRIC if c.figure == 5 else FIG7_METRIC, "max", c.axis, c.tol, c.max_points)
+        spec = Refine(FIG5_METRIC if c.figure == 5 else FIG7_METRIC, "max", c.axis, c.tol, c.max_points, c.limits)
 
         def evaluate(x: float) -> float | None:
             if stopped():
@@ -190,11 +204,14 @@ def refinement_section(st: Any) -> dict[str, Any]:
     out: dict[str, Any] = {"enabled": g.refine_points > 0 or bool(st.refined),
                            "max_points_per_curve": g.refine_points,
                            "method": "bounded Brent (maglev_sweeps.refine.refine_curve: scipy minimize_scalar "
-                                     "'bounded') inside the coarse best's bracket",
+                                     "'bounded') inside the coarse best's bracket; a best point at the grid's edge "
+                                     "first followed beyond it in grid steps up to the limits (extend_to_bracket)",
                            "fig5": {"metric": f"steady {FIG5_METRIC} (Y_g)", "axis": "v/v_c",
-                                    "tolerance": g.refine_tol_alpha, "curves": {}},
+                                    "tolerance": g.refine_tol_alpha, "limits": list(FIG5_LIMITS), "curves": {}},
                            "fig7": {"metric": f"{FIG7_METRIC} (max midspan sag, m)", "axis": "speed [m/s]",
-                                    "tolerance": g.refine_tol_speed, "curves": {}},
+                                    "tolerance": g.refine_tol_speed, "limits": list(fig7_limits(g)),
+                                    "limits_why": "up to the max speed (--max-speed; default the critical speed "
+                                                  "v_c = 2 f_1 L of Table 1's span)", "curves": {}},
                            "points_added": len(st.refine_records), "time_s": st.refine_time}
     for r in st.refined:
         out[f"fig{r['figure']}"]["curves"][r["curve"]] = r

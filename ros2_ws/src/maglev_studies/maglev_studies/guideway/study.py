@@ -30,8 +30,8 @@ def _load() -> str:
 
 def run_study(out_dir: str | Path, quick: bool = False, figures: bool = True, progress: bool = True,
               grid: StudyGrid | None = None, workers: int | None = None, scheduler: str | None = None,
-              retry_failed: bool = False, cases: dict[str, Any] | None = None, refine: bool = True
-              ) -> tuple[dict[str, Any], list[Path]]:
+              retry_failed: bool = False, cases: dict[str, Any] | None = None, refine: bool = True,
+              max_speed: float | None = None) -> tuple[dict[str, Any], list[Path]]:
     """Plan the study, run its points through ``maglev_sweeps.run_sweep`` into
     ``out_dir/sweep`` (a LocalCluster of ``workers`` (default one per core; 0: in this
     process) or the Dask ``scheduler``; points recorded there by an earlier run are
@@ -39,7 +39,8 @@ def run_study(out_dir: str | Path, quick: bool = False, figures: bool = True, pr
     ``cases``: StudyGrid fields that pick cases (figures, alphas, sweep_rate, modes, steady,
     settle_time): with ``figures`` only those figures' runs, the same JSON sections, no PNGs.
     ``refine``: after the grid, refine each Fig. 5 / Fig. 7 curve's maximum
-    (maglev_studies.guideway.refine; ``False``: the grid only)."""
+    (maglev_studies.guideway.refine; ``False``: the grid only); ``max_speed`` [m/s]: how far
+    a Fig. 7 maximum at the grid's edge is followed (default Table 1's v_c)."""
     t_start = time.monotonic()
     cpu_start = time.process_time()
     out_dir = Path(out_dir)
@@ -49,6 +50,12 @@ def run_study(out_dir: str | Path, quick: bool = False, figures: bool = True, pr
         grid = dataclasses.replace(grid, **cases)
     if not refine:
         grid = dataclasses.replace(grid, refine_points=0)
+    if max_speed is not None:
+        if grid.wants(7) and max_speed < max(grid.magnet_speeds):
+            raise ValueError(f"--max-speed {max_speed:g}: below the grid's last Fig. 7 speed "
+                             f"{max(grid.magnet_speeds):g} m/s; expected a speed >= it (how far a maximum at "
+                             "that edge is followed)")
+        grid = dataclasses.replace(grid, max_speed=float(max_speed))
     load_start = _load()
     st = plan_study(grid)
     st.execute(out_dir / SWEEP_SUBDIR, workers=workers, scheduler=scheduler, retry_failed=retry_failed,

@@ -138,8 +138,11 @@ def test_bad_steady_settings_are_named(settings: dict, words: list[str]) -> None
 
 
 def test_exact_is_refused_where_the_loop_has_no_one_span_map() -> None:
-    with pytest.raises(ParameterError, match="2 magnets on several beams"):
-        _run(spans=2, steady="exact", design="tr06_passive", magnets_per_car=2)
+    """Faults happen at their own times: nothing repeats span after span (the other refusals:
+    tests/test_steady_consist.py)."""
+    fault = {"kind": "sensor_dropout", "channel": "air_gap", "mode": "nan", "start": 100, "end": 110}
+    with pytest.raises(ParameterError, match="faults.*no state that repeats.*expected ideal sensors and no faults"):
+        _run(spans=2, steady="exact", design="tr06_passive", faults=[fault])
 
 
 def test_run_graph_refuses_exact_naming_simulate(tmp_path: Path) -> None:

@@ -75,6 +75,16 @@ def measured_unit(spans: int, layout: str) -> int:
     return units - 2
 
 
+def measured_too_early(mode: str, unit: int, behind: int, layout: str) -> str:
+    """The reason a measured unit ``unit`` cannot start from a repetitive state when the train
+    loads ``behind`` units behind its front magnet's: they would be the rigid approach."""
+    what = "beam" if layout == "two_span" else "span"
+    need = (behind + 2) * (2 if layout == "two_span" else 1)
+    return (f"steady = {mode!r}: the train still loads {behind} {what}(s) behind the front magnet's when it enters "
+            f"the measured {what} ({what} {unit}, the last but one), whose modal states are part of the repeating "
+            f"state: expected spans >= {need} (the measured {what} with {behind} before it)")
+
+
 def measured_entry(start_time: float, spans: int, layout: str, span_length: float, speed: float) -> float:
     """[s] when the front magnet enters the measured unit (``measured_unit``)."""
     per_unit = 2 if layout == "two_span" else 1
@@ -107,6 +117,14 @@ def resolve_steady(cfg: Any) -> None:
         raise ParameterError(f"steady = 'exact' with spans = {cfg.spans} ({cfg.guideway}): the measured "
                              f"{'beam' if cfg.guideway == 'two_span' else 'span'} is the last but one (its exit an "
                              f"interior support, as in the repeating line): expected spans >= {need}")
+    if steady.mode == "exact":
+        from maglev_sim.guideway_coupling import units_behind
+
+        offsets = cfg.consist().magnet_offsets
+        behind = units_behind(float(offsets.max()), length * (2 if cfg.guideway == "two_span" else 1))
+        if measured_unit(cfg.spans, cfg.guideway) < behind:
+            raise ParameterError(measured_too_early("exact", measured_unit(cfg.spans, cfg.guideway), behind,
+                                                    cfg.guideway))
     if steady.mode == "lead-in":
         cfg.spans = lead_in_spans(cfg.guideway, speed, length, steady.seconds)
     entry = measured_entry(cfg.start_time, cfg.spans, cfg.guideway, length, speed)

@@ -104,6 +104,51 @@ class PrimaryController:
         """Back to the state before the first sample (estimator and filter at rest)."""
         self.__init__(self.config)
 
+    # the law's state between samples, for the repetitive state of a crossing (maglev_numeric.steady;
+    # the loop-state protocol: docs/control-laws.md, "The repetitive state")
+    linear = True
+
+    def _loop_blocks(self) -> list[tuple[str, float]]:
+        """(name, scale) of each per-magnet block: the lag-lead filter's memory and, with the
+        complementary estimator, its position and velocity estimates."""
+        blocks = [("lag_lead_input_previous", 1e-3), ("lag_lead_output_previous", abs(self.filter.coefficients[0])
+                                                       * 1e-3 or 1.0)]
+        if self.estimator.method == "complementary":
+            blocks += [("estimator_position", 1e-3), ("estimator_velocity", 1e-2)]
+        return blocks
+
+    @property
+    def LOOP_STATE(self) -> tuple[str, ...]:   # noqa: N802 (the protocol's name)
+        """[m, N (, m, m/s)] per magnet."""
+        n = self.config.n_magnets
+        return tuple(f"{name}[{j}]" for name, _ in self._loop_blocks() for j in range(n))
+
+    def loop_scales(self) -> list[float]:
+        """A size of each state: 1 mm, the filter's answer to it, 1 cm/s."""
+        return [scale for _, scale in self._loop_blocks() for _ in range(self.config.n_magnets)]
+
+    def loop_state(self) -> list[float]:
+        """The filter's last input [m] and output [N] per magnet (, the complementary
+        estimator's position [m] and velocity [m/s] estimates), in LOOP_STATE order."""
+        n = self.config.n_magnets
+        f, e = self.filter, self.estimator
+        parts = [np.broadcast_to(f._y_prev, (n,)), np.broadcast_to(f._u_prev, (n,))]
+        if e.method == "complementary":
+            parts += [e._y, e._v]
+        return np.concatenate(parts).tolist()
+
+    def set_loop_state(self, values) -> None:
+        """Set what ``loop_state`` gives. Raises ParameterError (a wrong number of values)."""
+        n = self.config.n_magnets
+        z = np.asarray(values, dtype=float).ravel()
+        if z.size != len(self._loop_blocks()) * n:
+            raise ParameterError(f"{type(self).__name__} loop state: {z.size} values, expected "
+                                 f"{len(self._loop_blocks()) * n} ({', '.join(self.LOOP_STATE)})")
+        self.filter._y_prev, self.filter._u_prev = z[:n].copy(), z[n:2 * n].copy()
+        if self.estimator.method == "complementary":
+            self.estimator._y[:], self.estimator._v[:] = z[2 * n:3 * n], z[3 * n:]
+            self.estimator._started = True
+
 
 class _Channels(NamedTuple):
     """A sensor sample's channels without its step and stamp (what ``update`` is given)."""
@@ -298,6 +343,62 @@ class SecondaryController:
     def reset(self) -> None:
         """Back to the state before the first sample (velocity integrator at rest)."""
         self.__init__(self.config)
+
+    # the law's state between samples, for the repetitive state of a crossing (maglev_numeric.steady;
+    # the loop-state protocol: docs/control-laws.md, "The repetitive state")
+    @property
+    def linear(self) -> bool:
+        """False for the semi-active (clipped) skyhook."""
+        return not self.config.semi_active
+
+    def _loop_blocks(self) -> list[tuple[str, int, float]]:
+        """(name, size, scale): the integrated body velocity per car, the trapezoidal rule's last
+        sample, semi-active the last magnet-position estimate per link."""
+        c = self.config
+        blocks = [("body_velocity", c.n_cars, 1e-2)]
+        if self.body_velocity.method == "trapezoidal":
+            blocks.append(("body_acceleration_previous", c.n_cars, 1e-2 / c.control_period))
+        if c.semi_active:
+            blocks.append(("magnet_position_previous", c.n_magnets, 1e-3))
+        return blocks
+
+    @property
+    def LOOP_STATE(self) -> tuple[str, ...]:   # noqa: N802 (the protocol's name)
+        """[m/s (, m/s^2) (, m)]."""
+        return tuple(f"{name}[{i}]" for name, size, _ in self._loop_blocks() for i in range(size))
+
+    def loop_scales(self) -> list[float]:
+        """A size of each state: 1 cm/s, its change over one period, 1 mm."""
+        return [scale for _, size, scale in self._loop_blocks() for _ in range(size)]
+
+    def loop_state(self) -> list[float]:
+        """The integrated body velocity per car [m/s] (, the trapezoidal rule's last body
+        acceleration [m/s^2]) (, semi-active, the last magnet-position estimate per link [m];
+        0 before the first sample), in LOOP_STATE order."""
+        c, b = self.config, self.body_velocity
+        parts = [b._v]
+        if b.method == "trapezoidal":
+            parts.append(np.zeros(c.n_cars) if b._a_prev is None else b._a_prev)
+        if c.semi_active:
+            parts.append(np.zeros(c.n_magnets) if self._y_p_prev is None else self._y_p_prev)
+        return np.concatenate([np.asarray(p, dtype=float) for p in parts]).tolist()
+
+    def set_loop_state(self, values) -> None:
+        """Set what ``loop_state`` gives. Raises ParameterError (a wrong number of values)."""
+        z = np.asarray(values, dtype=float).ravel()
+        blocks = self._loop_blocks()
+        if z.size != sum(size for _, size, _ in blocks):
+            raise ParameterError(f"{type(self).__name__} loop state: {z.size} values, expected "
+                                 f"{sum(size for _, size, _ in blocks)} ({', '.join(self.LOOP_STATE)})")
+        i = 0
+        for name, size, _ in blocks:
+            v, i = z[i:i + size].copy(), i + size
+            if name == "body_velocity":
+                self.body_velocity._v = v
+            elif name == "body_acceleration_previous":
+                self.body_velocity._a_prev = v
+            else:
+                self._y_p_prev = v
 
 
 class ScalarSecondaryController(SecondaryController):

@@ -203,7 +203,7 @@ def _steady_start(cfg: RunConfig, setup: Any, plant: Any, port: InProcessPort) -
         return None
     from .steady import SteadyStart
 
-    start = SteadyStart(mode, plant, port.controllers, setup.sensors.accelerometer)
+    start = SteadyStart(mode, plant, port.controllers, setup.sensors.accelerometer, setup.sensors, setup.faults)
     k, send, sense, accelerometer = start.entry_step, port.send_sample, plant.sense, setup.sensors.accelerometer
 
     def send_sample(sample: Any) -> None:   # the entry's sample: taken again from the state set there

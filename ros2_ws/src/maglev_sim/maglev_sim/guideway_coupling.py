@@ -56,6 +56,14 @@ ForceSource = Union[tuple[np.ndarray, np.ndarray], Callable[..., tuple[np.ndarra
 COUPLINGS = ("coupled", "uncoupled")
 
 
+def units_behind(train_length: float, unit_length: float) -> int:
+    """Beams (single_span: spans) of length ``unit_length`` [m] behind the front magnet's that a
+    train whose last magnet is ``train_length`` [m] behind its front one still loads when the
+    front magnet enters a beam: ceil(train_length / unit_length) (a last magnet exactly on a
+    support is on the beam it enters)."""
+    return max(0, int(math.ceil(train_length / unit_length - 1e-9)))
+
+
 def _c(a: np.ndarray) -> np.ndarray:
     """``a`` as a C-contiguous float64 array (a copy only when it is not one)."""
     if type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous:
@@ -168,6 +176,18 @@ class FlexibleGuideway:
         self._m_modal = self.modes.modal_masses
 
     # ------------------------------------------------------------------ geometry
+    def units_behind(self) -> int:
+        """B: the beams (single_span: spans) behind the front magnet's that the train still loads
+        when the front magnet enters a beam: the last magnet, ``max(offsets)`` [m] behind it, is on
+        the B-th beam back (0 for one magnet). The repetitive state of a crossing holds their modal
+        states (maglev_numeric.steady)."""
+        return units_behind(float(np.max(self.offsets)) if self.offsets.size else 0.0, self.beam_length)
+
+    def lead_unit(self, t: float) -> int:
+        """The beam the front magnet is on at time t [s] (a beam entered at t counts as entered:
+        positions within 1e-6 of a beam length of its start round up to it)."""
+        return int(math.floor(self.speed * (t - self.config.entry_time) / self.beam_length + 1e-6))
+
     def positions(self, t: float) -> np.ndarray:
         """Global position of each magnet at time t [m] (negative: on the approach)."""
         return self.speed * (t - self.config.entry_time) - self.offsets

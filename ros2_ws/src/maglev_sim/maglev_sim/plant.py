@@ -350,15 +350,22 @@ class Plant:
         b = self._block
         r_mid, r0 = b["y_mid"][row], b["y_i"][row]
         r1 = b["y_i"][row + 1] if row + 1 < BLOCK_STEPS else self.guideway.sample(t0 + self.period)[0]
+        self._step_beam(t0, self.period, r_mid, r0, r1)
+
+    def _step_beam(self, t0: float, duration: float, r_mid: np.ndarray, r0: np.ndarray, r1: np.ndarray) -> None:
+        """Vehicle + beams over [t0, t0 + duration] with the commands f_p_cmd, f_s_cmd: held
+        (ideal) or through the actuator models, one plant substep (duration / substeps) at a time."""
         if self.ideal:
             self.f_p, self.f_s = self.f_p_cmd, self.f_s_cmd
             forces = (self.f_p, self.f_s)
         else:
+            h = duration / self.substeps
+
             def forces(s: int, y_p: np.ndarray, y_i: np.ndarray, v_p: np.ndarray, v_s: np.ndarray):
-                self.f_p = self.primary.force(self.f_p_cmd, y_p - y_i, self.h)
-                self.f_s = self.secondary.force(self.f_s_cmd, self._link_velocity(v_s) - v_p, self.h)
+                self.f_p = self.primary.force(self.f_p_cmd, y_p - y_i, h)
+                self.f_s = self.secondary.force(self.f_s_cmd, self._link_velocity(v_s) - v_p, h)
                 return self.f_p, self.f_s
-        self.x = self.beam.step(self.x, t0, self.period, r_mid, r0, r1, forces)
+        self.x = self.beam.step(self.x, t0, duration, r_mid, r0, r1, forces)
 
     def advance(self, f_p_command: np.ndarray, f_s_command: np.ndarray) -> None:
         """Apply commands over one control period and move to the next step.
@@ -411,3 +418,142 @@ class Plant:
                 f"plant state is not finite at step {self.step_index + 1} (t = {t0 + self.period:.6f} s): "
                 f"x = {self.x.ravel().tolist()}, last forces f_p = {self.f_p.tolist()}, f_s = {self.f_s.tolist()}")
         self.step_index += 1
+
+    # ------------------------------------------------------------------ the loop state
+    # The repetitive state of a crossing (maglev_numeric.steady, docs/guideway.md "The
+    # repetitive state in the plant"): what the plant carries from one sample to the next,
+    # with the modal states of the beams behind the front magnet's that the train still
+    # loads, counted from the front magnet's beam at the current time (so that after one beam
+    # time the same names are the beams one further back: the one-span map's shift).
+    @property
+    def linear(self) -> bool:
+        """False with an actuator model (the electro-hydraulic actuator's force limit and end
+        stop, the ER damper's clipping): the one-span map is then not affine."""
+        return self.ideal
+
+    def _loop_blocks(self) -> list[tuple[str, int, float]]:
+        """(name, size, scale) of each block of the loop state, in order."""
+        n, cars, nd = self.n_magnets, self.n_cars, dofs(self.consist)
+        v = self.vehicle
+        # [N] each spring's force at 1 mm (1 N without the spring)
+        f_p, f_s = v.primary_stiffness * 1e-3 or 1.0, v.secondary_stiffness * 1e-3 or 1.0
+        blocks = [("y_p", n, 1e-3), ("y_s", cars, 1e-3)]
+        if self.pitch:
+            blocks.append(("theta", nd - n - cars, 1e-3))
+        blocks += [("v_p", n, 1e-2), ("v_s", cars, 1e-2)]
+        if self.pitch:
+            blocks.append(("omega", nd - n - cars, 1e-2))
+        blocks += [("v_p_previous", n, 1e-2), ("v_s_previous", cars, 1e-2)]
+        if self.pitch:
+            blocks.append(("omega_previous", cars, 1e-2))
+        blocks += [("f_p_last", n, f_p), ("f_s_last", n, f_s)]   # the instantaneous accelerometer's D f
+        if not self.primary.ideal:
+            blocks.append(("primary_actuator_force", n, f_p))
+        if not self.secondary.ideal:
+            blocks.append(("er_damper_field_force", n, f_s))
+        if self.beam is not None:
+            nm = self.beam.n_modes
+            for back in range(1, self.beam.units_behind() + 1):
+                blocks += [(f"beam_back{back}_q", nm, 1e-3), (f"beam_back{back}_qdot", nm, 1e-2)]
+        return blocks
+
+    @property
+    def LOOP_STATE(self) -> tuple[str, ...]:   # noqa: N802 (the protocol's name)
+        """Names of the loop state's entries [m, rad, m/s, rad/s, N; beams: modal m, m/s]."""
+        return tuple(name if size == 1 else f"{name}[{i}]" for name, size, _ in self._loop_blocks()
+                     for i in range(size))
+
+    loop_vehicle_states = property(lambda self: 2 * dofs(self.consist),
+                                   doc="the leading loop states that are the vehicle's (positions, velocities)")
+
+    def loop_scales(self) -> list[float]:
+        """A size of each state (1 mm, 1 mrad, 1 cm/s, a spring's force at 1 mm): the finite
+        differences' steps, the residual's units."""
+        return [scale for _, size, scale in self._loop_blocks() for _ in range(size)]
+
+    def _loop_time(self) -> float:
+        return self.time + getattr(self, "_partial", 0.0)
+
+    def _loop_beams(self) -> list[int]:
+        """The beams behind the front magnet's, nearest first (maglev_sim.guideway_coupling.units_behind)."""
+        if self.beam is None:
+            return []
+        lead = self.beam.lead_unit(self._loop_time())
+        beams = [lead - back for back in range(1, self.beam.units_behind() + 1)]
+        if beams and not 0 <= beams[-1]:
+            raise ParameterError(f"loop state at t = {self._loop_time():.6g} s: the train still loads beam "
+                                 f"{beams[-1]}, before the line's first: expected the front magnet on beam "
+                                 f">= {len(beams)}")
+        return beams
+
+    def loop_state(self) -> list[float]:
+        """The loop state now, in LOOP_STATE order: the vehicle's state, the velocities one
+        sample earlier, the realised forces of the last substep, the actuator models' states,
+        the modal displacements and rates of the beams behind the front magnet's."""
+        parts = [self.x, self._v_prev[0], self._v_prev[1]]
+        if self.pitch:
+            parts.append(self._omega_prev)
+        parts.append(self._f_last)
+        if not self.primary.ideal:
+            parts.append(self.primary.state)
+        if not self.secondary.ideal:
+            parts.append(self.secondary.state)
+        for b in self._loop_beams():
+            parts += [self.beam.q[b], self.beam.qd[b]]
+        return np.concatenate([np.asarray(p, dtype=float).ravel() for p in parts]).tolist()
+
+    def set_loop_state(self, values) -> None:
+        """Set what ``loop_state`` gives; the front magnet's beam (and those ahead) are left as
+        they are (at rest at an entry), the beams further back than the train untouched."""
+        z = np.asarray(values, dtype=float).ravel()
+        blocks = self._loop_blocks()
+        if z.size != sum(size for _, size, _ in blocks):
+            raise ParameterError(f"Plant loop state: {z.size} values, expected {sum(s for _, s, _ in blocks)} "
+                                 f"({', '.join(name for name, _, _ in blocks)})")
+        out, i = {}, 0
+        for name, size, _ in blocks:
+            out[name], i = z[i:i + size].copy(), i + size
+        nd = dofs(self.consist)
+        self.x = z[:2 * nd].copy()
+        self._v_prev = (out["v_p_previous"], out["v_s_previous"])
+        if self.pitch:
+            self._omega_prev = out["omega_previous"]
+        self._f_last = np.concatenate([out["f_p_last"], out["f_s_last"]])
+        self.f_p, self.f_s = out["f_p_last"], out["f_s_last"]   # what truth() reports as realised
+        if not self.primary.ideal:
+            self.primary.state[:] = out["primary_actuator_force"]
+        if not self.secondary.ideal:
+            self.secondary.state[:] = out["er_damper_field_force"]
+        for back, b in enumerate(self._loop_beams(), start=1):
+            self.beam.q[b], self.beam.qd[b] = out[f"beam_back{back}_q"], out[f"beam_back{back}_qdot"]
+        if self.beam is not None:
+            self.beam._out_t = math.nan   # the beams' outputs of any time are stale
+        self._cache_step = -1
+
+    def advance_partial(self, f_p_command: np.ndarray, f_s_command: np.ndarray, duration: float) -> None:
+        """Advance vehicle and beams (flexible guideway) over ``duration`` [s] (0 < duration <
+        period) from the current step with these commands, as a period is stepped (the same
+        kernel, the same substeps per step, the actuator models on substeps of duration /
+        substeps): the last, partial period of a span time that is not a whole number of periods.
+        The plant is left between samples (its step index unchanged): only ``loop_state`` is
+        meaningful afterwards (the beams counted from the front magnet at the time reached)."""
+        if self.beam is None:
+            raise ParameterError("advance_partial: expected a flexible guideway (the repetitive state of a crossing)")
+        if not 0.0 < duration < self.period:
+            raise ParameterError(f"advance_partial: duration = {duration!r} s, expected 0 < duration < "
+                                 f"{self.period:g} s (the control period)")
+        self.f_p_cmd = self._check_command("primary", f_p_command)
+        self.f_s_cmd = self._check_command("secondary", f_s_command)
+        out0 = self._now()[2]
+        r = self._rows
+        self._v_prev = (out0[r["v_p"]], out0[r["v_s"]])
+        if self.pitch:
+            self._omega_prev = out0[r["omega"]]
+        S, t0 = self.substeps, self.time
+        r_mid = self.guideway.sample((t0 + (np.arange(S) + 0.5) * duration / S)[:, None])[0].reshape(S, -1)
+        r0, r1 = self.guideway.sample(t0)[0], self.guideway.sample(t0 + duration)[0]
+        self._step_beam(t0, duration, r_mid, r0, r1)
+        f = np.concatenate([self.f_p_cmd, self.f_s_cmd])
+        self._f_last = f if self.ideal else np.concatenate([self.f_p, self.f_s])
+        self._partial = duration
+        self._cache_step = -1

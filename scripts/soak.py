@@ -82,14 +82,23 @@ MESSAGE_FAULTS = [
 ]
 
 
-def random_faults(rng: random.Random, n_steps: int) -> list[dict]:
-    """2-6 faults with random windows; a controller restart in about one run of four."""
+def random_faults(rng: random.Random, n_steps: int, count: tuple[int, int] = (2, 6),
+                  window: tuple[int, int] | None = None) -> list[dict]:
+    """``count`` (low, high) faults with random windows of ``window`` (low, high) steps (default
+    1 .. n_steps / 5); a controller restart in about one run of four. A drift's rate is scaled so
+    that it drifts at most 1 mm over its window (a guideway-deflection reading 0.4 m off, which a
+    12-minute window of the short runs' rate gives, makes the primary loop unstable and stops the
+    run: a soak measures the graph under faults it rides through)."""
     faults = []
-    for _ in range(rng.randint(2, 6)):
+    low, high = window if window is not None else (1, max(1, n_steps // 5))
+    for _ in range(rng.randint(*count)):
         make = rng.choice(SENSOR_FAULTS + ACTUATOR_FAULTS + MESSAGE_FAULTS)
         start = rng.randrange(10, n_steps - 20)
         entry = make(rng)
-        entry.update(start=start, end=min(n_steps, start + rng.randint(1, n_steps // 5)))
+        entry.update(start=start, end=min(n_steps, start + rng.randint(low, high)))
+        if entry["kind"] == "sensor_drift":   # [m/s] at most 1 mm over the window (1 kHz steps)
+            limit = 1e-3 / (max(1, entry["end"] - entry["start"]) / 1000.0)
+            entry["rate"] = max(-limit, min(limit, entry["rate"]))
         faults.append(entry)
     if rng.random() < 0.25:
         start = rng.randrange(n_steps // 4, n_steps // 2)
@@ -347,7 +356,10 @@ def soak_realtime(args: argparse.Namespace) -> int:
         priority = 0
     seconds = 60.0 * args.minutes
     n_steps = int(round(seconds * 1000))
-    faults = random_faults(rng, n_steps)
+    # many short faults over the hour (0.05-5 s each, about one every 3-6 minutes), not a few of up
+    # to 12 minutes: each fault's handling (events, fallbacks, recovery) is exercised again and again
+    faults = random_faults(rng, n_steps, count=(max(2, args.minutes // 6), max(3, args.minutes // 3)),
+                           window=(50, 5000))
     cfg = RunConfig(scenario="roughness", duration=seconds, mode="realtime", start_time=0.05, fade_in=0.2,
                     seed=rng.randrange(1000), faults=faults, touchdown="continue", allow_overrun=True,
                     realtime_priority=priority, max_bag_duration=60.0)

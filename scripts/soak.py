@@ -358,7 +358,7 @@ def soak_realtime(args: argparse.Namespace) -> int:
     n_steps = int(round(seconds * 1000))
     # many short faults over the hour (0.05-5 s each, about one every 3-6 minutes), not a few of up
     # to 12 minutes: each fault's handling (events, fallbacks, recovery) is exercised again and again
-    faults = random_faults(rng, n_steps, count=(max(2, args.minutes // 6), max(3, args.minutes // 3)),
+    faults = random_faults(rng, n_steps, count=(max(2, int(args.minutes // 6)), max(3, int(args.minutes // 3))),
                            window=(50, 5000))
     cfg = RunConfig(scenario="roughness", duration=seconds, mode="realtime", start_time=0.05, fade_in=0.2,
                     seed=rng.randrange(1000), faults=faults, touchdown="continue", allow_overrun=True,

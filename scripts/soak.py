@@ -26,7 +26,8 @@ Exit code 1 if anything was lost or left behind. Discovery stays on localhost; e
     python3 scripts/dev.py exec python scripts/soak.py --realtime --minutes 60 [--priority 50]
 
 ``--realtime``: ONE continuous real-time run at 1 kHz for --minutes (SCHED_FIFO --priority
-when the OS allows it, else normal scheduling, said), random faults spread over it, the bag
+when the OS allows it, else normal scheduling, said), random faults spread over it (one per
+3-6 minutes, each 0.05-5 s long, a drift at most 1 mm: faults the loop rides through), the bag
 split per minute (max_bag_duration 60 s). It samples each node's RSS every --sample-seconds
 and reads the plant's /diagnostics reports from the bag for the missed deadlines per
 minute; afterwards the same checks as a run of the soak above (every step in the split bag,

@@ -114,7 +114,7 @@ def test_the_gate_table_names_every_counter_and_only_those() -> None:
 
 def test_the_numbers_are_their_declarations() -> None:
     from maglev_sim.plant_node import parameter_spec
-    from maglev_sim.ros_common import DATA_DEPTH
+    from maglev_sim.ros_common import DATA_DEPTH, RECORDER_DEPTH
 
     rows = {code(r[0]) + (" " + r[0].split("`")[-1].strip() if r[0].count("`") == 2 and r[0].split("`")[-1].strip()
                           else ""): r[1] for r in table_after("## 8. Timing budget")}
@@ -130,7 +130,10 @@ def test_the_numbers_are_their_declarations() -> None:
         "external_timeout": f"{orchestration['external_timeout']} s",
         "startup_timeout": f"{plant['startup_timeout']} s",
         "settle_time": f"{plant['settle_time']} s",
-        "history depth of the data topics": f"{DATA_DEPTH}",
+        "history depth of the data topics' other subscriptions (the plant's of the commands, the controllers', "
+        "the bridge's)": f"{DATA_DEPTH}",
+        "history depth of the data topics' publishers (plant, controllers) and the recorder's subscriptions":
+            f"{RECORDER_DEPTH:,}",
     }
     assert rows == expected
 

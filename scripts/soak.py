@@ -322,15 +322,23 @@ def misses_per_minute(bag_path: Path, rate_hz: float = 1000.0) -> list[tuple[flo
 
 
 def soak_realtime_figure(rss: dict[str, list[tuple[float, int]]], misses: list[tuple[float, int]], png: Path) -> None:
-    """RSS of each node against wall time (top), missed deadlines per minute (bottom)."""
+    """RSS of each node against wall time (top), its growth since the first sample after the
+    first minute (middle: the target is under 5 MB; a node's RSS of hundreds of MB would hide
+    it), missed deadlines per minute (bottom)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig, (a1, a3, a2) = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     for node, samples in sorted(rss.items()):
-        a1.plot([t / 60 for t, _ in samples], [r / 1024 for _, r in samples], ".-", ms=3, label=node)
+        t = [s / 60 for s, _ in samples]
+        a1.plot(t, [r / 1024 for _, r in samples], ".-", ms=3, label=node)
+        later = [(s, r) for s, r in samples if s >= min(60.0, samples[-1][0] / 2)] or samples
+        a3.plot([s / 60 for s, _ in later], [(r - later[0][1]) * 1024 / 1e6 for _, r in later], ".-", ms=3,
+                label=node)
     a1.set_ylabel("RSS [MiB]")
     a1.legend(fontsize=8)
+    a3.axhline(5.0, color="k", lw=0.8, ls="--")
+    a3.set_ylabel("RSS growth [MB]\n(from the first minute; -- 5 MB)")
     a2.bar([m + 0.5 for m, _ in misses], [n for _, n in misses], width=0.8)
     a2.set_ylabel("missed deadlines / minute")
     a2.set_xlabel("time [min] (RSS: wall time since the soak started; misses: the run's time)")

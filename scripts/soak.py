@@ -330,6 +330,8 @@ def soak_realtime_figure(rss: dict[str, list[tuple[float, int]]], misses: list[t
     import matplotlib.pyplot as plt
     fig, (a1, a3, a2) = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     for node, samples in sorted(rss.items()):
+        if not samples:
+            continue
         t = [s / 60 for s, _ in samples]
         a1.plot(t, [r / 1024 for _, r in samples], ".-", ms=3, label=node)
         later = [(s, r) for s, r in samples if s >= min(60.0, samples[-1][0] / 2)] or samples

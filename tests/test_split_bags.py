@@ -282,26 +282,33 @@ def test_recorder_closes_a_split_bag_with_metadata_listing_every_file(ros_domain
     assert steps == list(range(n_s))
 
 
-def test_write_many_writes_the_bytes_rosbags_writes_message_by_message(tmp_path: Path) -> None:
-    """SafeBagWriter.write_many stores its records in one loop (maglev_sim.recording._store_messages);
-    the files must be byte for byte what rosbags' McapWriter.write gives called per message
-    (SafeBagWriter.write), chunks closed and files split at the same messages."""
+def _write_one_and_many(tmp_path: Path, store, names: list[str], times: list[int], data: list[bytes],
+                        max_duration: float) -> None:
+    """The same messages into tmp_path/one/bag through SafeBagWriter.write, one at a time, and
+    into tmp_path/many/bag through write_many, split every ``max_duration`` s of bag time."""
     from maglev_sim.recording import SafeBagWriter
 
-    rng = np.random.default_rng(5)
-    data = [bytes(rng.integers(0, 256, int(rng.integers(40, 3000)), dtype=np.uint8)) for _ in range(3000)]
-    names = [(topics.SENSORS, topics.PRIMARY_COMMAND, topics.EVENTS)[i % 3] for i in range(len(data))]
-    times = sorted(int(x) for x in rng.integers(0, 10**10, len(data)))
-    store = maglev_typestore()
     for how in ("one", "many"):
         (tmp_path / how).mkdir()
         with SafeBagWriter(tmp_path / how / "bag", topics.TOPIC_TYPES, store, flush_period=1e9,
-                           max_duration=3.0) as w:
+                           max_duration=max_duration) as w:
             if how == "one":
                 for topic, t, d in zip(names, times, data):
                     w.write(topic, t, d)
             else:
                 w.write_many(names, times, data)
+
+
+def test_write_many_writes_the_bytes_rosbags_writes_message_by_message(tmp_path: Path) -> None:
+    """SafeBagWriter.write_many stores its records in one loop (maglev_sim.recording._store_messages);
+    the files must be byte for byte what rosbags' McapWriter.write gives called per message
+    (SafeBagWriter.write), chunks closed and files split at the same messages."""
+    rng = np.random.default_rng(5)
+    data = [bytes(rng.integers(0, 256, int(rng.integers(40, 3000)), dtype=np.uint8)) for _ in range(3000)]
+    names = [(topics.SENSORS, topics.PRIMARY_COMMAND, topics.EVENTS)[i % 3] for i in range(len(data))]
+    times = sorted(int(x) for x in rng.integers(0, 10**10, len(data)))
+    store = maglev_typestore()
+    _write_one_and_many(tmp_path, store, names, times, data, max_duration=3.0)
     one, many = sorted((tmp_path / "one" / "bag").iterdir()), sorted((tmp_path / "many" / "bag").iterdir())
     assert [f.name for f in one] == [f.name for f in many] and len(one) >= 4     # 3 s splits of 10 s, metadata
     for a, b in zip(one, many):
@@ -315,8 +322,6 @@ def test_a_topic_written_late_does_not_split_the_bag_at_every_message(tmp_path: 
     it (5 for 300 s), not a file at each late message as when a file's age was measured from
     its oldest message (the old rule: hundreds of files here); every message once, and the
     same files through write and write_many."""
-    from maglev_sim.recording import SafeBagWriter
-
     store = maglev_typestore()
     names, times = [], []
     for i in range(3000):                      # sensors at 10 Hz over 0-300 s ...
@@ -326,15 +331,7 @@ def test_a_topic_written_late_does_not_split_the_bag_at_every_message(tmp_path: 
             names.append(topics.EVENTS)
             times.append((i - 1000) * 100_000_000)
     data = [bytes([k % 251]) * 48 for k in range(len(times))]
-    for how in ("one", "many"):
-        (tmp_path / how).mkdir()
-        with SafeBagWriter(tmp_path / how / "bag", topics.TOPIC_TYPES, store, flush_period=1e9,
-                           max_duration=60.0) as w:
-            if how == "one":
-                for topic, t, d in zip(names, times, data):
-                    w.write(topic, t, d)
-            else:
-                w.write_many(names, times, data)
+    _write_one_and_many(tmp_path, store, names, times, data, max_duration=60.0)
     bag = tmp_path / "one" / "bag"
     meta = meta_of(bag)
     assert [f["path"] for f in meta["files"]] == [split_file_name(bag, k) for k in range(5)]

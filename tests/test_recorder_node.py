@@ -379,6 +379,24 @@ def test_a_stop_takes_what_the_subscriptions_hold_before_closing(ros_domain: int
     assert state["primary_force"].tolist() == [state_row(k)["primary_force"] for k in range(n_b * rows)]
 
 
+def _sensors_only_finished(n: int):
+    """The plant's run_finished event of an n-step run that published n sensor samples only."""
+    return event_msg(n, "run_finished", json.dumps(
+        {"steps": n, "exit_code": 0, "published": {topics.SENSORS: n, topics.STATE_BATCH: 0,
+                                                   topics.LOOP_STATUS_BATCH: 0}}))
+
+
+def _publish_sensors_while_stopped(rec, probe, n: int) -> None:
+    """Steps 0 .. n-1 on /maglev/sensors while the recorder process is stopped (SIGSTOP), then
+    let it run again (SIGCONT), whatever happened."""
+    rec.send_signal(signal.SIGSTOP)
+    try:
+        for k in range(n):
+            probe.pubs[topics.SENSORS].publish(sensor_msg(k))
+    finally:
+        rec.send_signal(signal.SIGCONT)
+
+
 def test_a_recorder_lagging_10_000_behind_the_plants_publishers_loses_nothing(ros_domain: int,
                                                                                  tmp_path: Path) -> None:
     """The plant's and the controllers' publishers of the data topics and the recorder's
@@ -391,17 +409,10 @@ def test_a_recorder_lagging_10_000_behind_the_plants_publishers_loses_nothing(ro
     assert RECORDER_DEPTH >= 10_000
     bag = tmp_path / "bag"
     n = 10_000
-    finished = event_msg(n, "run_finished", json.dumps(
-        {"steps": n, "exit_code": 0, "published": {topics.SENSORS: n, topics.STATE_BATCH: 0,
-                                                   topics.LOOP_STATUS_BATCH: 0}}))
+    finished = _sensors_only_finished(n)
     with NodeProcess(MODULE, {"bag_path": str(bag), "drain_timeout": 30.0}, tmp_path) as rec, RosSession() as s:
         probe = start_probe(s, depth=RECORDER_DEPTH)
-        rec.send_signal(signal.SIGSTOP)
-        try:
-            for k in range(n):
-                probe.pubs[topics.SENSORS].publish(sensor_msg(k))
-        finally:
-            rec.send_signal(signal.SIGCONT)
+        _publish_sensors_while_stopped(rec, probe, n)
         wait_acked(probe, topics.SENSORS)
         probe.pubs[topics.EVENTS].publish(finished)
         assert s.spin_until(lambda: rec.poll() is not None, timeout=120.0), \
@@ -419,17 +430,10 @@ def test_a_lagging_recorder_loses_what_keep_last_drops_and_exits_5_counting_it(r
     how many) and exits 5. (1500 were all delivered: the shared-memory transport buffered them.)"""
     bag = tmp_path / "bag"
     n = 10_000
-    finished = event_msg(n, "run_finished", json.dumps(
-        {"steps": n, "exit_code": 0, "published": {topics.SENSORS: n, topics.STATE_BATCH: 0,
-                                                   topics.LOOP_STATUS_BATCH: 0}}))
+    finished = _sensors_only_finished(n)
     with NodeProcess(MODULE, {"bag_path": str(bag), "drain_timeout": 1.0}, tmp_path) as rec, RosSession() as s:
         probe = start_probe(s)
-        rec.send_signal(signal.SIGSTOP)
-        try:
-            for k in range(n):
-                probe.pubs[topics.SENSORS].publish(sensor_msg(k))
-        finally:
-            rec.send_signal(signal.SIGCONT)
+        _publish_sensors_while_stopped(rec, probe, n)
         wait_acked(probe, topics.SENSORS)      # what the writer still holds (the newest 1000) has arrived
         probe.pubs[topics.EVENTS].publish(finished)
         assert s.spin_until(lambda: rec.poll() is not None, timeout=60.0), \
